@@ -1,0 +1,440 @@
+"""TOML config -> typed, validated settings.
+
+Every field is declared once below with its default, unit, allowed range and a one-line
+doc; the loader, `grip config check`, `grip config show` and the shipped example
+(examples/grip.toml) all come from these declarations. Every problem is reported with its
+key path, the bad value and what was expected; loading never stops at the first one.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Tuple, Union, get_type_hints
+
+try:  # Python 3.11+
+    import tomllib as _toml
+except ImportError:  # pragma: no cover - Python 3.8 .. 3.10 (Jetson Nano images)
+    import tomli as _toml  # type: ignore[no-redef]
+
+
+def _f(default: Any, doc: str, *, lo: Optional[float] = None, hi: Optional[float] = None,
+       choices: Optional[Tuple[Any, ...]] = None, unit: str = "") -> Any:
+    meta = {"doc": doc, "lo": lo, "hi": hi, "choices": choices, "unit": unit}
+    if isinstance(default, list):
+        return field(default_factory=lambda d=default: list(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _section(cls: type, doc: str) -> Any:
+    return field(default_factory=cls, metadata={"doc": doc})
+
+
+# --- hardware -------------------------------------------------------------------------
+
+@dataclass
+class LidarConfig:
+    port: str = _f("/dev/ttyUSB0", "serial device of the RPLIDAR A1 (CP2102 adapter)")
+    baudrate: int = _f(115200, "RPLIDAR A1 baud rate", choices=(115200, 256000))
+    timeout: float = _f(1.0, "serial read timeout", lo=0.05, hi=10.0, unit="s")
+    mount_x: float = _f(0.0, "LiDAR centre ahead of the robot centre", lo=-0.5, hi=0.5, unit="m")
+    mount_y: float = _f(0.0, "LiDAR centre left of the robot centre", lo=-0.5, hi=0.5, unit="m")
+    mount_z: float = _f(0.18, "height of the scan plane above the floor", lo=0.0, hi=1.0, unit="m")
+    mount_yaw_deg: float = _f(180.0, "LiDAR zero angle relative to robot forward (CCW)",
+                              lo=-180.0, hi=360.0, unit="deg")
+    range_min: float = _f(0.15, "shortest range trusted", lo=0.0, hi=1.0, unit="m")
+    range_max: float = _f(12.0, "longest range trusted", lo=1.0, hi=40.0, unit="m")
+
+
+@dataclass
+class Rp2040Config:
+    port: str = _f("/dev/ttyACM0", "USB serial device of the RP2040 motor board")
+    baudrate: int = _f(115200, "serial baud rate (ignored by USB CDC, used by UART)",
+                       lo=9600, hi=3000000)
+    heartbeat_s: float = _f(0.1, "heartbeat period while connected", lo=0.01, hi=1.0, unit="s")
+    ack_timeout_s: float = _f(0.25, "wait for an acknowledgement before resending",
+                              lo=0.01, hi=5.0, unit="s")
+    retries: int = _f(3, "resends of an unacknowledged command before giving up", lo=0, hi=20)
+    motion_timeout_s: float = _f(10.0, "longest a primitive may take to complete",
+                                 lo=0.5, hi=120.0, unit="s")
+
+
+@dataclass
+class ImuConfig:
+    i2c_bus: int = _f(1, "I2C bus number (/dev/i2c-N); the Jetson Nano's pins 3/5 are bus 1",
+                      lo=0, hi=63)
+    address: int = _f(0x68, "MPU-9250 I2C address (0x68, or 0x69 with AD0 high)",
+                      choices=(0x68, 0x69))
+    rate_hz: float = _f(100.0, "sample rate", lo=1.0, hi=1000.0, unit="Hz")
+    gyro_range_dps: int = _f(500, "gyro full-scale range", choices=(250, 500, 1000, 2000),
+                             unit="deg/s")
+    accel_range_g: int = _f(4, "accelerometer full-scale range", choices=(2, 4, 8, 16), unit="g")
+    dlpf_hz: int = _f(41, "digital low-pass filter bandwidth",
+                      choices=(5, 10, 20, 41, 92, 184, 250), unit="Hz")
+    calibration_s: float = _f(2.0, "still time for gyro bias calibration at start",
+                              lo=0.0, hi=30.0, unit="s")
+
+
+@dataclass
+class CameraConfig:
+    source: str = _f("csi", "csi (IMX219 via nvarguscamerasrc), v4l2, file, or sim",
+                     choices=("csi", "v4l2", "file", "sim"))
+    device: str = _f("/dev/video0", "V4L2 node or video file path (source v4l2 / file)")
+    sensor_id: int = _f(0, "CSI sensor id for nvarguscamerasrc", lo=0, hi=7)
+    width: int = _f(640, "frame width delivered to the runtime", lo=32, hi=4096, unit="px")
+    height: int = _f(480, "frame height delivered to the runtime", lo=32, hi=4096, unit="px")
+    fps: float = _f(15.0, "frame rate", lo=0.5, hi=120.0, unit="Hz")
+    flip: int = _f(0, "nvvidconv flip-method (0 none, 2 rotate 180)", lo=0, hi=7)
+
+
+@dataclass
+class HardwareConfig:
+    backend: str = _f("jetbot", "jetbot: real devices; sim: the drivers open the desktop fakes",
+                      choices=("jetbot", "sim"))
+    lidar: LidarConfig = _section(LidarConfig, "RPLIDAR A1")
+    rp2040: Rp2040Config = _section(Rp2040Config, "RP2040 motor board link")
+    imu: ImuConfig = _section(ImuConfig, "MPU-9250 IMU")
+    camera: CameraConfig = _section(CameraConfig, "IMX219 camera")
+
+
+# --- robot geometry -------------------------------------------------------------------
+
+@dataclass
+class CameraGeometry:
+    fx: float = _f(530.0, "focal length x at the configured width", lo=1.0, hi=1e5, unit="px")
+    fy: float = _f(530.0, "focal length y at the configured height", lo=1.0, hi=1e5, unit="px")
+    cx: float = _f(320.0, "principal point x", lo=0.0, hi=1e4, unit="px")
+    cy: float = _f(240.0, "principal point y", lo=0.0, hi=1e4, unit="px")
+    x: float = _f(0.05, "camera ahead of the robot centre", lo=-0.5, hi=0.5, unit="m")
+    y: float = _f(0.0, "camera left of the robot centre", lo=-0.5, hi=0.5, unit="m")
+    z: float = _f(0.12, "camera height above the floor", lo=0.0, hi=2.0, unit="m")
+    yaw_deg: float = _f(0.0, "camera yaw relative to robot forward (CCW)", lo=-180.0, hi=180.0,
+                        unit="deg")
+    pitch_deg: float = _f(0.0, "camera pitch, positive looks down", lo=-90.0, hi=90.0,
+                          unit="deg")
+    max_range: float = _f(4.0, "farthest distance at which detections are trusted",
+                          lo=0.2, hi=20.0, unit="m")
+
+
+@dataclass
+class RobotConfig:
+    radius: float = _f(0.10, "footprint radius used for inflation and collisions",
+                       lo=0.02, hi=1.0, unit="m")
+    wheel_base: float = _f(0.12, "distance between the wheel contact points", lo=0.02, hi=1.0,
+                           unit="m")
+    wheel_radius: float = _f(0.0325, "wheel radius", lo=0.005, hi=0.5, unit="m")
+    camera: CameraGeometry = _section(CameraGeometry, "camera intrinsics and extrinsics")
+
+
+# --- core -----------------------------------------------------------------------------
+
+@dataclass
+class MappingConfig:
+    resolution: float = _f(0.05, "grid cell size", lo=0.01, hi=0.5, unit="m")
+    size: float = _f(20.0, "initial side of the square grid (it grows when left)",
+                     lo=1.0, hi=200.0, unit="m")
+    l_occ: float = _f(0.85, "log-odds added at a beam's hit", lo=0.01, hi=10.0)
+    l_free: float = _f(-0.4, "log-odds added along a beam", lo=-10.0, hi=-0.01)
+    l_min: float = _f(-4.0, "log-odds clamp low", lo=-50.0, hi=-0.1)
+    l_max: float = _f(4.0, "log-odds clamp high", lo=0.1, hi=50.0)
+    occupied_threshold: float = _f(0.65, "probability above which a cell is occupied",
+                                   lo=0.5, hi=0.99)
+    free_threshold: float = _f(0.35, "probability below which a cell is free", lo=0.01, hi=0.5)
+    decay_half_life_s: float = _f(120.0, "half-life of unrefreshed evidence (0 disables decay)",
+                                  lo=0.0, hi=1e6, unit="s")
+    inflation_radius: float = _f(0.12, "obstacle inflation (robot radius plus margin)",
+                                 lo=0.0, hi=2.0, unit="m")
+    scan_matching: bool = _f(True, "correct odometry drift by matching scans to the map")
+
+
+@dataclass
+class PerceptionConfig:
+    model_path: str = _f("models/yolov8n.onnx", "YOLOv8 ONNX model (see models/README.md)")
+    labels_path: str = _f("models/coco.names", "class names, one per line (overrides metadata)")
+    input_size: int = _f(640, "square network input", choices=(160, 224, 256, 320, 416, 480,
+                                                               512, 640, 960, 1280), unit="px")
+    conf_threshold: float = _f(0.35, "minimum detection confidence", lo=0.0, hi=1.0)
+    iou_threshold: float = _f(0.45, "NMS IoU threshold", lo=0.0, hi=1.0)
+    max_detections: int = _f(100, "detections kept per frame", lo=1, hi=1000)
+    providers: List[str] = _f(["TensorrtExecutionProvider", "CUDAExecutionProvider",
+                               "CPUExecutionProvider"],
+                              "onnxruntime providers in order of preference")
+    embeddings_path: str = _f("models/label_embeddings.npz",
+                              "precomputed label embeddings for semantic similarity")
+
+
+@dataclass
+class PlanningConfig:
+    planner: str = _f("dstar", "dstar (incremental D* Lite) or astar", choices=("dstar", "astar"))
+    kg_path: str = _f("models/cooccurrence.json", "co-occurrence knowledge graph file")
+    relay_max_hops: int = _f(3, "most relay objects in a chain", lo=0, hi=8)
+    relay_top_k: int = _f(5, "alternative chains kept for replanning", lo=1, hi=50)
+    reachable_epsilon: float = _f(0.5, "epsilon of Reachable(o): free cell within this of an anchor",
+                                  lo=0.05, hi=5.0, unit="m")
+    anchor_min_confidence: float = _f(0.3, "scene-graph confidence for grounding an anchor",
+                                      lo=0.0, hi=1.0)
+
+
+@dataclass
+class NavConfig:
+    forward_step: float = _f(0.10, "forward primitive length", lo=0.01, hi=1.0, unit="m")
+    rotate_step_deg: float = _f(90.0, "rotation primitive angle", lo=1.0, hi=180.0, unit="deg")
+    success_radius: float = _f(1.0, "episode succeeds within this distance of the goal",
+                               lo=0.1, hi=5.0, unit="m")
+    max_steps: int = _f(500, "primitive budget per episode", lo=1, hi=100000)
+    max_time_s: float = _f(900.0, "time budget per episode", lo=1.0, hi=86400.0, unit="s")
+    imu_tolerance_deg: float = _f(20.0, "largest gyro/command heading disagreement accepted",
+                                  lo=1.0, hi=90.0, unit="deg")
+
+
+@dataclass
+class IntrospectionConfig:
+    enabled: bool = _f(False, "run failure introspection and plan repair")
+    mode: str = _f("rules", "rules, or llm (falls back to rules on any error)",
+                   choices=("rules", "llm"))
+    endpoint: str = _f("", "OpenAI-compatible base URL, e.g. http://127.0.0.1:8000/v1")
+    model: str = _f("", "model name sent to the endpoint")
+    api_key_env: str = _f("GRIP_LLM_API_KEY", "environment variable holding the API key")
+    timeout_s: float = _f(10.0, "LLM request timeout", lo=0.1, hi=300.0, unit="s")
+    beta: float = _f(0.5, "FinalScore weight of LLMScore against w(o, o_g)", lo=0.0, hi=1.0)
+
+
+@dataclass
+class ShellConfig:
+    socket_path: str = _f("/run/grip/shell.sock", "Unix socket of the debug shell")
+    enabled: bool = _f(True, "serve the debug shell")
+
+
+@dataclass
+class LoggingConfig:
+    level: str = _f("INFO", "root log level", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    color: str = _f("auto", "auto (only on a tty), always, never",
+                    choices=("auto", "always", "never"))
+
+
+@dataclass
+class Settings:
+    hardware: HardwareConfig = _section(HardwareConfig, "devices and their ports")
+    robot: RobotConfig = _section(RobotConfig, "robot geometry")
+    mapping: MappingConfig = _section(MappingConfig, "semantic occupancy grid")
+    perception: PerceptionConfig = _section(PerceptionConfig, "detector")
+    planning: PlanningConfig = _section(PlanningConfig, "planners and relay chains")
+    nav: NavConfig = _section(NavConfig, "navigation loop and budgets")
+    introspection: IntrospectionConfig = _section(IntrospectionConfig, "plan repair")
+    shell: ShellConfig = _section(ShellConfig, "debug shell")
+    logging: LoggingConfig = _section(LoggingConfig, "logging")
+
+
+# --- loading and validation -----------------------------------------------------------
+
+@dataclass(frozen=True)
+class ConfigProblem:
+    path: str
+    value: Any
+    expected: str
+
+    def __str__(self) -> str:
+        return "%s: got %s, expected %s" % (self.path or "<file>", _show(self.value),
+                                            self.expected)
+
+
+class ConfigError(ValueError):
+    def __init__(self, problems: List[ConfigProblem], source: str = "") -> None:
+        self.problems = problems
+        head = "invalid config%s (%d problem%s)" % (
+            " " + source if source else "", len(problems), "" if len(problems) == 1 else "s")
+        super().__init__("\n".join([head] + ["  " + str(p) for p in problems]))
+
+
+_MISSING = object()
+
+
+def _show(value: Any) -> str:
+    if value is _MISSING:
+        return "nothing"
+    if isinstance(value, dict):
+        return "a table"
+    return repr(value)
+
+
+def _type_name(tp: Any) -> str:
+    origin = getattr(tp, "__origin__", None)
+    if origin in (list, List):
+        return "a list of %s" % _type_name(tp.__args__[0])
+    return {int: "an integer", float: "a number", str: "a string", bool: "true or false"}.get(
+        tp, getattr(tp, "__name__", str(tp)))
+
+
+def _check_scalar(tp: Any, value: Any) -> bool:
+    if tp is bool:
+        return isinstance(value, bool)
+    if tp is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if tp is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) \
+            and math.isfinite(value)
+    if tp is str:
+        return isinstance(value, str)
+    return False
+
+
+def _convert(tp: Any, meta: Dict[str, Any], value: Any, path: str,
+             problems: List[ConfigProblem]) -> Any:
+    origin = getattr(tp, "__origin__", None)
+    if origin is Union:  # Optional[X]
+        inner = [a for a in tp.__args__ if a is not type(None)][0]
+        return _convert(inner, meta, value, path, problems)
+    if origin in (list, List):
+        item_tp = tp.__args__[0]
+        if not isinstance(value, list) or not all(_check_scalar(item_tp, v) for v in value):
+            problems.append(ConfigProblem(path, value, _type_name(tp)))
+            return _MISSING
+        return [float(v) if item_tp is float else v for v in value]
+    if not _check_scalar(tp, value):
+        problems.append(ConfigProblem(path, value, _type_name(tp)))
+        return _MISSING
+    if tp is float:
+        value = float(value)
+    choices = meta.get("choices")
+    if choices is not None and value not in choices:
+        problems.append(ConfigProblem(path, value, "one of " + ", ".join(repr(c) for c in choices)))
+        return _MISSING
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        unit = (" " + meta["unit"]) if meta.get("unit") else ""
+        problems.append(ConfigProblem(path, value, "a value in [%g, %g]%s" % (lo, hi, unit)))
+        return _MISSING
+    return value
+
+
+def _build(cls: type, data: Any, prefix: str, problems: List[ConfigProblem]) -> Any:
+    if not isinstance(data, dict):
+        problems.append(ConfigProblem(prefix, data, "a table [%s]" % prefix))
+        return cls()
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in fields:
+            path = prefix + "." + key if prefix else key
+            problems.append(ConfigProblem(path, data[key], "no such key; known keys here: "
+                                          + ", ".join(sorted(fields))))
+    kwargs = {}
+    for name, f in fields.items():
+        if name not in data:
+            continue
+        path = prefix + "." + name if prefix else name
+        tp = hints[name]
+        if dataclasses.is_dataclass(tp):
+            kwargs[name] = _build(tp, data[name], path, problems)
+        else:
+            value = _convert(tp, dict(f.metadata), data[name], path, problems)
+            if value is not _MISSING:
+                kwargs[name] = value
+    return cls(**kwargs)
+
+
+def _cross_checks(s: Settings, problems: List[ConfigProblem]) -> None:
+    m = s.mapping
+    if m.free_threshold >= m.occupied_threshold:
+        problems.append(ConfigProblem("mapping.free_threshold", m.free_threshold,
+                                      "less than mapping.occupied_threshold (%g)"
+                                      % m.occupied_threshold))
+    if m.inflation_radius < s.robot.radius:
+        problems.append(ConfigProblem("mapping.inflation_radius", m.inflation_radius,
+                                      "at least robot.radius (%g m)" % s.robot.radius))
+    i = s.introspection
+    if i.enabled and i.mode == "llm":
+        if not i.endpoint:
+            problems.append(ConfigProblem("introspection.endpoint", i.endpoint,
+                                          "a URL when introspection.mode = 'llm'"))
+        if not i.model:
+            problems.append(ConfigProblem("introspection.model", i.model,
+                                          "a model name when introspection.mode = 'llm'"))
+    if s.hardware.lidar.range_min >= s.hardware.lidar.range_max:
+        problems.append(ConfigProblem("hardware.lidar.range_min", s.hardware.lidar.range_min,
+                                      "less than hardware.lidar.range_max"))
+
+
+def settings_from_dict(data: Dict[str, Any], source: str = "") -> Tuple[Settings,
+                                                                         List[ConfigProblem]]:
+    """Settings from a parsed TOML table, plus every problem found (empty when valid)."""
+    problems: List[ConfigProblem] = []
+    settings = _build(Settings, data, "", problems)
+    if not problems:
+        _cross_checks(settings, problems)
+    return settings, problems
+
+
+def parse_file(path: str) -> Tuple[Settings, List[ConfigProblem]]:
+    """Read and validate a TOML file; unreadable or malformed files are one problem."""
+    try:
+        with open(path, "rb") as fh:
+            data = _toml.load(fh)
+    except FileNotFoundError:
+        return Settings(), [ConfigProblem("", path, "an existing config file")]
+    except OSError as exc:
+        return Settings(), [ConfigProblem("", path, "a readable file (%s)" % exc.strerror)]
+    except (_toml.TOMLDecodeError, UnicodeDecodeError) as exc:
+        return Settings(), [ConfigProblem("", path, "valid TOML (%s)" % exc)]
+    return settings_from_dict(data, path)
+
+
+def load_settings(path: Optional[str] = None) -> Settings:
+    """The effective settings: defaults, overridden by `path` (or $GRIP_CONFIG) if given.
+
+    Raises ConfigError listing every problem.
+    """
+    path = path or os.environ.get("GRIP_CONFIG")
+    if not path:
+        return Settings()
+    settings, problems = parse_file(path)
+    if problems:
+        raise ConfigError(problems, path)
+    return settings
+
+
+# --- TOML output ----------------------------------------------------------------------
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError("cannot write %r as TOML" % (v,))
+
+
+def to_toml(obj: Any, with_docs: bool = False, prefix: str = "") -> str:
+    """The settings as TOML; with_docs adds each key's doc, unit and allowed values."""
+    lines: List[str] = []
+    tables: List[Tuple[str, Any, str]] = []
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            tables.append((f.name, value, f.metadata.get("doc", "")))
+            continue
+        if with_docs:
+            meta = f.metadata
+            notes = []
+            if meta.get("unit"):
+                notes.append(meta["unit"])
+            if meta.get("choices"):
+                notes.append("one of " + ", ".join(_toml_value(c) for c in meta["choices"]))
+            elif meta.get("lo") is not None:
+                notes.append("%g .. %g" % (meta["lo"], meta["hi"]))
+            lines.append("# %s%s" % (meta.get("doc", ""),
+                                     " (" + "; ".join(notes) + ")" if notes else ""))
+        lines.append("%s = %s" % (f.name, _toml_value(value)))
+    out = "\n".join(lines)
+    for name, value, doc in tables:
+        full = prefix + "." + name if prefix else name
+        header = ("# " + doc + "\n" if with_docs and doc else "") + "[%s]\n" % full
+        body = to_toml(value, with_docs, full)
+        out += ("\n\n" if out else "") + header + body
+    return out.strip("\n") + ("\n" if not prefix else "")
