@@ -214,6 +214,16 @@ class LoggingConfig:
 
 
 @dataclass
+class SimConfig:
+    scene_seed: int = _f(0, "seed of the generated apartment (see drivers/sim splits)",
+                         lo=0, hi=2**31 - 1)
+    scene_path: str = _f("", "scene JSON file to load instead of generating one")
+    noise: bool = _f(True, "simulate sensor and actuation noise")
+    time_scale: float = _f(1.0, "HIL real-time factor (2.0 runs twice as fast)",
+                           lo=0.05, hi=100.0)
+
+
+@dataclass
 class Settings:
     hardware: HardwareConfig = _section(HardwareConfig, "devices and their ports")
     robot: RobotConfig = _section(RobotConfig, "robot geometry")
@@ -224,6 +234,7 @@ class Settings:
     introspection: IntrospectionConfig = _section(IntrospectionConfig, "plan repair")
     shell: ShellConfig = _section(ShellConfig, "debug shell")
     logging: LoggingConfig = _section(LoggingConfig, "logging")
+    sim: SimConfig = _section(SimConfig, "simulated apartment (backend sim, grip sim, eval)")
 
 
 # --- loading and validation -----------------------------------------------------------
