@@ -174,6 +174,36 @@ class PlanningConfig:
                                   lo=0.05, hi=5.0, unit="m")
     anchor_min_confidence: float = _f(0.3, "scene-graph confidence for grounding an anchor",
                                       lo=0.0, hi=1.0)
+    relay_hop_penalty: float = _f(0.0, "subtracted per chain edge from the paper's summed "
+                                  "weights (0 = the paper's objective, which favours more hops)",
+                                  lo=0.0, hi=1.0)
+    redundancy_similarity: float = _f(0.9, "label similarity at which two anchors are the same "
+                                      "subgoal", lo=0.0, hi=1.0)
+    kg_cluster_seed: int = _f(0, "seed of the Louvain clustering of the knowledge graph",
+                              lo=0, hi=2**31 - 1)
+    kg_cluster_resolution: float = _f(1.0, "Louvain resolution (higher: smaller clusters)",
+                                      lo=0.01, hi=10.0)
+    # scene graph (DovSG, runtime/memory); kept here until a [memory] section exists
+    sg_path: str = _f("", "file the scene graph is saved to and restored from ('' = memory only)")
+    sg_match_lambda: float = _f(0.5, "lambda of sim(): embedding weight against proximity",
+                                lo=0.0, hi=1.0)
+    sg_match_epsilon: float = _f(0.5, "epsilon of sim(): distance counted as the same place",
+                                 lo=0.01, hi=5.0, unit="m")
+    sg_match_threshold: float = _f(0.9, "sim() at or above which a detection matches a node",
+                                   lo=0.0, hi=1.0)
+    sg_sigma: float = _f(1.0, "sigma of the spatial affinity rho", lo=0.01, hi=20.0, unit="m")
+    sg_ground_alpha: float = _f(0.6, "alpha of the grounding Score: label similarity weight",
+                                lo=0.0, hi=1.0)
+    sg_on_top_radius: float = _f(0.45, "horizontal reach of an on-top-of relation",
+                                 lo=0.01, hi=5.0, unit="m")
+    sg_next_to_radius: float = _f(1.0, "distance within which objects are next-to",
+                                  lo=0.01, hi=10.0, unit="m")
+    sg_half_life_s: float = _f(600.0, "half-life of an unseen node's confidence (0 = never)",
+                               lo=0.0, hi=1e7, unit="s")
+    sg_miss_factor: float = _f(0.6, "confidence kept when a node in view is not detected",
+                               lo=0.0, hi=1.0)
+    sg_prune_confidence: float = _f(0.05, "nodes below this confidence are pruned",
+                                    lo=0.0, hi=1.0)
 
 
 @dataclass
@@ -198,6 +228,16 @@ class IntrospectionConfig:
     api_key_env: str = _f("GRIP_LLM_API_KEY", "environment variable holding the API key")
     timeout_s: float = _f(10.0, "LLM request timeout", lo=0.1, hi=300.0, unit="s")
     beta: float = _f(0.5, "FinalScore weight of LLMScore against w(o, o_g)", lo=0.0, hi=1.0)
+    max_tokens: int = _f(400, "longest LLM answer requested", lo=16, hi=8192)
+    temperature: float = _f(0.0, "LLM sampling temperature", lo=0.0, hi=2.0)
+    prolonged_search_steps: int = _f(60, "primitives without progress that count as a "
+                                     "prolonged search", lo=1, hi=100000)
+    loop_revisits: int = _f(2, "revisits of the same anchor that count as an anchor loop",
+                            lo=1, hi=100)
+    unseen_views: int = _f(3, "views of an expected anchor's place without seeing it before "
+                           "it counts as not found", lo=1, hi=1000)
+    widen_factor: float = _f(1.5, "search radius multiplier of the widen-the-search repair",
+                             lo=1.0, hi=10.0)
 
 
 @dataclass
