@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Tuple, Union, get_type_hints
 
 try:  # Python 3.11+
-    import tomllib as _toml
+    import tomllib as _toml  # novm (tomli fallback below)
 except ImportError:  # pragma: no cover - Python 3.8 .. 3.10 (Jetson Nano images)
     import tomli as _toml  # type: ignore[no-redef]
 

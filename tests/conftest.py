@@ -1,0 +1,7 @@
+import os
+import sys
+
+# Tests import the checkout, even when run without an editable install.
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
