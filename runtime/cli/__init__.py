@@ -51,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="override logging.level from the config")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (help_text, missing) in COMMANDS.items():
+        # runtime/cli/common.py holds shared helpers; only COMMANDS names are subcommands.
         modname = "runtime.cli." + name
         if importlib.util.find_spec(modname) is not None:
             importlib.import_module(modname).register(sub)
@@ -74,6 +75,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except SystemExit as exc:  # a handler's deliberate exit (e.g. a bad config)
+        return exc.code if isinstance(exc.code, int) else 1
     except BrokenPipeError:
         return 0
     except Exception as exc:  # last resort: a clear message, not a traceback

@@ -5,24 +5,21 @@ import argparse
 import json
 import sys
 
+from runtime.cli.common import add_config_arg, settings_from_args
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("doctor", help="check what the robot needs and report",
                        description="Check serial ports, I2C and the IMU, the camera, the model, "
                        "the numba cache and onnxruntime. Exit 0 when all are ok, 1 otherwise.")
     p.add_argument("--json", action="store_true", help="print the checks as JSON")
-    p.add_argument("--config", help="config file (default: $GRIP_CONFIG or built-ins)")
+    add_config_arg(p)
     p.set_defaults(func=_doctor)
 
 
 def _doctor(args: argparse.Namespace) -> int:
-    from runtime.config import ConfigError, load_settings
     from runtime.doctor import OK, as_dicts, run_checks
-    try:
-        settings = load_settings(args.config)
-    except ConfigError as exc:
-        sys.stderr.write("%s\n" % exc)
-        return 1
+    settings = settings_from_args(args)
     rows = run_checks(settings)
     healthy = all(r.status == OK for r in rows)
     if args.json:
