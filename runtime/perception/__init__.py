@@ -1,0 +1,13 @@
+"""Perception: ONNX YOLOv8 detection, RGB-LiDAR target localisation, label vocabulary.
+
+    letterbox.py    letterbox() / unletterbox_boxes(): network input <-> image pixels
+    postprocess.py  decode() of the YOLOv8 output tensor and class-aware nms()
+    detector.py     Detector: onnxruntime session, provider choice, model checks
+    camera.py       pinhole camera with extrinsics: pixel -> ray in the robot frame
+    localise.py     localise(): box + LiDAR scan + pose -> ObjectObservation (world)
+    object_sizes.py typical object heights for the box-size range fallback
+    vocabulary.py   Vocabulary: instruction -> detector label, label similarity
+
+Submodules are imported on use: the detector pulls in onnxruntime, which the rest of the
+core (and the tests of the vocabulary) do not need.
+"""
