@@ -162,6 +162,30 @@ class PerceptionConfig:
                               "onnxruntime providers in order of preference")
     embeddings_path: str = _f("models/label_embeddings.npz",
                               "precomputed label embeddings for semantic similarity")
+    threads: int = _f(0, "onnxruntime intra-op threads (0: onnxruntime's default)",
+                      lo=0, hi=64)
+    trt_fp16: bool = _f(True, "TensorRT provider: build FP16 engines")
+    trt_cache_dir: str = _f("models/trt_cache", "TensorRT provider: engine cache directory "
+                            "(the first start builds the engine, later starts reuse it)")
+    window_fraction: float = _f(0.6, "central fraction of the box width whose LiDAR beams "
+                                "give the range (edge beams hit the background)",
+                                lo=0.05, hi=1.0)
+    cluster_gap: float = _f(0.15, "range jump that separates the object's beams from "
+                            "background beams", lo=0.02, hi=2.0, unit="m")
+    min_beams: int = _f(2, "LiDAR returns needed inside the window to trust its range",
+                        lo=1, hi=50)
+    sigma_range_frac: float = _f(0.03, "range uncertainty per metre (LiDAR noise, the "
+                                 "surface hit instead of the centre)", lo=0.0, hi=1.0)
+    sigma_min: float = _f(0.05, "uncertainty floor of a localised object", lo=0.0, hi=2.0,
+                          unit="m")
+    sigma_bearing_deg: float = _f(1.5, "bearing uncertainty of a box centre on the optical "
+                                  "axis (calibration, box jitter)", lo=0.0, hi=30.0,
+                                  unit="deg")
+    sigma_bearing_edge_deg: float = _f(4.0, "extra bearing uncertainty at the image edge "
+                                       "(lens distortion, yaw calibration)",
+                                       lo=0.0, hi=45.0, unit="deg")
+    box_fallback: bool = _f(True, "without a LiDAR return, range from the box height and "
+                            "the label's typical height")
 
 
 @dataclass
