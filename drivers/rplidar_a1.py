@@ -1,0 +1,326 @@
+"""RPLIDAR A1 driver: rplidar-roboticia (pyserial underneath) in a reader thread.
+
+The protocol work (requests, descriptors, node decoding, the buffer-overrun restart) is
+rplidar-roboticia's, unmodified. This module adds what a robot needs around it:
+
+- device info and health at start (a health Error triggers a core reset, as SLAMTEC
+  recommends), motor start/stop, STOP on close;
+- full revolutions assembled from `iter_measures` into runtime.types.Scan (CCW radians in
+  the LiDAR frame, metres, inf where the head saw nothing), handed to asyncio through a
+  newest-only bridge, never blocking the loop;
+- recovery: a descriptor or node error (stream out of sync) restarts the scan on the open
+  port; a serial error (USB cable pulled) closes the port and reopens it until the device
+  is back; a silent device (no node for `stall_timeout_s`) is treated as gone.
+
+Motor: the A1's adapter board switches the motor with DTR; rplidar-roboticia toggles it
+through pyserial. `LidarSerial` is pyserial's Serial with one difference: where the port
+has no modem lines (a pty, i.e. drivers/sim/lidar_fake.py) the DTR level is sent to the
+fake's side-band socket `<port>.dtr` instead of failing with ENOTTY. On a real CP2102 the
+ioctl works and the side band is never used.
+"""
+from __future__ import annotations
+
+import errno
+import logging
+import math
+import os
+import socket
+import threading
+from typing import Any, Dict, Optional, Tuple
+
+import numpy as np
+import serial
+from rplidar import STOP_BYTE, RPLidar, RPLidarException
+
+from drivers.stream_bridge import LatestBridge
+from runtime.clock import Clock
+from runtime.config import LidarConfig
+from runtime.types import Scan
+
+log = logging.getLogger(__name__)
+
+# Most nodes a revolution may hold before it is emitted anyway (a missing start flag
+# must not grow the buffer without bound): the A1 gives about 360 per turn.
+MAX_NODES_PER_REV = 4096
+
+
+class LidarError(RuntimeError):
+    """The RPLIDAR could not be opened, or reported a hardware failure."""
+
+
+class LidarSerial(serial.Serial):
+    """pyserial's Serial; on a port without modem lines DTR goes to `<port>.dtr`."""
+
+    def _update_dtr_state(self) -> None:
+        try:
+            super()._update_dtr_state()
+        except OSError as exc:
+            if exc.errno not in (errno.ENOTTY, errno.EINVAL):
+                raise
+            self._dtr_sideband(bool(self._dtr_state))
+
+    def _dtr_sideband(self, asserted: bool) -> None:
+        path = str(self.port) + ".dtr"
+        if not os.path.exists(path):
+            log.debug("%s has no modem lines and no DTR side band; motor line not driven",
+                      self.port)
+            return
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        try:
+            sock.sendto(b"1" if asserted else b"0", path)
+        except OSError as exc:
+            log.debug("DTR side band %s: %s", path, exc)
+        finally:
+            sock.close()
+
+
+class _RPLidar(RPLidar):
+    """rplidar-roboticia's RPLidar opening its port as a LidarSerial (protocol unchanged)."""
+
+    def connect(self) -> None:
+        if self._serial is not None:
+            self.disconnect()
+        try:
+            self._serial = LidarSerial(self.port, self.baudrate, parity=serial.PARITY_NONE,
+                                       stopbits=serial.STOPBITS_ONE, timeout=self.timeout)
+        except serial.SerialException as err:
+            raise RPLidarException("Failed to connect to the sensor due to: %s" % err)
+
+
+def open_lidar(port: str, baudrate: int = 115200, timeout: float = 1.0) -> RPLidar:
+    """An rplidar-roboticia RPLidar on `port` (raises RPLidarException if it cannot open)."""
+    return _RPLidar(port, baudrate=baudrate, timeout=timeout,
+                    logger=logging.getLogger(__name__ + ".rplidar"))
+
+
+def _query(lidar: RPLidar, what: str) -> Any:
+    """get_info / get_health, flushing a stream left running by a previous owner first."""
+    fn = lidar.get_info if what == "info" else lidar.get_health
+    out = fn()
+    if isinstance(out, str):  # rplidar-roboticia returns a message when bytes are waiting
+        lidar.stop()
+        out = fn()
+        if isinstance(out, str):
+            raise LidarError("RPLIDAR keeps streaming; cannot read its %s" % what)
+    return out
+
+
+def probe(port: str, baudrate: int = 115200, timeout: float = 1.0) -> Dict[str, Any]:
+    """Open, read device info and health, close. Raises LidarError naming the problem."""
+    if not os.path.exists(port):
+        raise LidarError("%s does not exist" % port)
+    try:
+        lidar = open_lidar(port, baudrate, timeout)
+    except RPLidarException as exc:
+        raise LidarError(str(exc))
+    try:
+        lidar.stop()
+        info = _query(lidar, "info")
+        status, code = _query(lidar, "health")
+        return {"model": info["model"], "firmware": "%d.%02d" % info["firmware"],
+                "hardware": info["hardware"], "serial": info["serialnumber"],
+                "health": status, "error_code": code}
+    except (RPLidarException, serial.SerialException, OSError) as exc:
+        raise LidarError("%s answered badly: %s" % (port, exc))
+    finally:
+        lidar.disconnect()
+
+
+class RplidarA1:
+    """Streams Scans from an RPLIDAR A1 (or the pty fake) and survives losing it."""
+
+    def __init__(self, config: LidarConfig, clock: Clock, *, port: Optional[str] = None,
+                 reconnect_s: float = 0.5, stall_timeout_s: float = 3.0,
+                 max_buf_bytes: int = 3000) -> None:
+        self.config = config
+        self.clock = clock
+        self.port = port or config.port
+        self.reconnect_s = reconnect_s
+        self.stall_timeout_s = stall_timeout_s
+        self.max_buf_bytes = max_buf_bytes
+        self.scans: LatestBridge[Scan] = LatestBridge(clock, "LiDAR scan")
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+        self._lidar: Optional[RPLidar] = None
+        self._lidar_lock = threading.Lock()
+        self._last_node = 0.0
+        self._scanning = False
+        self.state = "stopped"
+        self.info: Dict[str, Any] = {}
+        self.health_status: Tuple[str, int] = ("unknown", 0)
+        self.counters = {"scans": 0, "resyncs": 0, "reconnects": 0, "errors": 0}
+        self.last_error = ""
+        # Preallocated revolution buffers, reused for every turn.
+        self._ang = np.empty(MAX_NODES_PER_REV, dtype=np.float64)
+        self._dist = np.empty(MAX_NODES_PER_REV, dtype=np.float64)
+        self._qual = np.empty(MAX_NODES_PER_REV, dtype=np.uint8)
+
+    # --- public ------------------------------------------------------------------------
+
+    def start(self, loop: Optional[Any] = None) -> None:
+        if loop is not None:
+            self.scans.attach(loop)
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="rplidar", daemon=True)
+        self._thread.start()
+
+    async def next_scan(self, timeout: Optional[float] = None) -> Scan:
+        return await self.scans.next(timeout)
+
+    def close(self) -> None:
+        """Stop scanning and the motor, release the port. Safe to call more than once."""
+        self._stop.set()
+        t = self._thread
+        if t is not None:
+            t.join(timeout=1.5)
+            if t.is_alive():  # stuck inside the library waiting for bytes: pull the port
+                self._force_close()
+                t.join(timeout=2.0)
+        self._thread = None
+        self.state = "stopped"
+
+    def status(self) -> Dict[str, Any]:
+        return {"state": self.state, "port": self.port, "info": dict(self.info),
+                "health": self.health_status[0], "error_code": self.health_status[1],
+                "last_error": self.last_error, **self.counters}
+
+    # --- reader thread -----------------------------------------------------------------
+
+    def _run(self) -> None:
+        watchdog = threading.Thread(target=self._watchdog, name="rplidar-watchdog",
+                                    daemon=True)
+        watchdog.start()
+        outage_logged = False
+        while not self._stop.is_set():
+            try:
+                self._session()
+                outage_logged = False
+            except (RPLidarException, LidarError) as exc:
+                if not os.path.exists(self.port):
+                    self.state = "disconnected"
+                    if not outage_logged:
+                        log.warning("RPLIDAR at %s is gone (%s); waiting for it", self.port, exc)
+                        outage_logged = True
+                else:
+                    self._note_error("RPLIDAR: %s" % exc)
+            except (serial.SerialException, OSError, TypeError, ValueError, IndexError) as exc:
+                # TypeError/ValueError: the port was closed under the library by the
+                # watchdog or an unplug; IndexError: a truncated reply.
+                self.state = "disconnected"
+                self._note_error("RPLIDAR link lost: %s: %s" % (type(exc).__name__, exc))
+            finally:
+                self._release()
+            if not self._stop.is_set():
+                self.counters["reconnects"] += 1
+                self._stop.wait(self.reconnect_s)
+        watchdog.join(timeout=1.0)
+
+    def _note_error(self, msg: str) -> None:
+        self.counters["errors"] += 1
+        if msg != self.last_error:
+            log.warning("%s", msg)
+        self.last_error = msg
+
+    def _session(self) -> None:
+        self.state = "connecting"
+        lidar = open_lidar(self.port, self.config.baudrate, self.config.timeout)
+        with self._lidar_lock:
+            self._lidar = lidar
+        self._last_node = self.clock.now()
+        lidar.stop()  # a stream left running by a previous owner would garble replies
+        info = _query(lidar, "info")
+        self.info = {"model": info["model"], "firmware": "%d.%02d" % info["firmware"],
+                     "hardware": info["hardware"], "serial": info["serialnumber"]}
+        status, code = _query(lidar, "health")
+        if status == "Error":
+            log.warning("RPLIDAR health Error (code %d): resetting its core", code)
+            lidar.reset()
+            status, code = _query(lidar, "health")
+            if status == "Error":
+                self.health_status = (status, code)
+                raise LidarError("RPLIDAR hardware failure, error code %d after reset" % code)
+        self.health_status = (status, code)
+        log.info("RPLIDAR on %s: model %d firmware %s hardware %d serial %s, health %s",
+                 self.port, info["model"], self.info["firmware"], info["hardware"],
+                 info["serialnumber"], status)
+        while not self._stop.is_set():
+            try:
+                self._stream(lidar)
+            except RPLidarException as exc:
+                # Descriptor or node error: the byte stream lost its framing. Restart the
+                # scan on the open port (STOP, flush, health, SCAN).
+                self.counters["resyncs"] += 1
+                self._note_error("RPLIDAR stream out of sync (%s); restarting the scan" % exc)
+                self._scanning = False
+                lidar.stop()
+                self._last_node = self.clock.now()
+
+    def _stream(self, lidar: RPLidar) -> None:
+        self.state = "scanning"
+        n = 0
+        # iter_measures starts the motor and the scan, and restarts the scan itself when
+        # more than max_buf_bytes wait (the consumer fell behind).
+        for new_scan, quality, angle, distance in lidar.iter_measures("normal",
+                                                                      self.max_buf_bytes):
+            self._scanning = True
+            self._last_node = self.clock.now()
+            if (new_scan and n > 0) or n >= MAX_NODES_PER_REV:
+                self._publish(n)
+                n = 0
+            self._ang[n] = angle
+            self._dist[n] = distance
+            self._qual[n] = quality
+            n += 1
+            if self._stop.is_set():
+                return
+
+    def _publish(self, n: int) -> None:
+        if n < 5:  # a fragment around a restart is not a revolution
+            return
+        ccw = np.radians(-self._ang[:n])
+        angles = (ccw + math.pi) % (2.0 * math.pi) - math.pi
+        d = self._dist[:n]
+        ranges = np.where(d > 0, d / 1000.0, np.inf)
+        scan = Scan(stamp=self.clock.now(), angles=angles, ranges=ranges,
+                    quality=self._qual[:n].copy(), range_min=self.config.range_min,
+                    range_max=self.config.range_max)
+        self.counters["scans"] += 1
+        self.scans.publish(scan)
+
+    def _watchdog(self) -> None:
+        while not self._stop.wait(0.25):
+            if self.state in ("scanning", "connecting") and \
+                    self.clock.now() - self._last_node > self.stall_timeout_s:
+                log.warning("RPLIDAR silent for %.1f s: closing the port to recover",
+                            self.stall_timeout_s)
+                self._last_node = self.clock.now()
+                self._force_close()
+
+    def _force_close(self) -> None:
+        with self._lidar_lock:
+            lidar = self._lidar
+        if lidar is not None and lidar._serial is not None:
+            try:
+                lidar._serial.close()
+            except Exception:  # closing a dead port may fail in many ways; all mean closed
+                pass
+
+    def _release(self) -> None:
+        with self._lidar_lock:
+            lidar, self._lidar = self._lidar, None
+        self._scanning = False
+        if lidar is None:
+            return
+        ser = lidar._serial
+        if ser is not None and ser.is_open and os.path.exists(self.port):
+            try:
+                lidar._send_cmd(STOP_BYTE)  # no 0.1 s flush wait: we are leaving
+                lidar.stop_motor()
+            except Exception:  # the device may be gone; releasing must not raise
+                pass
+        try:
+            lidar.disconnect()
+        except Exception:
+            pass
