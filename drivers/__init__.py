@@ -1,0 +1,1 @@
+"""Device drivers and their desktop fakes (kept import-free so importing drivers is cheap)."""

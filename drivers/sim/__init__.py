@@ -1,0 +1,1 @@
+"""The simulated apartment: scenes, generator, world model, SimRobot (see README.md)."""

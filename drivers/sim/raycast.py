@@ -1,0 +1,285 @@
+"""Numba kernels over the scene's solid primitives (see geometry.py for the layout).
+
+Primitives are vertical prisms: oriented boxes (walls, couches, table tops, legs are
+circles) and vertical cylinders, each with a height range [zlo, zhi]. Everything here works
+on preallocated float64 arrays so the Python around it stays thin:
+
+- cast_rays: planar beams at one height (the LiDAR), nearest hit, incidence and material;
+- segment_blocked: 3D line of sight through the prisms (camera occlusion);
+- clearance / clearance_grid: signed distance to the nearest primitive (collisions, the
+  ground-truth occupancy grid);
+- sweep_motion: differential-drive motion integrated in small steps, stopping at the last
+  pose with clearance >= the robot radius.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# Box row: cx, cy, cos(yaw), sin(yaw), half-length (local x), half-width (local y),
+# zlo, zhi, reflectivity. Circle row: cx, cy, r, zlo, zhi, reflectivity.
+B_CX, B_CY, B_C, B_S, B_HX, B_HY, B_ZLO, B_ZHI, B_REF = range(9)
+C_CX, C_CY, C_R, C_ZLO, C_ZHI, C_REF = range(6)
+BOX_COLS = 9
+CIRCLE_COLS = 6
+
+_INF = np.inf
+
+
+@njit(cache=True)
+def _ray_box(ox, oy, dx, dy, b):
+    """Entry/exit parameters of the 2D ray o + t d through box row b, and the entry axis."""
+    c = b[B_C]
+    s = b[B_S]
+    rx = ox - b[B_CX]
+    ry = oy - b[B_CY]
+    lx = c * rx + s * ry
+    ly = -s * rx + c * ry
+    ldx = c * dx + s * dy
+    ldy = -s * dx + c * dy
+    t0 = -_INF
+    t1 = _INF
+    axis = 0
+    if abs(ldx) < 1e-12:
+        if abs(lx) > b[B_HX]:
+            return _INF, -_INF, 0
+    else:
+        a = (-b[B_HX] - lx) / ldx
+        bb = (b[B_HX] - lx) / ldx
+        if a > bb:
+            a, bb = bb, a
+        t0 = a
+        t1 = bb
+        axis = 0
+    if abs(ldy) < 1e-12:
+        if abs(ly) > b[B_HY]:
+            return _INF, -_INF, 0
+    else:
+        a = (-b[B_HY] - ly) / ldy
+        bb = (b[B_HY] - ly) / ldy
+        if a > bb:
+            a, bb = bb, a
+        if a > t0:
+            t0 = a
+            axis = 1
+        if bb < t1:
+            t1 = bb
+    return t0, t1, axis
+
+
+@njit(cache=True)
+def _ray_circle(ox, oy, dx, dy, cx, cy, r):
+    """Entry/exit parameters of the ray o + t d (|d| = 1) through a circle."""
+    fx = ox - cx
+    fy = oy - cy
+    bq = fx * dx + fy * dy
+    cq = fx * fx + fy * fy - r * r
+    disc = bq * bq - cq
+    if disc < 0.0:
+        return _INF, -_INF
+    sq = math.sqrt(disc)
+    return -bq - sq, -bq + sq
+
+
+@njit(cache=True)
+def cast_rays(ox, oy, z, angles, boxes, circles, max_range, out_r, out_cos, out_ref):
+    """Nearest hit along each beam from (ox, oy) at height z (world angles, radians).
+
+    out_r: range in metres (inf beyond max_range); out_cos: |cos| of the incidence angle
+    (1 = head on); out_ref: reflectivity of the surface hit (0 when nothing was hit).
+    """
+    nb = boxes.shape[0]
+    nc = circles.shape[0]
+    for i in range(angles.shape[0]):
+        dx = math.cos(angles[i])
+        dy = math.sin(angles[i])
+        best = max_range
+        bcos = 0.0
+        bref = 0.0
+        for j in range(nb):
+            b = boxes[j]
+            if z < b[B_ZLO] or z > b[B_ZHI]:
+                continue
+            t0, t1, axis = _ray_box(ox, oy, dx, dy, b)
+            if t1 < t0 or t1 < 0.0:
+                continue
+            t = t0 if t0 > 0.0 else 0.0
+            if t < best:
+                best = t
+                if axis == 0:
+                    bcos = abs(b[B_C] * dx + b[B_S] * dy)
+                else:
+                    bcos = abs(-b[B_S] * dx + b[B_C] * dy)
+                bref = b[B_REF]
+        for j in range(nc):
+            cc = circles[j]
+            if z < cc[C_ZLO] or z > cc[C_ZHI]:
+                continue
+            t0, t1 = _ray_circle(ox, oy, dx, dy, cc[C_CX], cc[C_CY], cc[C_R])
+            if t1 < t0 or t1 < 0.0:
+                continue
+            t = t0 if t0 > 0.0 else 0.0
+            if t < best:
+                best = t
+                hx = ox + t * dx - cc[C_CX]
+                hy = oy + t * dy - cc[C_CY]
+                hn = math.sqrt(hx * hx + hy * hy)
+                bcos = abs(hx * dx + hy * dy) / hn if hn > 0 else 1.0
+                bref = cc[C_REF]
+        if best >= max_range:
+            out_r[i] = _INF
+            out_cos[i] = 0.0
+            out_ref[i] = 0.0
+        else:
+            out_r[i] = best
+            out_cos[i] = bcos
+            out_ref[i] = bref
+
+
+@njit(cache=True)
+def segment_blocked(ox, oy, oz, tx, ty, tz, boxes, box_owner, circles, circle_owner, skip):
+    """True when a primitive (not owned by `skip`) cuts the 3D segment o -> t."""
+    ddx = tx - ox
+    ddy = ty - oy
+    L = math.sqrt(ddx * ddx + ddy * ddy)
+    if L < 1e-9:
+        return False
+    dx = ddx / L
+    dy = ddy / L
+    slope = (tz - oz) / L
+    tend = L - 1e-6
+    for j in range(boxes.shape[0]):
+        if box_owner[j] == skip:
+            continue
+        b = boxes[j]
+        t0, t1, axis = _ray_box(ox, oy, dx, dy, b)
+        if t1 < t0:
+            continue
+        if t0 < 0.0:
+            t0 = 0.0
+        if t1 > tend:
+            t1 = tend
+        if t1 <= t0:
+            continue
+        za = oz + slope * t0
+        zb = oz + slope * t1
+        if za > zb:
+            za, zb = zb, za
+        if zb >= b[B_ZLO] and za <= b[B_ZHI]:
+            return True
+    for j in range(circles.shape[0]):
+        if circle_owner[j] == skip:
+            continue
+        cc = circles[j]
+        t0, t1 = _ray_circle(ox, oy, dx, dy, cc[C_CX], cc[C_CY], cc[C_R])
+        if t1 < t0:
+            continue
+        if t0 < 0.0:
+            t0 = 0.0
+        if t1 > tend:
+            t1 = tend
+        if t1 <= t0:
+            continue
+        za = oz + slope * t0
+        zb = oz + slope * t1
+        if za > zb:
+            za, zb = zb, za
+        if zb >= cc[C_ZLO] and za <= cc[C_ZHI]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def visible_fraction(ox, oy, oz, points, boxes, box_owner, circles, circle_owner, skip):
+    """Fraction of the 3D sample points (n x 3) with a clear line of sight from o."""
+    n = points.shape[0]
+    if n == 0:
+        return 0.0
+    clear = 0
+    for i in range(n):
+        if not segment_blocked(ox, oy, oz, points[i, 0], points[i, 1], points[i, 2],
+                               boxes, box_owner, circles, circle_owner, skip):
+            clear += 1
+    return clear / n
+
+
+@njit(cache=True)
+def clearance(px, py, boxes, circles):
+    """Signed distance from (px, py) to the nearest primitive (negative inside one)."""
+    best = _INF
+    for j in range(boxes.shape[0]):
+        b = boxes[j]
+        rx = px - b[B_CX]
+        ry = py - b[B_CY]
+        lx = abs(b[B_C] * rx + b[B_S] * ry) - b[B_HX]
+        ly = abs(-b[B_S] * rx + b[B_C] * ry) - b[B_HY]
+        ox = lx if lx > 0.0 else 0.0
+        oy = ly if ly > 0.0 else 0.0
+        inside = lx if lx > ly else ly
+        if inside > 0.0:
+            inside = 0.0
+        d = math.sqrt(ox * ox + oy * oy) + inside
+        if d < best:
+            best = d
+    for j in range(circles.shape[0]):
+        cc = circles[j]
+        d = math.sqrt((px - cc[C_CX]) ** 2 + (py - cc[C_CY]) ** 2) - cc[C_R]
+        if d < best:
+            best = d
+    return best
+
+
+@njit(cache=True)
+def clearance_grid(x0, y0, res, boxes, circles, out):
+    """out[r, c] = clearance at the centre of cell (r, c) (row = y, col = x)."""
+    rows, cols = out.shape
+    for r in range(rows):
+        y = y0 + (r + 0.5) * res
+        for c in range(cols):
+            out[r, c] = clearance(x0 + (c + 0.5) * res, y, boxes, circles)
+
+
+@njit(cache=True)
+def sweep_motion(x, y, th, d_left, d_right, base, radius, boxes, circles, step, out):
+    """Move a differential-drive robot by wheel travel (d_left, d_right) along the arc.
+
+    Integrates in sub-steps of at most `step` metres of wheel travel; stops at the last
+    sub-step whose pose keeps clearance >= radius. A start pose already inside the
+    clearance only accepts sub-steps that do not reduce its clearance (so a robot pushed
+    into contact can back out but not go deeper). out = [x, y, theta, fraction, blocked].
+    """
+    m = max(abs(d_left), abs(d_right))
+    n = int(math.ceil(m / step)) if m > 0 else 0
+    if n < 1:
+        n = 1
+    sl = d_left / n
+    sr = d_right / n
+    ds = 0.5 * (sl + sr)
+    dth = (sr - sl) / base
+    cur = clearance(x, y, boxes, circles)
+    blocked = 0.0
+    done = 0
+    for k in range(n):
+        if abs(dth) < 1e-12:
+            nx = x + ds * math.cos(th)
+            ny = y + ds * math.sin(th)
+        else:
+            rr = ds / dth
+            nx = x + rr * (math.sin(th + dth) - math.sin(th))
+            ny = y - rr * (math.cos(th + dth) - math.cos(th))
+        cl = clearance(nx, ny, boxes, circles)
+        if cl < radius and cl < cur:
+            blocked = 1.0
+            break
+        x = nx
+        y = ny
+        th = th + dth
+        cur = cl
+        done = k + 1
+    out[0] = x
+    out[1] = y
+    out[2] = math.atan2(math.sin(th), math.cos(th))
+    out[3] = done / n
+    out[4] = blocked
