@@ -285,6 +285,43 @@ class SimConfig:
     noise: bool = _f(True, "simulate sensor and actuation noise")
     time_scale: float = _f(1.0, "HIL real-time factor (2.0 runs twice as fast)",
                            lo=0.05, hi=100.0)
+    # Simulated world models (drivers/sim/world.py, sim_robot.py).
+    robot_height: float = _f(0.22, "robot body height: lower obstacles block it",
+                             lo=0.05, hi=2.0, unit="m")
+    forward_speed: float = _f(0.15, "cruise speed of a forward primitive", lo=0.01, hi=2.0,
+                              unit="m/s")
+    turn_rate_dps: float = _f(120.0, "cruise yaw rate of a rotation primitive", lo=5.0,
+                              hi=720.0, unit="deg/s")
+    forward_sigma: float = _f(0.003, "forward travel noise (1 sigma per primitive)",
+                              lo=0.0, hi=0.1, unit="m")
+    rotate_sigma_deg: float = _f(2.0, "rotation noise (1 sigma per 90 deg primitive)",
+                                 lo=0.0, hi=30.0, unit="deg")
+    slip_prob: float = _f(0.02, "chance a primitive slips (wheels turn, robot moves less)",
+                          lo=0.0, hi=1.0)
+    lidar_beams: int = _f(360, "samples per LiDAR revolution", lo=8, hi=8192)
+    lidar_rate_hz: float = _f(5.5, "LiDAR revolutions per second", lo=0.5, hi=50.0, unit="Hz")
+    lidar_range_sigma: float = _f(0.01, "LiDAR range noise as a fraction of range",
+                                  lo=0.0, hi=0.2)
+    lidar_dropout: float = _f(0.01, "chance a beam returns nothing on a good surface",
+                              lo=0.0, hi=1.0)
+    gyro_bias_dps: float = _f(0.5, "gyro bias magnitude per axis (drawn per world)",
+                              lo=0.0, hi=20.0, unit="deg/s")
+    gyro_noise_dps: float = _f(0.1, "gyro white noise per sample (1 sigma)", lo=0.0, hi=10.0,
+                               unit="deg/s")
+    accel_noise: float = _f(0.04, "accelerometer noise per sample (1 sigma)", lo=0.0,
+                            hi=5.0, unit="m/s^2")
+    mag_disturbance_ut: float = _f(15.0, "peak indoor magnetic disturbance near steel "
+                                   "appliances", lo=0.0, hi=200.0, unit="uT")
+    cam_miss_rate: float = _f(0.1, "chance a fully visible, well-sized object is missed",
+                              lo=0.0, hi=1.0)
+    cam_false_positive_rate: float = _f(0.05, "mean false-positive detections per frame",
+                                        lo=0.0, hi=10.0)
+    cam_confusion_rate: float = _f(0.05, "chance a detection carries a look-alike label",
+                                   lo=0.0, hi=1.0)
+    cam_min_box_px: float = _f(10.0, "smallest box side the detector finds", lo=1.0,
+                               hi=200.0, unit="px")
+    cam_min_visible: float = _f(0.3, "least visible fraction of an object to detect it",
+                                lo=0.0, hi=1.0)
 
 
 @dataclass
