@@ -1,0 +1,331 @@
+"""D* Lite (Koenig and Likhachev 2002, optimised version) on the 8-connected grid graph.
+
+The search runs backwards from the goal, so g[u] is the cost from u to the goal and the
+plan repairs incrementally: when cells change cost (update_cells / update_costs) only the
+vertices whose shortest paths changed are re-expanded, and when the robot moves
+(move_start) the key modifier km keeps the queue valid without reordering it. Cost model,
+corner rule and heuristic: see graph_rules. All loops are numba kernels over arrays
+allocated once per grid shape.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from typing import Iterable, Optional, Tuple
+
+import numpy as np
+from numba import njit
+
+from runtime.planning import heap as hq
+from runtime.planning.graph_rules import (move_cost, move_cost_into, octile, offsets,
+                                          padded, validate_cell, validate_cost_grid)
+from runtime.planning.result import Cell, PlanResult
+
+log = logging.getLogger(__name__)
+
+
+@njit(cache=True, _nrt=False)
+def _is_border(p, wp, n):
+    """True for the padding ring around the grid (never a vertex)."""
+    c = p % wp
+    return p < wp or p >= n - wp or c == 0 or c == wp - 1
+
+
+@njit(cache=True, _nrt=False)
+def _best_successor(cp, g, u, offs):
+    best = np.inf
+    for k in range(8):
+        ec = move_cost(cp, u, k, offs)
+        if ec < np.inf:
+            val = ec + g[u + offs[k]]
+            if val < best:
+                best = val
+    return best
+
+
+@njit(cache=True, _nrt=False)
+def _update_vertex(g, rhs, heap, pos, k1, k2, size, u, wp, sr, sc, km):
+    if g[u] != rhs[u]:
+        m = min(g[u], rhs[u])
+        ur = u // wp
+        hq.push(heap, pos, k1, k2, size, u, m + octile(sr, sc, ur, u - ur * wp) + km, m)
+    else:
+        hq.remove(heap, pos, k1, k2, size, u)
+
+
+@njit(cache=True, _nrt=False)
+def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km):
+    """ComputeShortestPath() on the flat padded grid; returns the number of expansions."""
+    sr = s // wp
+    sc = s - sr * wp
+    expansions = 0
+    while size[0] > 0:
+        ms = min(g[s], rhs[s])
+        ks1 = ms + km
+        ko1 = k1[0]
+        ko2 = k2[0]
+        if not (ko1 < ks1 or (ko1 == ks1 and ko2 < ms) or rhs[s] > g[s]):
+            break
+        u = heap[0]
+        ur = u // wp
+        mu = min(g[u], rhs[u])
+        kn1 = mu + octile(sr, sc, ur, u - ur * wp) + km
+        if ko1 < kn1 or (ko1 == kn1 and ko2 < mu):
+            hq.push(heap, pos, k1, k2, size, u, kn1, mu)
+            continue
+        expansions += 1
+        if g[u] > rhs[u]:
+            g[u] = rhs[u]
+            hq.remove(heap, pos, k1, k2, size, u)
+            gu = g[u]
+            for k in range(8):
+                c = move_cost_into(cp, u, k, offs)
+                if c == np.inf:
+                    continue
+                p = u + offs[k]
+                if cp[p] == np.inf and _is_border(p, wp, cp.size):
+                    continue
+                val = c + gu
+                # only a lowered rhs changes p's queue state (its key is min(g, rhs))
+                if p != goal and val < rhs[p]:
+                    rhs[p] = val
+                    _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
+        else:
+            gold = g[u]
+            g[u] = np.inf
+            for k in range(8):
+                c = move_cost_into(cp, u, k, offs)
+                if c == np.inf:
+                    continue
+                p = u + offs[k]
+                if cp[p] == np.inf and _is_border(p, wp, cp.size):
+                    continue
+                if p != goal and rhs[p] >= (c + gold) * (1.0 - 1e-12):
+                    rhs[p] = _best_successor(cp, g, p, offs)
+                _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
+            if u != goal:
+                rhs[u] = _best_successor(cp, g, u, offs)
+            _update_vertex(g, rhs, heap, pos, k1, k2, size, u, wp, sr, sc, km)
+    return expansions
+
+
+@njit(cache=True, _nrt=False)
+def _apply_changes(cp, cells, values, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal,
+                   km, active):
+    """Write new costs of unpadded `cells` into the flat padded grid cp; if a search is active,
+    repair rhs of every vertex whose outgoing edges changed (the 8 neighbours of a changed
+    cell: edges into it, and diagonals passing its corner). Returns the cells changed."""
+    sr = s // wp
+    sc = s - sr * wp
+    changed = 0
+    for i in range(cells.shape[0]):
+        x = (cells[i, 0] + 1) * wp + cells[i, 1] + 1
+        new = values[i]
+        if cp[x] == new:
+            continue
+        cp[x] = new
+        changed += 1
+        if not active:
+            continue
+        for k in range(8):
+            p = x + offs[k]
+            if cp[p] == np.inf and _is_border(p, wp, cp.size):
+                continue
+            if p != goal:
+                rhs[p] = _best_successor(cp, g, p, offs)
+            _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
+    return changed
+
+
+@njit(cache=True, _nrt=False)
+def _extract(cp, wp, offs, g, s, goal, out):
+    """Greedy descent on c + g from start, as unpadded (row, col) rows; returns
+    (n cells, total cost) or (0, inf)."""
+    u = s
+    r = s // wp
+    out[0, 0] = r - 1
+    out[0, 1] = s - r * wp - 1
+    n = 1
+    total = 0.0
+    limit = out.shape[0]
+    while u != goal:
+        if n >= limit:
+            return 0, np.inf
+        best = np.inf
+        bk = -1
+        bec = 0.0
+        for k in range(8):
+            ec = move_cost(cp, u, k, offs)
+            if ec < np.inf:
+                val = ec + g[u + offs[k]]
+                if val < best:
+                    best = val
+                    bk = k
+                    bec = ec
+        if bk < 0:
+            return 0, np.inf
+        total += bec
+        u = u + offs[bk]
+        r = u // wp
+        out[n, 0] = r - 1
+        out[n, 1] = u - r * wp - 1
+        n += 1
+    return n, total
+
+
+class DStarLite:
+    """Incremental planner on one cost grid (copied; change it through this object).
+
+    Typical use on the robot: ``plan(robot_cell, goal_cell)`` each cycle; between cycles
+    ``update_costs(new_cost_grid)`` (or ``update_cells``) with what the map learned. A new
+    goal or a new grid shape starts a fresh search; a new start only moves the start.
+    """
+
+    def __init__(self, cost_grid: np.ndarray) -> None:
+        self._alloc(validate_cost_grid(cost_grid))
+
+    def _alloc(self, cost: np.ndarray) -> None:
+        self._cp2 = padded(cost)
+        self._wp = self._cp2.shape[1]
+        self._cp = self._cp2.ravel()
+        self._offs = offsets(self._wp)
+        n = self._cp.size
+        self._g = np.full(n, np.inf)
+        self._rhs = np.full(n, np.inf)
+        self._heap, self._pos, self._k1, self._k2, self._size = hq.allocate(n)
+        self._out = np.empty((cost.size, 2), np.int64)
+        self._goal: Optional[Cell] = None
+        self._start: Optional[Cell] = None
+        self._last: Optional[Cell] = None
+        self._km = 0.0
+        self.last_expansions = 0
+
+    @property
+    def cost(self) -> np.ndarray:
+        """The planner's cost grid (a read-only view; change it with update_cells)."""
+        v = self._cp2[1:-1, 1:-1]
+        v.flags.writeable = False
+        return v
+
+    @property
+    def shape(self) -> Tuple[int, int]:
+        return (self._cp2.shape[0] - 2, self._cp2.shape[1] - 2)
+
+    def _index(self, cell: Cell) -> int:
+        return (cell[0] + 1) * self._wp + cell[1] + 1
+
+    @property
+    def goal(self) -> Optional[Cell]:
+        return self._goal
+
+    @property
+    def start(self) -> Optional[Cell]:
+        return self._start
+
+    def _reset(self, goal: Cell, start: Cell) -> None:
+        self._g.fill(np.inf)
+        self._rhs.fill(np.inf)
+        hq.clear(self._heap, self._pos, self._size)
+        self._km = 0.0
+        self._goal = goal
+        self._start = self._last = start
+        gi = self._index(goal)
+        self._rhs[gi] = 0.0
+        hq.push(self._heap, self._pos, self._k1, self._k2, self._size, gi,
+                octile(start[0], start[1], goal[0], goal[1]), 0.0)
+
+    def move_start(self, cell: Cell) -> None:
+        """The robot is now at `cell`; the next plan() repairs from there."""
+        c = validate_cell(cell, self.shape, "start cell")
+        if self._goal is None:
+            self._start = self._last = c
+            return
+        if c != self._start:
+            self._km += octile(self._last[0], self._last[1], c[0], c[1])
+            self._last = c
+            self._start = c
+
+    def update_cells(self, cells, new_costs) -> int:
+        """Set the cost of `cells` ((K, 2) rows/cols) to `new_costs` (K values or one).
+
+        Returns how many cells actually changed. Costs follow graph_rules (>= 1 or inf).
+        """
+        idx = np.asarray(cells, dtype=np.float64)
+        if idx.size == 0:
+            return 0
+        if idx.ndim != 2 or idx.shape[1] != 2:
+            raise ValueError("cells must be a (K, 2) array of (row, col), got shape %s"
+                             % (idx.shape,))
+        if not np.all(idx == np.floor(idx)):
+            raise ValueError("cells must be integer (row, col) indices")
+        idx = idx.astype(np.int64)
+        h, w = self.shape
+        out = (idx[:, 0] < 0) | (idx[:, 0] >= h) | (idx[:, 1] < 0) | (idx[:, 1] >= w)
+        if out.any():
+            raise ValueError("cell %r is outside the %d x %d grid"
+                             % (tuple(idx[np.argmax(out)]), h, w))
+        vals = np.broadcast_to(np.asarray(new_costs, dtype=np.float64), (idx.shape[0],))
+        vals = np.ascontiguousarray(vals)
+        bad = np.isnan(vals) | (vals < 1.0)
+        if bad.any():
+            raise ValueError("new cost %r for cell %r: expected a multiplier >= 1.0 or inf"
+                             % (float(vals[np.argmax(bad)]), tuple(idx[np.argmax(bad)])))
+        active = self._goal is not None
+        si = self._index(self._start) if active else 0
+        gi = self._index(self._goal) if active else -1
+        return int(_apply_changes(self._cp, idx, vals, self._wp, self._offs, self._g,
+                                  self._rhs, self._heap, self._pos, self._k1, self._k2,
+                                  self._size, si, gi, self._km, active))
+
+    def update_costs(self, cost_grid: np.ndarray) -> int:
+        """Adopt a whole new cost grid: only the cells that differ are repaired.
+
+        A different shape (the map grew) restarts the search on the next plan().
+        Returns the number of changed cells (-1 after a shape change).
+        """
+        new = validate_cost_grid(cost_grid)
+        if new.shape != self.shape:
+            log.debug("cost grid changed shape %s -> %s: planning afresh", self.shape,
+                      new.shape)
+            self._alloc(new)
+            return -1
+        diff = np.argwhere(new != self._cp2[1:-1, 1:-1])
+        if diff.shape[0] == 0:
+            return 0
+        return self.update_cells(diff, new[diff[:, 0], diff[:, 1]])
+
+    def plan(self, start_cell: Cell, goal_cell: Cell) -> PlanResult:
+        """Shortest path start -> goal, repaired incrementally since the last call."""
+        s = validate_cell(start_cell, self.shape, "start cell")
+        t = validate_cell(goal_cell, self.shape, "goal cell")
+        if t != self._goal:
+            self._reset(t, s)
+        else:
+            self.move_start(s)
+        gi = self._index(t)
+        si = self._index(s)
+        exp = _compute(self._cp, self._wp, self._offs, self._g, self._rhs, self._heap,
+                       self._pos, self._k1, self._k2, self._size, si, gi, self._km)
+        self.last_expansions = int(exp)
+        if s == t:
+            return PlanResult([s], 0.0, True, "start is the goal", int(exp))
+        if not math.isfinite(self._cp2[t[0] + 1, t[1] + 1]):
+            return PlanResult([], math.inf, False, "goal cell %r is impassable" % (t,),
+                              int(exp))
+        # the optimised D* Lite stops once rhs(start) is exact; g(start) may lag behind
+        if not math.isfinite(self._rhs[si]):
+            return PlanResult([], math.inf, False,
+                              "goal %r is not connected to start %r through passable cells"
+                              % (t, s), int(exp))
+        n, total = _extract(self._cp, self._wp, self._offs, self._g, si, gi, self._out)
+        if n == 0:  # cannot happen with a consistent search; report rather than loop
+            return PlanResult([], math.inf, False, "path extraction failed", int(exp))
+        path = [(int(r), int(c)) for r, c in self._out[:n]]
+        return PlanResult(path, float(total), True, "ok", int(exp))
+
+    def cost_to_goal(self, cell: Cell) -> float:
+        """Cost from `cell` to the goal as far as the last plan() established it: exact for
+        the start and the cells on its path; other cells may be stale (inf if unknown)."""
+        c = validate_cell(cell, self.shape, "cell")
+        i = self._index(c)
+        return float(min(self._g[i], self._rhs[i]))
