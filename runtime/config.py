@@ -86,6 +86,11 @@ class CameraConfig:
     height: int = _f(480, "frame height delivered to the runtime", lo=32, hi=4096, unit="px")
     fps: float = _f(15.0, "frame rate", lo=0.5, hi=120.0, unit="Hz")
     flip: int = _f(0, "nvvidconv flip-method (0 none, 2 rotate 180)", lo=0, hi=7)
+    csi_transport: str = _f("auto", "csi frames via a gst-launch pipe, OpenCV's GStreamer "
+                            "backend, or auto (OpenCV when built with GStreamer)",
+                            choices=("auto", "pipe", "opencv"))
+    restart_backoff_s: float = _f(1.0, "wait before restarting a dead camera pipeline",
+                                  lo=0.05, hi=60.0, unit="s")
 
 
 @dataclass
