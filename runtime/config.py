@@ -151,6 +151,26 @@ class MappingConfig:
     inflation_radius: float = _f(0.12, "obstacle inflation (robot radius plus margin)",
                                  lo=0.0, hi=2.0, unit="m")
     scan_matching: bool = _f(True, "correct odometry drift by matching scans to the map")
+    max_size: float = _f(60.0, "largest side the grid may grow to (beams beyond are clipped)",
+                         lo=1.0, hi=500.0, unit="m")
+    max_clear_range: float = _f(6.0, "how far a beam with no return clears free space",
+                                lo=0.0, hi=40.0, unit="m")
+    cost_falloff: float = _f(0.20, "width of the soft cost band outside the inflation radius",
+                             lo=0.0, hi=2.0, unit="m")
+    cost_scale: float = _f(3.0, "extra cost multiplier at the inner edge of the soft band",
+                           lo=0.0, hi=100.0)
+    plan_through_unknown: bool = _f(False, "let planners cross unknown cells (else impassable)")
+    unknown_cost: float = _f(3.0, "cost multiplier of an unknown cell when planning through it",
+                             lo=1.0, hi=100.0)
+    frontier_min_cells: int = _f(5, "smallest frontier region reported", lo=1, hi=100000)
+    match_window_xy: float = _f(0.25, "scan matcher search half-width in x and y",
+                                lo=0.0, hi=2.0, unit="m")
+    match_window_deg: float = _f(10.0, "scan matcher search half-width in heading",
+                                 lo=0.0, hi=90.0, unit="deg")
+    match_min_score: float = _f(0.55, "mean hit likelihood below which a match is rejected",
+                                lo=0.0, hi=1.0)
+    match_sigma: float = _f(0.05, "std. dev. of the scan matcher's likelihood field",
+                            lo=0.005, hi=1.0, unit="m")
 
 
 @dataclass
@@ -172,8 +192,9 @@ class PerceptionConfig:
     trt_fp16: bool = _f(True, "TensorRT provider: build FP16 engines")
     trt_cache_dir: str = _f("models/trt_cache", "TensorRT provider: engine cache directory "
                             "(the first start builds the engine, later starts reuse it)")
-    window_fraction: float = _f(0.6, "central fraction of the box width whose LiDAR beams "
-                                "give the range (edge beams hit the background)",
+    window_fraction: float = _f(0.6, "central fraction of the box width: a LiDAR cluster "
+                                "with returns there (or on both sides of the centre) is "
+                                "the object, not an occluder at the box edge",
                                 lo=0.05, hi=1.0)
     cluster_gap: float = _f(0.15, "range jump that separates the object's beams from "
                             "background beams", lo=0.02, hi=2.0, unit="m")

@@ -1,0 +1,264 @@
+"""RGB-LiDAR target localisation against hand-computed geometry.
+
+The scene is built in the robot frame: objects are vertical rectangles facing the camera;
+the LiDAR scan is ray-cast against their footprints (and a wall behind), the detection box
+is the projection of the rectangle through an independent pinhole model below.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from runtime.config import Settings
+from runtime.perception.localise import Localiser, localise
+from runtime.types import Detection, Pose, Scan
+
+
+def settings(**cam):
+    s = Settings()
+    for k, v in cam.items():
+        setattr(s.robot.camera, k, v)
+    return s
+
+
+def project(s, p):
+    """Pixel (u, v) of robot-frame point p, computed from the camera config directly."""
+    c = s.robot.camera
+    d = np.array(p, float) - np.array([c.x, c.y, c.z])
+    yaw, pitch = math.radians(c.yaw_deg), math.radians(c.pitch_deg)
+    # undo yaw
+    dx = math.cos(yaw) * d[0] + math.sin(yaw) * d[1]
+    dy = -math.sin(yaw) * d[0] + math.cos(yaw) * d[1]
+    fwd = dx * math.cos(pitch) - d[2] * math.sin(pitch)
+    up = dx * math.sin(pitch) + d[2] * math.cos(pitch)
+    return c.cx - c.fx * dy / fwd, c.cy - c.fy * up / fwd
+
+
+def face(centre_xy, width, z0, z1, facing):
+    """A vertical rectangle centred at centre_xy, normal pointing at angle `facing`."""
+    tx, ty = -math.sin(facing), math.cos(facing)
+    cx, cy = centre_xy
+    a = (cx - tx * width / 2, cy - ty * width / 2)
+    b = (cx + tx * width / 2, cy + ty * width / 2)
+    return a, b, z0, z1
+
+
+def box_of(s, rect, pad=0.0):
+    a, b, z0, z1 = rect
+    pts = [project(s, (p[0], p[1], z)) for p in (a, b) for z in (z0, z1)]
+    us, vs = [q[0] for q in pts], [q[1] for q in pts]
+    w = max(us) - min(us)
+    return (min(us) - pad * w, min(vs), max(us) + pad * w, max(vs))
+
+
+def scan_of(s, segments, n=720, stamp=1.0):
+    """Ray-cast an RPLIDAR-like scan (LiDAR frame, CCW) against robot-frame segments."""
+    lid = s.hardware.lidar
+    ox, oy, yaw = lid.mount_x, lid.mount_y, math.radians(lid.mount_yaw_deg)
+    angles = np.arange(n) * (2 * math.pi / n)
+    ranges = np.full(n, np.inf)
+    for i, a in enumerate(angles):
+        dx, dy = math.cos(a + yaw), math.sin(a + yaw)
+        for (p0, p1) in segments:
+            ex, ey = p1[0] - p0[0], p1[1] - p0[1]
+            den = dx * ey - dy * ex
+            if abs(den) < 1e-12:
+                continue
+            t = ((p0[0] - ox) * ey - (p0[1] - oy) * ex) / den
+            u = ((p0[0] - ox) * dy - (p0[1] - oy) * dx) / den
+            if t > 0 and 0 <= u <= 1 and t < ranges[i]:
+                ranges[i] = t
+    ranges[ranges > lid.range_max] = np.inf
+    quality = np.where(np.isfinite(ranges), 47, 0)
+    return Scan(stamp, angles, ranges, quality, lid.range_min, lid.range_max)
+
+
+WALL = ((4.0, -3.0), (4.0, 3.0))
+
+
+def on_axis_object(s, dist, width=0.4, z1=0.45):
+    c = s.robot.camera
+    return face((c.x + dist, c.y), width, 0.0, z1, math.pi)
+
+
+def test_on_axis_with_lidar_return():
+    s = settings()
+    rect = on_axis_object(s, 2.0)
+    det = Detection("backpack", 0.9, box_of(s, rect), 24)
+    scan = scan_of(s, [rect[:2], WALL])
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None and obs.range_source == "lidar"
+    # hand computed: the face is 2.0 m ahead of the camera, which is 0.05 m ahead of centre
+    assert obs.position[0] == pytest.approx(2.05, abs=1e-6)
+    assert obs.position[1] == pytest.approx(0.0, abs=1e-6)
+    # height of the box centre's ray at 2 m: z = 0.12 + 2 * (cy - vc) / fy
+    vc = 0.5 * (det.box[1] + det.box[3])
+    assert obs.position[2] == pytest.approx(0.12 + 2.0 * (240 - vc) / 530.0, abs=1e-6)
+    assert obs.stamp == 1.0 and obs.label == "backpack" and obs.score == pytest.approx(0.9)
+    # on axis: sigma = hypot(0.03 * 2, 2 * rad(1.5))
+    assert obs.sigma == pytest.approx(math.hypot(0.06, 2.0 * math.radians(1.5)), rel=1e-6)
+
+
+def test_world_frame_follows_the_robot_pose():
+    s = settings()
+    rect = on_axis_object(s, 1.5)
+    det = Detection("backpack", 0.9, box_of(s, rect), 24)
+    obs = localise(det, scan_of(s, [rect[:2], WALL]), Pose(1.0, 2.0, math.pi / 2), s)
+    # 1.55 m ahead of a robot at (1, 2) facing +y
+    assert obs.position[0] == pytest.approx(1.0, abs=1e-6)
+    assert obs.position[1] == pytest.approx(3.55, abs=1e-6)
+
+
+def test_loose_box_background_beams_are_rejected():
+    """A box twice as wide as the object lets wall beams into the window."""
+    s = settings()
+    rect = on_axis_object(s, 1.2, width=0.3)
+    det = Detection("backpack", 0.8, box_of(s, rect, pad=0.5), 24)
+    scan = scan_of(s, [rect[:2], WALL])
+    obs = localise(det, scan, Pose(), s)
+    assert obs.range_source == "lidar"
+    assert obs.position[0] == pytest.approx(1.25, abs=1e-6)
+
+
+def test_see_through_object_uses_nearest_cluster():
+    """A chair: the scan plane cuts two legs, the wall shows between them."""
+    s = settings()
+    c = s.robot.camera
+    d = 1.6
+    legs = [((c.x + d, y - 0.02), (c.x + d, y + 0.02)) for y in (-0.2, 0.2)]
+    rect = face((c.x + d, 0.0), 0.45, 0.0, 0.9, math.pi)
+    det = Detection("chair", 0.7, box_of(s, rect), 56)
+    scan = scan_of(s, legs + [WALL], n=2000)
+    obs = localise(det, scan, Pose(), s)
+    assert obs.range_source == "lidar"
+    assert obs.position[0] == pytest.approx(c.x + d, abs=1e-6)
+
+
+def test_off_axis_with_lidar_return_and_offset_lidar():
+    s = settings()
+    s.hardware.lidar.mount_x = -0.03
+    s.hardware.lidar.mount_y = 0.02
+    c = s.robot.camera
+    bearing, dist = math.radians(20.0), 1.5
+    centre = (c.x + dist * math.cos(bearing), c.y + dist * math.sin(bearing))
+    rect = face(centre, 0.4, 0.0, 0.5, bearing + math.pi)
+    det = Detection("suitcase", 0.9, box_of(s, rect), 28)
+    obs = localise(det, scan_of(s, [rect[:2], WALL], n=1440), Pose(), s)
+    assert obs.range_source == "lidar"
+    assert obs.position[0] == pytest.approx(centre[0], abs=2e-3)
+    assert obs.position[1] == pytest.approx(centre[1], abs=2e-3)
+    # the same object straight ahead is placed with a smaller sigma
+    rect0 = on_axis_object(s, dist, width=0.4, z1=0.5)
+    det0 = Detection("suitcase", 0.9, box_of(s, rect0), 28)
+    obs0 = localise(det0, scan_of(s, [rect0[:2], WALL], n=1440), Pose(), s)
+    assert obs.sigma > obs0.sigma
+
+
+def test_sigma_grows_with_range():
+    s = settings()
+    sig = []
+    for d in (0.8, 1.6, 3.2):
+        rect = on_axis_object(s, d)
+        det = Detection("backpack", 0.9, box_of(s, rect), 24)
+        sig.append(localise(det, scan_of(s, [rect[:2], WALL]), Pose(), s).sigma)
+    assert sig[0] < sig[1] < sig[2]
+
+
+def test_object_above_the_scan_plane_falls_back_to_box_height():
+    """A tv (0.5 m tall, the table's typical height) standing on a table at 2.5 m."""
+    s = settings()
+    c = s.robot.camera
+    rect = face((c.x + 2.5, 0.0), 0.8, 0.6, 1.1, math.pi)
+    det = Detection("tv", 0.9, box_of(s, rect), 62)
+    # the LiDAR sees only the wall behind, whose range the box's height rules out
+    obs = localise(det, scan_of(s, [WALL]), Pose(), s)
+    assert obs.range_source == "box"
+    # hand computed: range = H / (slope_top - slope_bottom) = 0.5 / ((0.98 - 0.48) / 2.5)
+    assert obs.position[0] == pytest.approx(c.x + 2.5, abs=1e-6)
+    assert obs.position[1] == pytest.approx(0.0, abs=1e-6)
+    assert obs.position[2] == pytest.approx(0.85, abs=1e-6)
+    # the fallback is much less certain: 35 % spread of tv heights
+    assert obs.sigma == pytest.approx(math.hypot(0.03 * 2.5 + 0.35 * 2.5,
+                                                 2.5 * math.radians(1.5)), rel=1e-6)
+
+
+def test_off_axis_without_lidar_uses_box_and_bearing():
+    s = settings()
+    c = s.robot.camera
+    bearing, dist = math.radians(-15.0), 2.0
+    centre = (c.x + dist * math.cos(bearing), c.y + dist * math.sin(bearing))
+    rect = face(centre, 0.3, 0.5, 0.7, bearing + math.pi)  # a 0.2 m vase on a shelf
+    det = Detection("vase", 0.6, box_of(s, rect), 75)
+    s.hardware.lidar.range_max = 12.0
+    obs = localise(det, None, Pose(), s, stamp=7.5)
+    assert obs.range_source == "box" and obs.stamp == 7.5
+    # The bearing is exact; the typical vase height is 0.30 m and this one is 0.2 m, so
+    # the range scales by 0.3 / 0.2. Off axis and above the camera, the axis-aligned box
+    # takes its top from the silhouette's outer edge and its bottom from the inner one,
+    # which makes it taller: a 9 % shorter range here, inside the reported sigma.
+    assert math.atan2(obs.position[1] - c.y, obs.position[0] - c.x) == \
+        pytest.approx(bearing, abs=1e-3)
+    rng = math.hypot(obs.position[0] - c.x, obs.position[1] - c.y)
+    assert rng == pytest.approx(0.3 / 0.2 * dist, rel=0.1)
+    assert abs(rng - 0.3 / 0.2 * dist) < obs.sigma
+
+
+def test_pitched_and_yawed_camera():
+    s = settings(pitch_deg=12.0, yaw_deg=10.0, z=0.3)
+    c = s.robot.camera
+    bearing, dist = math.radians(10.0), 1.8
+    centre = (c.x + dist * math.cos(bearing), c.y + dist * math.sin(bearing))
+    rect = face(centre, 0.5, 0.0, 0.6, bearing + math.pi)
+    det = Detection("suitcase", 0.9, box_of(s, rect), 28)
+    obs = localise(det, scan_of(s, [rect[:2], WALL], n=1440), Pose(), s)
+    assert obs.range_source == "lidar"
+    assert obs.position[0] == pytest.approx(centre[0], abs=3e-3)
+    assert obs.position[1] == pytest.approx(centre[1], abs=3e-3)
+
+
+def test_no_return_no_fallback_and_max_range():
+    s = settings()
+    s.perception.box_fallback = False
+    rect = face((s.robot.camera.x + 2.5, 0.0), 0.8, 0.6, 1.1, math.pi)
+    det = Detection("tv", 0.9, box_of(s, rect), 62)
+    assert localise(det, scan_of(s, [WALL]), Pose(), s) is None
+    s2 = settings()
+    far = on_axis_object(s2, 5.0)
+    det = Detection("backpack", 0.9, box_of(s2, far), 24)
+    assert localise(det, scan_of(s2, [far[:2]]), Pose(), s2) is None  # beyond max_range 4 m
+
+
+def test_image_size_scales_intrinsics():
+    s = settings()
+    rect = on_axis_object(s, 2.0)
+    x1, y1, x2, y2 = box_of(s, rect)
+    det = Detection("backpack", 0.9, (x1 / 2, y1 / 2, x2 / 2, y2 / 2), 24)
+    scan = scan_of(s, [rect[:2], WALL])
+    obs = Localiser(s, image_size=(320, 240)).localise(det, scan, Pose())
+    assert obs.position[0] == pytest.approx(2.05, abs=1e-6)
+
+
+@pytest.mark.parametrize("box", [(10, 10, 5, 20), (0, 0, 0, 0), (1, 2, float("nan"), 4),
+                                 ("a", 1, 2, 3)])
+def test_malformed_box_is_a_clear_error(box):
+    s = settings()
+    with pytest.raises(ValueError, match="box"):
+        localise(Detection("cup", 0.5, box), None, Pose(), s)
+
+
+def test_occluder_at_the_box_edge_is_not_the_object():
+    """A nearer pole overlapping only the box's left edge does not set the range."""
+    s = settings()
+    c = s.robot.camera
+    rect = on_axis_object(s, 2.0, width=0.5)
+    det = Detection("backpack", 0.9, box_of(s, rect), 24)
+    # a pole 1 m ahead, at the bearing of the box's left quarter
+    left_bearing = math.atan2(0.21, 2.0)
+    py = c.y + 1.0 * math.tan(left_bearing)
+    pole = ((c.x + 1.0, py - 0.01), (c.x + 1.0, py + 0.01))
+    scan = scan_of(s, [rect[:2], pole, WALL], n=2880)
+    obs = localise(det, scan, Pose(), s)
+    assert obs.range_source == "lidar"
+    assert obs.position[0] == pytest.approx(c.x + 2.0, abs=1e-6)
