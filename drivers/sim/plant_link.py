@@ -1,0 +1,177 @@
+"""World side of the firmware's plant link (hardware-in-the-loop, DESIGN.md).
+
+The firmware's simulated HAL (firmware/rp2040/hal_sim.py) sends one UDP datagram per
+control tick with the wheel travel of that tick, and reads back per-wheel blocked flags:
+
+    firmware -> world   W,<n>,<t_ms>,<d_left_m>,<d_right_m>,<duty_left>,<duty_right>
+                        E,<t_ms>,<name>,<frame body>     (BOOT, DONE, WATCHDOG, FAULT ...)
+    world -> firmware   B,<n>,<blocked_left 0|1>,<blocked_right 0|1>
+
+`PlantLink` serves that on localhost from a thread and calls the user's
+``apply(d_left_m, d_right_m) -> (blocked_left, blocked_right)`` for every tick (the
+simulated apartment plugs ``SimWorld.move_wheels`` in here). Without a callback the wheels
+turn freely. It also keeps what a test needs to see the firmware from the outside: wheel
+travel totals, the newest duties, and events stamped with their local arrival time.
+"""
+from __future__ import annotations
+
+import collections
+import logging
+import socket
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable, Deque, List, Optional, Tuple
+
+log = logging.getLogger(__name__)
+
+ApplyFn = Callable[[float, float], Tuple[bool, bool]]
+
+
+@dataclass(frozen=True)
+class PlantTick:
+    recv_t: float          # time.monotonic() when it arrived
+    n: int
+    fw_ms: int             # firmware time (ms, possibly time-scaled)
+    d_left: float          # m
+    d_right: float
+    duty_left: float
+    duty_right: float
+    blocked: Tuple[bool, bool]
+
+    @property
+    def driven(self) -> bool:
+        return self.duty_left != 0.0 or self.duty_right != 0.0
+
+
+@dataclass(frozen=True)
+class PlantEvent:
+    recv_t: float
+    fw_ms: int
+    name: str
+    detail: str
+
+
+class PlantLink:
+    """UDP server for one firmware instance. ``address`` is what the firmware is given."""
+
+    def __init__(self, apply: Optional[ApplyFn] = None, host: str = "127.0.0.1",
+                 port: int = 0, history: int = 5000) -> None:
+        self.apply = apply
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind((host, port))
+        self._sock.settimeout(0.05)
+        self.host, self.port = self._sock.getsockname()[:2]
+        self.ticks: Deque[PlantTick] = collections.deque(maxlen=history)
+        self.events: List[PlantEvent] = []
+        self.travel = [0.0, 0.0]        # metres the world let each wheel move
+        self.n_ticks = 0
+        self.bad_datagrams = 0
+        self.apply_errors = 0
+        self._cond = threading.Condition()
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+
+    @property
+    def address(self) -> str:
+        return "%s:%d" % (self.host, self.port)
+
+    def start(self) -> "PlantLink":
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._serve, name="plant-link",
+                                            daemon=True)
+            self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._sock.close()
+
+    def __enter__(self) -> "PlantLink":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- queries (thread-safe) -------------------------------------------------------
+
+    def last_tick(self) -> Optional[PlantTick]:
+        with self._cond:
+            return self.ticks[-1] if self.ticks else None
+
+    def wait_for(self, predicate: Callable[["PlantLink"], bool], timeout: float) -> bool:
+        """Block until predicate(self) holds (checked on every datagram) or timeout."""
+        end = time.monotonic() + timeout
+        with self._cond:
+            while not predicate(self):
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(left)
+            return True
+
+    def events_named(self, name: str) -> List[PlantEvent]:
+        with self._cond:
+            return [e for e in self.events if e.name == name]
+
+    # -- server ------------------------------------------------------------------------
+
+    def _serve(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, peer = self._sock.recvfrom(512)
+            except socket.timeout:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                raise
+            now = time.monotonic()
+            try:
+                fields = data.decode("ascii").split(",")
+                kind = fields[0]
+                if kind == "W" and len(fields) == 7:
+                    self._tick(now, fields, peer)
+                elif kind == "E" and len(fields) >= 3:
+                    ev = PlantEvent(now, int(fields[1]), fields[2], ",".join(fields[3:]))
+                    with self._cond:
+                        self.events.append(ev)
+                        self._cond.notify_all()
+                    log.debug("firmware event %s %s", ev.name, ev.detail)
+                else:
+                    raise ValueError("unknown message")
+            except (ValueError, UnicodeDecodeError) as exc:
+                self.bad_datagrams += 1
+                log.warning("plant link: dropped datagram %r from %s (%s); expected "
+                            "W,<n>,<t_ms>,<dl>,<dr>,<duty_l>,<duty_r> or E,<t_ms>,<name>,...",
+                            data[:60], peer, exc)
+
+    def _tick(self, now: float, f: List[str], peer) -> None:
+        n, fw_ms = int(f[1]), int(f[2])
+        dl, dr, ul, ur = float(f[3]), float(f[4]), float(f[5]), float(f[6])
+        blocked = (False, False)
+        if self.apply is not None:
+            try:
+                bl, br = self.apply(dl, dr)
+                blocked = (bool(bl), bool(br))
+            except Exception:
+                # The world could not move the robot: say so (both blocked), keep serving.
+                self.apply_errors += 1
+                log.exception("plant link: apply(%g, %g) raised; reporting both wheels "
+                              "blocked", dl, dr)
+                blocked = (True, True)
+        if not blocked[0]:
+            self.travel[0] += dl
+        if not blocked[1]:
+            self.travel[1] += dr
+        try:
+            self._sock.sendto(("B,%d,%d,%d" % (n, blocked[0], blocked[1])).encode(), peer)
+        except OSError as exc:
+            log.debug("plant link: reply to %s failed: %s", peer, exc)
+        with self._cond:
+            self.n_ticks += 1
+            self.ticks.append(PlantTick(now, n, fw_ms, dl, dr, ul, ur, blocked))
+            self._cond.notify_all()
