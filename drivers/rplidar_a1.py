@@ -39,6 +39,10 @@ from runtime.types import Scan
 
 log = logging.getLogger(__name__)
 
+# rplidar-roboticia logs every motor start and health query at INFO; on a robot that
+# restarts scans after each fault that is noise, so its logger starts at WARNING.
+logging.getLogger(__name__ + ".rplidar").setLevel(logging.WARNING)
+
 # Most nodes a revolution may hold before it is emitted anyway (a missing start flag
 # must not grow the buffer without bound): the A1 gives about 360 per turn.
 MAX_NODES_PER_REV = 4096
@@ -105,14 +109,31 @@ def _query(lidar: RPLidar, what: str) -> Any:
     return out
 
 
-def probe(port: str, baudrate: int = 115200, timeout: float = 1.0) -> Dict[str, Any]:
-    """Open, read device info and health, close. Raises LidarError naming the problem."""
+def probe(port: str, baudrate: int = 115200, timeout: float = 1.0,
+          deadline_s: float = 3.0) -> Dict[str, Any]:
+    """Open, read device info and health, close. Raises LidarError naming the problem.
+
+    rplidar-roboticia waits for a reply without a time limit; a timer closes the port
+    after `deadline_s` so a silent or foreign device cannot hang the caller.
+    """
     if not os.path.exists(port):
         raise LidarError("%s does not exist" % port)
     try:
         lidar = open_lidar(port, baudrate, timeout)
     except RPLidarException as exc:
         raise LidarError(str(exc))
+    expired = threading.Event()
+
+    def _expire() -> None:
+        expired.set()
+        try:
+            lidar._serial.close()
+        except Exception:  # already closed
+            pass
+
+    timer = threading.Timer(deadline_s, _expire)
+    timer.daemon = True
+    timer.start()
     try:
         lidar.stop()
         info = _query(lidar, "info")
@@ -120,10 +141,17 @@ def probe(port: str, baudrate: int = 115200, timeout: float = 1.0) -> Dict[str, 
         return {"model": info["model"], "firmware": "%d.%02d" % info["firmware"],
                 "hardware": info["hardware"], "serial": info["serialnumber"],
                 "health": status, "error_code": code}
-    except (RPLidarException, serial.SerialException, OSError) as exc:
-        raise LidarError("%s answered badly: %s" % (port, exc))
+    except Exception as exc:  # whatever the library raises on garbage or a closed port
+        if expired.is_set():
+            raise LidarError("%s gave no RPLIDAR reply within %.1f s (is it an RPLIDAR, "
+                             "at %d baud?)" % (port, deadline_s, baudrate))
+        raise LidarError("%s answered badly: %s: %s" % (port, type(exc).__name__, exc))
     finally:
-        lidar.disconnect()
+        timer.cancel()
+        try:
+            lidar.disconnect()
+        except Exception:
+            pass
 
 
 class RplidarA1:

@@ -14,8 +14,9 @@ import stat
 import subprocess
 import sys
 import tempfile
+import threading
 from dataclasses import asdict, dataclass
-from typing import Callable, List
+from typing import Any, Callable, List
 
 from runtime.config import Settings
 from runtime.paths import resolve
@@ -58,32 +59,120 @@ def check_serial(name: str, port: str, what: str) -> Check:
     return Check(name, OK, "%s present" % port)
 
 
-def check_i2c(settings: Settings) -> List[Check]:
-    imu = settings.hardware.imu
-    dev = "/dev/i2c-%d" % imu.i2c_bus
-    if not _char_device(dev):
-        return [Check("i2c bus", MISSING, "%s not found" % dev,
-                      "enable I2C (Jetson: pins 3/5 are bus 1), or set hardware.imu.i2c_bus"),
-                Check("imu who_am_i", MISSING, "no I2C bus to ask", "fix the I2C bus first")]
-    rows = [Check("i2c bus", OK, "%s present" % dev)]
+def check_lidar(settings: Settings, rig: Any = None) -> List[Check]:
+    """The port, then device info and health through the RPLIDAR driver."""
+    cfg = settings.hardware.lidar
+    port = rig.lidar_port if rig is not None else cfg.port
+    row = check_serial("lidar port", port, "RPLIDAR A1")
+    if rig is not None and row.status == OK:
+        row.detail += " (HIL fake)"
+    if row.status != OK:
+        return [row, Check("lidar", MISSING, "no port to ask", "fix the lidar port first")]
+    from drivers.rplidar_a1 import LidarError, probe
     try:
-        from smbus2 import SMBus
-        with SMBus(imu.i2c_bus) as bus:
-            who = bus.read_byte_data(imu.address, WHO_AM_I_REG)
-    except OSError as exc:
-        rows.append(Check("imu who_am_i", FAIL, "no answer at 0x%02x on %s (%s)"
-                          % (imu.address, dev, exc), "check the MPU-9250 wiring and address"))
-        return rows
-    if who in WHO_AM_I_VALUES:
-        rows.append(Check("imu who_am_i", OK, "WHO_AM_I = 0x%02x at 0x%02x" % (who, imu.address)))
+        info = probe(port, cfg.baudrate, cfg.timeout)
+    except LidarError as exc:
+        return [row, Check("lidar", FAIL, str(exc),
+                           "check the cable and hardware.lidar.baudrate; is another "
+                           "process using the port?")]
+    detail = "model %d, firmware %s, hardware %d, serial %s, health %s" % (
+        info["model"], info["firmware"], info["hardware"], info["serial"], info["health"])
+    if info["health"] == "Error":
+        return [row, Check("lidar", FAIL, detail + " (code 0x%04x)" % info["error_code"],
+                           "power-cycle the RPLIDAR; a persistent Error is a hardware fault")]
+    hint = "" if info["health"] == "Good" else "health warning code 0x%04x" % info["error_code"]
+    return [row, Check("lidar", OK, detail, hint)]
+
+
+def check_i2c(settings: Settings, rig: Any = None) -> List[Check]:
+    """The I2C bus, then WHO_AM_I through the MPU-9250 driver (no reset, no writes)."""
+    imu = settings.hardware.imu
+    from drivers.mpu9250 import ImuError, Mpu9250
+    if rig is not None:
+        bus, dev, close = rig.imu_bus, "the HIL register fake", False
+        rows = [Check("i2c bus", OK, "MPU-9250 register fake (HIL)")]
     else:
-        rows.append(Check("imu who_am_i", FAIL, "WHO_AM_I = 0x%02x, expected 0x71 or 0x73" % who,
-                          "another device answers at 0x%02x" % imu.address))
+        dev = "/dev/i2c-%d" % imu.i2c_bus
+        if not _char_device(dev):
+            return [Check("i2c bus", MISSING, "%s not found" % dev,
+                          "enable I2C (Jetson: pins 3/5 are bus 1), or set hardware.imu.i2c_bus"),
+                    Check("imu who_am_i", MISSING, "no I2C bus to ask", "fix the I2C bus first")]
+        rows = [Check("i2c bus", OK, "%s present" % dev)]
+        try:
+            from smbus2 import SMBus
+            bus, close = SMBus(imu.i2c_bus), True
+        except OSError as exc:
+            rows.append(Check("imu who_am_i", FAIL, "cannot open %s (%s)" % (dev, exc),
+                              "add the service user to the i2c group"))
+            return rows
+    try:
+        who = Mpu9250(bus, imu).probe()
+        rows.append(Check("imu who_am_i", OK, "WHO_AM_I = 0x%02x at 0x%02x" % (who, imu.address)))
+    except ImuError as exc:
+        if "WHO_AM_I" in str(exc):
+            rows.append(Check("imu who_am_i", FAIL, str(exc),
+                              "another device answers at 0x%02x" % imu.address))
+        else:
+            rows.append(Check("imu who_am_i", FAIL, "no answer at 0x%02x on %s (%s)"
+                              % (imu.address, dev, exc), "check the MPU-9250 wiring and address"))
+    finally:
+        if close:
+            bus.close()
     return rows
 
 
-def check_camera(settings: Settings) -> Check:
+def _grab_one_frame(settings: Settings, timeout: float = 5.0) -> str:
+    """Open the configured V4L2 node or file with the camera driver's reader; one frame."""
+    from drivers.imx219 import CaptureReader
+    import cv2
     cam = settings.hardware.camera
+    out: List[Any] = []
+
+    def grab() -> None:
+        try:
+            backend = cv2.CAP_V4L2 if cam.source == "v4l2" else None
+            reader = CaptureReader(cam.device, cam.width, cam.height, backend)
+            try:
+                out.append(reader.read())
+            finally:
+                reader.close()
+        except Exception as exc:  # reported as the check's result
+            out.append(exc)
+
+    t = threading.Thread(target=grab, daemon=True)
+    t.start()
+    t.join(timeout)
+    if not out:
+        raise RuntimeError("no frame within %.0f s" % timeout)
+    if isinstance(out[0], Exception):
+        raise out[0]
+    if out[0] is None:
+        raise RuntimeError("opened, but no frame could be read")
+    return "%dx%d" % (out[0].shape[1], out[0].shape[0])
+
+
+def _sim_camera(settings: Settings, rig: Any, timeout: float = 10.0) -> Check:
+    """One frame from the camera fake process through the driver's pipe reader."""
+    from drivers.imx219 import PipeReader
+    cam = settings.hardware.camera
+    out: List[Any] = []
+    reader = PipeReader(rig.camera_argv(), cam.width, cam.height)
+    t = threading.Thread(target=lambda: out.append(reader.read()), daemon=True)
+    t.start()
+    t.join(timeout)
+    reader.close()
+    if not out or out[0] is None:
+        return Check("camera", FAIL, "the camera fake gave no %dx%d frame within %.0f s (%s)"
+                     % (cam.width, cam.height, timeout, reader.last_stderr or "no message"),
+                     "run python -m drivers.sim.camera_fake --width 64 --height 48 by hand")
+    return Check("camera", OK, "HIL camera fake: %dx%d BGR frames through the pipe"
+                 % (cam.width, cam.height))
+
+
+def check_camera(settings: Settings, rig: Any = None) -> Check:
+    cam = settings.hardware.camera
+    if rig is not None:
+        return _sim_camera(settings, rig)
     if cam.source == "csi":
         gst = shutil.which("gst-inspect-1.0")
         if gst is None:
@@ -96,12 +185,18 @@ def check_camera(settings: Settings) -> Check:
                          "this is not a Jetson (use camera.source = 'v4l2' or 'file')")
         return Check("camera", OK, "nvarguscamerasrc available (sensor-id %d)" % cam.sensor_id)
     if cam.source in ("v4l2", "file"):
-        if os.path.exists(cam.device):
-            return Check("camera", OK, "%s present" % cam.device)
-        nodes = ", ".join(sorted(glob.glob("/dev/video*"))) or "none"
-        return Check("camera", MISSING, "%s not found (video nodes: %s)" % (cam.device, nodes),
-                     "connect the camera or set hardware.camera.device")
-    return Check("camera", OK, "simulated camera")
+        if not os.path.exists(cam.device):
+            nodes = ", ".join(sorted(glob.glob("/dev/video*"))) or "none"
+            return Check("camera", MISSING, "%s not found (video nodes: %s)"
+                         % (cam.device, nodes), "connect the camera or set hardware.camera.device")
+        try:
+            size = _grab_one_frame(settings)
+        except Exception as exc:
+            return Check("camera", FAIL, "%s present but gives no frames (%s)" % (cam.device, exc),
+                         "is another process using the camera? is it a video device?")
+        return Check("camera", OK, "%s gives %s frames (delivered as %dx%d)"
+                     % (cam.device, size, cam.width, cam.height))
+    return Check("camera", OK, "simulated camera (the HIL camera fake process)")
 
 
 def check_model(settings: Settings) -> Check:
@@ -158,26 +253,49 @@ def check_python() -> Check:
     return Check("python", OK, "Python %d.%d.%d" % v[:3])
 
 
+def _start_sim_rig(settings: Settings) -> Any:
+    """backend = "sim": the HIL device fakes (no firmware) around a box room, so the
+    checks below go through the same drivers as on the robot."""
+    from drivers.sim.box_room import BoxRoom
+    from drivers.sim.hil import HilRig
+    return HilRig(settings, BoxRoom(), firmware=False).start()
+
+
 def run_checks(settings: Settings) -> List[Check]:
     hw = settings.hardware
+    rows: List[Check] = []
+    rig = None
+    if hw.backend == "sim":
+        try:
+            rig = _start_sim_rig(settings)
+            rows.append(Check("hil rig", OK, "device fakes up in %s" % rig.workdir))
+        except Exception as exc:
+            rows.append(Check("hil rig", FAIL, "could not start the device fakes: %s: %s"
+                              % (type(exc).__name__, exc), "report this"))
+    rp2040 = (lambda: Check("rp2040 port", OK, "sim: the HIL rig runs the firmware in "
+                            "MicroPython at start")) if rig is not None else \
+        (lambda: check_serial("rp2040 port", hw.rp2040.port, "RP2040 motor board"))
     steps: List[Callable[[], object]] = [
         check_python,
-        lambda: check_serial("lidar port", hw.lidar.port, "RPLIDAR A1"),
-        lambda: check_serial("rp2040 port", hw.rp2040.port, "RP2040 motor board"),
-        lambda: check_i2c(settings),
-        lambda: check_camera(settings),
+        lambda: check_lidar(settings, rig),
+        rp2040,
+        lambda: check_i2c(settings, rig),
+        lambda: check_camera(settings, rig),
         lambda: check_model(settings),
         check_numba_cache,
         lambda: check_onnxruntime(settings),
     ]
-    rows: List[Check] = []
-    for step in steps:
-        try:
-            out = step()
-        except Exception as exc:  # a broken check is a row, never a crash
-            out = Check(getattr(step, "__name__", "check"), FAIL,
-                        "check crashed: %s: %s" % (type(exc).__name__, exc), "report this")
-        rows.extend(out if isinstance(out, list) else [out])
+    try:
+        for step in steps:
+            try:
+                out = step()
+            except Exception as exc:  # a broken check is a row, never a crash
+                out = Check(getattr(step, "__name__", "check"), FAIL,
+                            "check crashed: %s: %s" % (type(exc).__name__, exc), "report this")
+            rows.extend(out if isinstance(out, list) else [out])
+    finally:
+        if rig is not None:
+            rig.close()
     return rows
 
 

@@ -1,0 +1,199 @@
+"""The hardware-in-the-loop rig: device fakes wired to one simulated world.
+
+With hardware.backend = "sim", HardwareRobot asks this rig for its devices and opens
+them with the real drivers:
+
+    LiDAR    RplidarFake on a pty (symlink <workdir>/ttyLIDAR) scanning world.lidar_scan
+    IMU      Mpu9250Bus (register fake, passed in place of smbus2.SMBus) reading
+             world.imu_sample
+    camera   drivers/sim/camera_fake.py as the pipeline process, fed by a FrameServer
+             rendering world.render_frame
+    RP2040   the real firmware in the MicroPython unix port on a pty (FirmwareSim,
+             symlink <workdir>/ttyRP2040) whose simulated HAL closes its control loop
+             through the PlantLink: each control tick's wheel travel goes to
+             world.move_wheels, and a blocked robot stalls the wheels
+
+SimWorld is not thread-safe and four threads touch it (plant link, LiDAR, IMU, frame
+server), so every access goes through one lock. The world's sensor models add the
+noise and biases; the register and serial fakes add none of their own. `world` may be
+any object with the SimWorld methods used here (drivers/sim/box_room.BoxRoom in tests).
+"""
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import tempfile
+import threading
+import time
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from drivers.sim.camera_fake import FrameServer
+from drivers.sim.lidar_fake import RplidarFake
+from drivers.sim.mpu9250_fake import Mpu9250Bus
+from runtime.config import Settings
+
+log = logging.getLogger(__name__)
+
+# Without a plant tick for this long (real seconds) the wheels are taken to be at rest.
+REST_AFTER_S = 0.1
+
+
+def build_world(settings: Settings) -> Any:
+    """The simulated apartment named by [sim] (scene file, or generated from the seed)."""
+    from drivers.sim.world import SimWorld
+    sim = settings.sim
+    if sim.scene_path:
+        from drivers.sim.scene import load_scene
+        from runtime.paths import resolve
+        scene = load_scene(resolve(sim.scene_path))
+    else:
+        from drivers.sim.generator import generate_scene
+        scene = generate_scene(sim.scene_seed)
+    return SimWorld(scene, rng_seed=sim.scene_seed, noise=sim.noise, settings=settings)
+
+
+class HilRig:
+    """Starts the fakes around a world and tells the drivers where they are."""
+
+    def __init__(self, settings: Settings, world: Any = None, *, workdir: Optional[str] = None,
+                 time_scale: Optional[float] = None, firmware: bool = True) -> None:
+        self.settings = settings
+        self.world = world
+        self.time_scale = float(time_scale if time_scale is not None
+                                else settings.sim.time_scale)
+        self._own_workdir = workdir is None
+        self.workdir = workdir or tempfile.mkdtemp(prefix="grip-hil-")
+        self.with_firmware = firmware
+        self.lock = threading.RLock()
+        self.lidar: Optional[RplidarFake] = None
+        self.imu_bus: Optional[Mpu9250Bus] = None
+        self.frames: Optional[FrameServer] = None
+        self.plant: Any = None
+        self.firmware: Any = None
+        self.rp2040_port = ""
+        self._last_tick = time.monotonic()
+        self._moving = False
+        self.started = False
+
+    # --- world access (all under the lock) ---------------------------------------------
+
+    def _lidar_source(self) -> Tuple[np.ndarray, np.ndarray]:
+        with self.lock:
+            s = self.world.lidar_scan(time.monotonic())
+        return s.angles, s.ranges
+
+    def _imu_source(self) -> Tuple[Any, Any, Any, float]:
+        with self.lock:
+            if self._moving and time.monotonic() - self._last_tick > REST_AFTER_S:
+                self._moving = False
+                hold = getattr(self.world, "hold", None)
+                if hold is not None:
+                    hold()
+            s = self.world.imu_sample(time.monotonic())
+        return s.accel, s.gyro, s.mag, s.temperature
+
+    def _render(self, width: int, height: int) -> np.ndarray:
+        with self.lock:
+            return self.world.render_frame(width, height)
+
+    def _apply(self, d_left: float, d_right: float) -> Tuple[bool, bool]:
+        """Plant-link callback: one firmware control tick of wheel travel."""
+        now = time.monotonic()
+        with self.lock:
+            dt = min(max((now - self._last_tick) * self.time_scale, 1e-3), 0.1)
+            self._last_tick = now
+            self._moving = d_left != 0.0 or d_right != 0.0
+            try:
+                _, _, blocked = self.world.move_wheels(d_left, d_right, dt)
+            except TypeError:  # a world without the dt argument (BoxRoom)
+                _, _, blocked = self.world.move_wheels(d_left, d_right)
+        return bool(blocked), bool(blocked)
+
+    # --- lifecycle ---------------------------------------------------------------------
+
+    @property
+    def lidar_port(self) -> str:
+        return os.path.join(self.workdir, "ttyLIDAR")
+
+    @property
+    def frame_socket(self) -> str:
+        return os.path.join(self.workdir, "frames.sock")
+
+    def camera_argv(self) -> List[str]:
+        from drivers.imx219 import sim_argv
+        return sim_argv(self.settings.hardware.camera, self.frame_socket, self.time_scale)
+
+    def start(self) -> "HilRig":
+        if self.started:
+            return self
+        if self.world is None:
+            self.world = build_world(self.settings)
+        sim = self.settings.sim
+        try:
+            self.lidar = RplidarFake(self._lidar_source, self.lidar_port,
+                                     rate_hz=sim.lidar_rate_hz, nodes_per_rev=sim.lidar_beams,
+                                     time_scale=self.time_scale,
+                                     baudrate=self.settings.hardware.lidar.baudrate,
+                                     range_max_m=self.settings.hardware.lidar.range_max,
+                                     seed=sim.scene_seed).start()
+            self.imu_bus = Mpu9250Bus(self._imu_source,
+                                      address=self.settings.hardware.imu.address,
+                                      time_scale=self.time_scale, gyro_noise_dps=0.0,
+                                      accel_noise_ug=0.0, mag_noise_ut=0.0,
+                                      seed=sim.scene_seed)
+            self.frames = FrameServer(self._render, self.frame_socket).start()
+            if self.with_firmware:
+                self._start_firmware()
+        except Exception:
+            self.close()
+            raise
+        self.started = True
+        log.info("HIL rig up in %s (time scale %g): lidar %s, rp2040 %s", self.workdir,
+                 self.time_scale, self.lidar_port, self.rp2040_port or "-")
+        return self
+
+    def _start_firmware(self) -> None:
+        from drivers.sim.firmware_sim import FirmwareSim
+        from drivers.sim.plant_link import PlantLink
+        self.plant = PlantLink(self._apply).start()
+        self.firmware = FirmwareSim(plant=self.plant.address, time_scale=self.time_scale,
+                                    link=os.path.join(self.workdir, "ttyRP2040"))
+        self.rp2040_port = self.firmware.start()
+
+    def close(self) -> None:
+        for name in ("firmware", "plant", "frames", "lidar"):
+            part = getattr(self, name)
+            if part is not None:
+                try:
+                    part.close()
+                except Exception:  # tearing down must reach every part
+                    log.exception("HIL rig: closing %s failed", name)
+                setattr(self, name, None)
+        if self.imu_bus is not None:
+            self.imu_bus.close()
+            self.imu_bus = None
+        if self._own_workdir:
+            shutil.rmtree(self.workdir, ignore_errors=True)
+        self.started = False
+
+    def __enter__(self) -> "HilRig":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def status(self) -> Dict[str, Any]:
+        out: Dict[str, Any] = {"workdir": self.workdir, "time_scale": self.time_scale}
+        if self.lidar is not None:
+            out["lidar_fake"] = dict(self.lidar.stats, motor=self.lidar.motor_running)
+        if self.imu_bus is not None:
+            out["imu_fake"] = {"transactions": self.imu_bus.transactions,
+                               "failures": self.imu_bus.failures}
+        if self.frames is not None:
+            out["frames_served"] = self.frames.served
+        if self.plant is not None:
+            out["plant_ticks"] = self.plant.n_ticks
+        return out
