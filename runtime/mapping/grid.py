@@ -1,0 +1,460 @@
+"""The semantic occupancy grid M_t (H x W x C) of GRIP, at settings.mapping.resolution.
+
+Layers:
+- occupancy: log-odds per cell (float32), from LiDAR scans (raycast.py); a cell is
+  occupied above occupied_threshold, free below free_threshold, unknown in between;
+- semantic: one confidence layer in [0, 1] per object label seen (created on first
+  sight), written from localised detections (ObjectObservation) as a disc of radius sigma,
+  fused by noisy-OR so repeated sightings add up.
+
+Indexing: cell (row, col) = (y, x): col = floor((x - origin_x) / res), row = floor((y -
+origin_y) / res); a cell's centre is origin + (index + 0.5) * res. The grid grows (never
+crops) when a scan, the robot or an observation falls outside it, in chunks of half its
+size, up to mapping.max_size; growing moves `origin` and bumps `geometry_version` so
+planners holding cell indices know to rebuild.
+
+Decay: evidence not refreshed fades with a half-life (mapping.decay_half_life_s): a
+cell's log-odds is multiplied by 2^(-dt / half_life) for the time dt since it was last
+updated, so a moved chair or a person who walked off returns to unknown instead of
+blocking a corridor forever; semantic confidences fade the same way. Decay is applied
+lazily and exactly: decay(t1) then decay(t2) equals decay(t2).
+
+Traversability (cost grid for the planners, see runtime.planning.graph_rules): inf within
+inflation_radius of an occupied cell's centre (robot radius plus margin); then a soft band
+of width cost_falloff whose multiplier falls linearly from 1 + cost_scale to 1, so paths
+keep clear of walls when they can; 1 elsewhere in free space; unknown cells are inf, or
+unknown_cost when plan_through_unknown.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import tempfile
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+
+import numpy as np
+from numba import njit
+
+from runtime.config import MappingConfig
+from runtime.mapping.distance import distance_to_occupied
+from runtime.mapping.frontiers import FREE, OCCUPIED, UNKNOWN, FrontierRegion, extract_frontiers
+from runtime.mapping.raycast import integrate_scan_kernel
+from runtime.mapping.reachability import nearest_in_disc, reachable_mask
+from runtime.types import ObjectObservation, Pose, Scan
+
+log = logging.getLogger(__name__)
+
+Cell = Tuple[int, int]
+
+
+def _logit(p: float) -> float:
+    return math.log(p / (1.0 - p))
+
+
+@njit(cache=True, _nrt=False)
+def _decay_kernel(logodds, tref, stamp, half_life):
+    h, w = logodds.shape
+    k = -0.6931471805599453 / half_life
+    for r in range(h):
+        for c in range(w):
+            dt = stamp - tref[r, c]
+            if dt > 0.0:
+                logodds[r, c] = logodds[r, c] * math.exp(k * dt)
+                tref[r, c] = stamp
+
+
+class SemanticGrid:
+    """Occupancy + semantic layers, with inflation, frontiers and Reachable(o)."""
+
+    def __init__(self, settings: MappingConfig, labels: Optional[Sequence[str]] = None,
+                 origin: Optional[Tuple[float, float]] = None, footprint_radius: float = 0.10
+                 ) -> None:
+        self.cfg = settings
+        self.resolution = float(settings.resolution)
+        if not (self.resolution > 0):
+            raise ValueError("mapping.resolution must be > 0, got %r" % self.resolution)
+        n = max(1, int(math.ceil(settings.size / self.resolution)))
+        if origin is None:
+            origin = (-0.5 * n * self.resolution, -0.5 * n * self.resolution)
+        self._origin = (float(origin[0]), float(origin[1]))
+        self.footprint_radius = float(footprint_radius)
+        self.logodds = np.zeros((n, n), np.float32)
+        self._tref = np.zeros((n, n), np.float64)
+        self._mark = np.zeros((n, n), np.int32)
+        self._scan_tag = 0
+        self._labels: Dict[str, int] = {}
+        self._semantic = np.zeros((0, n, n), np.float32)
+        self._sem_tref: List[float] = []
+        self._l_occ = _logit(settings.occupied_threshold)
+        self._l_free = _logit(settings.free_threshold)
+        self.version = 0            # bumps on every change of content
+        self.geometry_version = 0   # bumps when origin or shape change (indices shift)
+        self._cost_cache: Optional[Tuple[int, np.ndarray]] = None
+        self._warned_cap = False
+        self.last_stamp = 0.0
+        for label in labels or ():
+            self._layer(label)
+
+    # --- geometry ----------------------------------------------------------------------
+
+    @property
+    def origin(self) -> Tuple[float, float]:
+        """World (x, y) of the outer corner of cell (0, 0)."""
+        return self._origin
+
+    @property
+    def shape(self) -> Tuple[int, int]:
+        return self.logodds.shape  # type: ignore[return-value]
+
+    @property
+    def labels(self) -> List[str]:
+        return sorted(self._labels, key=self._labels.get)
+
+    def world_to_cell(self, x: float, y: float) -> Cell:
+        """(row, col) of the cell containing world point (x, y) (may lie outside)."""
+        return (int(math.floor((y - self._origin[1]) / self.resolution)),
+                int(math.floor((x - self._origin[0]) / self.resolution)))
+
+    def cell_to_world(self, row: int, col: int) -> Tuple[float, float]:
+        """World (x, y) of the centre of cell (row, col)."""
+        return (self._origin[0] + (col + 0.5) * self.resolution,
+                self._origin[1] + (row + 0.5) * self.resolution)
+
+    def in_bounds(self, cell: Cell) -> bool:
+        return 0 <= cell[0] < self.shape[0] and 0 <= cell[1] < self.shape[1]
+
+    def contains(self, x: float, y: float) -> bool:
+        return self.in_bounds(self.world_to_cell(x, y))
+
+    def ensure_contains(self, xmin: float, ymin: float, xmax: float, ymax: float) -> bool:
+        """Grow the grid so the world box lies inside it (up to mapping.max_size).
+        Returns True if the grid grew."""
+        for v in (xmin, ymin, xmax, ymax):
+            if not math.isfinite(v):
+                raise ValueError("grid bounds must be finite numbers, got %r"
+                                 % ((xmin, ymin, xmax, ymax),))
+        h, w = self.shape
+        r0, c0 = self.world_to_cell(xmin, ymin)
+        r1, c1 = self.world_to_cell(xmax, ymax)
+        need_top = max(0, -r0)
+        need_left = max(0, -c0)
+        need_bottom = max(0, r1 - (h - 1))
+        need_right = max(0, c1 - (w - 1))
+        if not (need_top or need_left or need_bottom or need_right):
+            return False
+        cap = int(math.floor(self.cfg.max_size / self.resolution))
+        # grow in chunks of half the current size to amortise the copies
+        grow = lambda need, n: 0 if need == 0 else max(need, n // 2)  # noqa: E731
+        top, bottom = grow(need_top, h), grow(need_bottom, h)
+        left, right = grow(need_left, w), grow(need_right, w)
+
+        def fit(a: int, b: int, n: int) -> Tuple[int, int]:
+            room = max(0, cap - n)
+            if a + b <= room:
+                return a, b
+            if not self._warned_cap:
+                log.warning("grid reached mapping.max_size = %g m; data beyond it is dropped",
+                            self.cfg.max_size)
+                self._warned_cap = True
+            a2 = min(a, room)
+            return a2, min(b, room - a2)
+
+        top, bottom = fit(top, bottom, h)
+        left, right = fit(left, right, w)
+        if not (top or bottom or left or right):
+            return False
+        self._resize(top, bottom, left, right)
+        return True
+
+    def _resize(self, top: int, bottom: int, left: int, right: int) -> None:
+        h, w = self.shape
+        nh, nw = h + top + bottom, w + left + right
+
+        def move(a: np.ndarray, fill: float) -> np.ndarray:
+            out = np.full(a.shape[:-2] + (nh, nw), fill, a.dtype)
+            out[..., top:top + h, left:left + w] = a
+            return out
+
+        self.logodds = move(self.logodds, 0.0)
+        self._tref = move(self._tref, self.last_stamp)
+        self._mark = move(self._mark, 0)
+        self._semantic = move(self._semantic, 0.0)
+        self._origin = (self._origin[0] - left * self.resolution,
+                        self._origin[1] - top * self.resolution)
+        self.geometry_version += 1
+        self.version += 1
+        log.info("grid grew to %d x %d cells (%.1f x %.1f m), origin (%.2f, %.2f)", nh, nw,
+                 nh * self.resolution, nw * self.resolution, *self._origin)
+
+    # --- updates -----------------------------------------------------------------------
+
+    def integrate_scan(self, scan: Scan, lidar_pose: Pose, stamp: Optional[float] = None
+                       ) -> int:
+        """Ray-cast one revolution taken from `lidar_pose` (the LiDAR's own pose in the
+        world, mount offset applied). Returns the number of cell updates."""
+        if not isinstance(scan, Scan):
+            raise TypeError("integrate_scan needs a runtime.types.Scan, got %s"
+                            % type(scan).__name__)
+        t = float(scan.stamp if stamp is None else stamp)
+        if not (math.isfinite(lidar_pose.x) and math.isfinite(lidar_pose.y)
+                and math.isfinite(lidar_pose.theta)):
+            raise ValueError("lidar pose must be finite, got %r" % (lidar_pose,))
+        if not math.isfinite(t):
+            raise ValueError("scan stamp must be finite, got %r" % t)
+        angles = np.ascontiguousarray(scan.angles, dtype=np.float64)
+        ranges = np.ascontiguousarray(scan.ranges, dtype=np.float64)
+        quality = np.ascontiguousarray(scan.quality, dtype=np.int64)
+        if np.isnan(ranges).any() or not np.isfinite(angles).all():
+            raise ValueError("scan has NaN ranges or non-finite angles; expected metres "
+                             "(inf for no return) and finite radians")
+        clear = min(float(self.cfg.max_clear_range), float(scan.range_max))
+        hit = scan.valid & (quality > 0)
+        reach = np.where(hit, ranges, clear)
+        reach = np.where(ranges < scan.range_min, 0.0, reach)
+        if reach.size:
+            a = lidar_pose.theta + angles
+            xs = lidar_pose.x + reach * np.cos(a)
+            ys = lidar_pose.y + reach * np.sin(a)
+            m = self.resolution
+            self.ensure_contains(min(xs.min(), lidar_pose.x) - m, min(ys.min(), lidar_pose.y) - m,
+                                 max(xs.max(), lidar_pose.x) + m, max(ys.max(), lidar_pose.y) + m)
+        else:
+            self.ensure_contains(lidar_pose.x, lidar_pose.y, lidar_pose.x, lidar_pose.y)
+        self._scan_tag += 2
+        if self._scan_tag > 2 ** 30:
+            self._mark.fill(0)
+            self._scan_tag = 2
+        n = integrate_scan_kernel(
+            self.logodds, self._tref, self._mark, self._scan_tag, self._origin[0],
+            self._origin[1], self.resolution, float(lidar_pose.x), float(lidar_pose.y),
+            float(lidar_pose.theta), angles, ranges, quality, float(scan.range_min),
+            float(scan.range_max), clear, float(self.cfg.l_occ), float(self.cfg.l_free),
+            float(self.cfg.l_min), float(self.cfg.l_max), t,
+            float(self.cfg.decay_half_life_s), self.footprint_radius / self.resolution)
+        self.last_stamp = max(self.last_stamp, t)
+        self.version += 1
+        return int(n)
+
+    def _layer(self, label: str) -> int:
+        if not isinstance(label, str) or not label.strip():
+            raise ValueError("object label must be a non-empty string, got %r" % (label,))
+        i = self._labels.get(label)
+        if i is None:
+            i = len(self._labels)
+            self._labels[label] = i
+            self._semantic = np.concatenate(
+                [self._semantic, np.zeros((1,) + self.shape, np.float32)], axis=0)
+            self._sem_tref.append(self.last_stamp)
+        return i
+
+    def add_observation(self, obs: ObjectObservation) -> int:
+        """Write a localised detection into its label's layer: a disc of radius
+        max(sigma, resolution) around obs.position, fused by noisy-OR with obs.score.
+        Returns the number of cells written."""
+        x, y = float(obs.position[0]), float(obs.position[1])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError("observation of %r has a non-finite position %r"
+                             % (obs.label, obs.position))
+        if not (0.0 <= obs.score <= 1.0):
+            raise ValueError("observation of %r has score %r; expected 0..1"
+                             % (obs.label, obs.score))
+        if not (math.isfinite(obs.sigma) and obs.sigma >= 0):
+            raise ValueError("observation of %r has sigma %r; expected a finite value >= 0"
+                             % (obs.label, obs.sigma))
+        i = self._layer(obs.label)
+        rad = max(float(obs.sigma), self.resolution)
+        self.ensure_contains(x - rad, y - rad, x + rad, y + rad)
+        self._decay_layer(i, float(obs.stamp))
+        cr = (y - self._origin[1]) / self.resolution
+        cc = (x - self._origin[0]) / self.resolution
+        rc = rad / self.resolution
+        h, w = self.shape
+        r0, r1 = max(0, int(math.floor(cr - rc))), min(h, int(math.ceil(cr + rc)) + 1)
+        c0, c1 = max(0, int(math.floor(cc - rc))), min(w, int(math.ceil(cc + rc)) + 1)
+        rr, cc_ = np.mgrid[r0:r1, c0:c1]
+        disc = (rr + 0.5 - cr) ** 2 + (cc_ + 0.5 - cc) ** 2 <= rc * rc
+        layer = self._semantic[i, r0:r1, c0:c1]
+        layer[disc] = 1.0 - (1.0 - layer[disc]) * (1.0 - np.float32(obs.score))
+        self.version += 1
+        return int(disc.sum())
+
+    def _decay_layer(self, i: int, stamp: float) -> None:
+        hl = self.cfg.decay_half_life_s
+        dt = stamp - self._sem_tref[i]
+        if hl > 0 and dt > 0:
+            self._semantic[i] *= np.float32(0.5 ** (dt / hl))
+        if dt > 0:
+            self._sem_tref[i] = stamp
+
+    def decay(self, stamp: float) -> None:
+        """Fade all evidence not refreshed since its last update to time `stamp`."""
+        stamp = float(stamp)
+        if not math.isfinite(stamp):
+            raise ValueError("decay stamp must be finite, got %r" % stamp)
+        if self.cfg.decay_half_life_s > 0:
+            _decay_kernel(self.logodds, self._tref, stamp, float(self.cfg.decay_half_life_s))
+            for i in range(len(self._sem_tref)):
+                self._decay_layer(i, stamp)
+            self.version += 1
+        self.last_stamp = max(self.last_stamp, stamp)
+
+    # --- queries -----------------------------------------------------------------------
+
+    def probability(self) -> np.ndarray:
+        """Occupancy probability per cell (0.5 = unknown)."""
+        return 1.0 / (1.0 + np.exp(-self.logodds))
+
+    def state(self) -> np.ndarray:
+        """uint8 per cell: frontiers.UNKNOWN (0), FREE (1) or OCCUPIED (2)."""
+        st = np.full(self.shape, UNKNOWN, np.uint8)
+        st[self.logodds < self._l_free] = FREE
+        st[self.logodds > self._l_occ] = OCCUPIED
+        return st
+
+    def occupied(self) -> np.ndarray:
+        return self.logodds > self._l_occ
+
+    def free(self) -> np.ndarray:
+        return self.logodds < self._l_free
+
+    def unknown(self) -> np.ndarray:
+        return ~(self.occupied() | self.free())
+
+    def semantic_layer(self, label: str) -> np.ndarray:
+        """The label's confidence layer (read-only view; zeros if never seen)."""
+        i = self._labels.get(label)
+        if i is None:
+            return np.zeros(self.shape, np.float32)
+        v = self._semantic[i]
+        v.flags.writeable = False
+        return v
+
+    def label_cells(self, label: str, threshold: float = 0.5) -> np.ndarray:
+        """(n, 2) (row, col) cells whose confidence for `label` is at least threshold."""
+        i = self._labels.get(label)
+        if i is None:
+            return np.empty((0, 2), np.int64)
+        return np.argwhere(self._semantic[i] >= threshold)
+
+    def multi_hot(self, threshold: float = 0.5) -> np.ndarray:
+        """The paper's M_t: bool (H, W, 2 + K) = [free, obstacle, o_1 .. o_K] (labels
+        in self.labels order)."""
+        out = np.empty(self.shape + (2 + len(self._labels),), bool)
+        out[..., 0] = self.free()
+        out[..., 1] = self.occupied()
+        for j, label in enumerate(self.labels):
+            out[..., 2 + j] = self._semantic[self._labels[label]] >= threshold
+        return out
+
+    def traversability(self) -> np.ndarray:
+        """Inflated cost grid for the planners (cached until the map changes)."""
+        if self._cost_cache is not None and self._cost_cache[0] == self.version:
+            return self._cost_cache[1]
+        res = self.resolution
+        occ = self.occupied()
+        dist = distance_to_occupied(occ) * res
+        cost = np.ones(self.shape, np.float64)
+        band = self.cfg.cost_falloff
+        if band > 0 and self.cfg.cost_scale > 0:
+            t = np.clip(1.0 - (dist - self.cfg.inflation_radius) / band, 0.0, 1.0)
+            cost += self.cfg.cost_scale * t
+        if not self.cfg.plan_through_unknown:
+            cost[self.unknown()] = np.inf
+        else:
+            unk = self.unknown()
+            cost[unk] = np.maximum(cost[unk], self.cfg.unknown_cost)
+        cost[dist <= self.cfg.inflation_radius] = np.inf
+        cost.flags.writeable = False
+        self._cost_cache = (self.version, cost)
+        return cost
+
+    inflated_cost = traversability
+
+    def frontiers(self, min_cells: Optional[int] = None) -> List[FrontierRegion]:
+        """Frontier regions (free cells 4-adjacent to unknown ones), largest first."""
+        k = self.cfg.frontier_min_cells if min_cells is None else int(min_cells)
+        out = []
+        for cells, _ in extract_frontiers(self.state(), k):
+            mean = cells.mean(axis=0)
+            j = int(np.argmin(((cells - mean) ** 2).sum(axis=1)))
+            cx = self._origin[0] + (mean[1] + 0.5) * self.resolution
+            cy = self._origin[1] + (mean[0] + 0.5) * self.resolution
+            out.append(FrontierRegion(cells, (float(cx), float(cy)),
+                                      (int(cells[j, 0]), int(cells[j, 1])), int(len(cells))))
+        return out
+
+    def reachable_cell(self, point_xy: Tuple[float, float], epsilon: float,
+                       robot_xy: Tuple[float, float]) -> Optional[Cell]:
+        """Reachable(o): the known-free, traversable cell nearest `point_xy` within
+        `epsilon` metres of it that the robot at `robot_xy` can reach; None if none."""
+        px, py = float(point_xy[0]), float(point_xy[1])
+        rx, ry = float(robot_xy[0]), float(robot_xy[1])
+        if not all(math.isfinite(v) for v in (px, py, rx, ry)):
+            raise ValueError("reachable_cell needs finite points, got %r and %r"
+                             % (point_xy, robot_xy))
+        if not (epsilon >= 0 and math.isfinite(epsilon)):
+            raise ValueError("epsilon must be a finite distance >= 0, got %r" % (epsilon,))
+        start = self.world_to_cell(rx, ry)
+        if not self.in_bounds(start):
+            return None
+        cost = self.traversability()
+        key = (self.version, start)
+        cache = getattr(self, "_reach_cache", None)
+        if cache is None or cache[0] != key:
+            cache = (key, reachable_mask(cost, start))
+            self._reach_cache = cache
+        ok = cache[1] & self.free() & np.isfinite(cost)
+        cr = (py - self._origin[1]) / self.resolution
+        cc = (px - self._origin[0]) / self.resolution
+        return nearest_in_disc(ok, (cr, cc), epsilon / self.resolution)
+
+    def reachable(self, point_xy: Tuple[float, float], epsilon: float,
+                  robot_xy: Tuple[float, float]) -> bool:
+        return self.reachable_cell(point_xy, epsilon, robot_xy) is not None
+
+    # --- persistence -------------------------------------------------------------------
+
+    def save(self, path: str) -> None:
+        """Write the grid atomically (temp file, fsync, rename) as .npz."""
+        d = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(dir=d, prefix=".grid-", suffix=".npz")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez_compressed(fh, logodds=self.logodds, tref=self._tref,
+                                    semantic=self._semantic,
+                                    sem_tref=np.asarray(self._sem_tref, np.float64),
+                                    labels=np.asarray(self.labels, dtype=str),
+                                    origin=np.asarray(self._origin),
+                                    resolution=self.resolution, last_stamp=self.last_stamp)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path: str, settings: MappingConfig) -> "SemanticGrid":
+        """A grid saved by save(); ValueError if the file does not match the settings."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as exc:
+            raise ValueError("cannot read grid file %s: %s" % (path, exc))
+        need = {"logodds", "tref", "semantic", "sem_tref", "labels", "origin", "resolution"}
+        if not need <= set(data):
+            raise ValueError("grid file %s lacks %s" % (path, ", ".join(sorted(need - set(data)))))
+        if not math.isclose(float(data["resolution"]), settings.resolution):
+            raise ValueError("grid file %s has resolution %g m, settings say %g m"
+                             % (path, float(data["resolution"]), settings.resolution))
+        g = cls(settings, origin=tuple(data["origin"]))
+        g.logodds = data["logodds"].astype(np.float32)
+        g._tref = data["tref"].astype(np.float64)
+        g._mark = np.zeros(g.logodds.shape, np.int32)
+        g._semantic = data["semantic"].astype(np.float32)
+        g._sem_tref = [float(v) for v in data["sem_tref"]]
+        g._labels = {str(l): i for i, l in enumerate(data["labels"])}
+        g.last_stamp = float(data.get("last_stamp", 0.0))
+        return g

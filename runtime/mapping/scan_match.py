@@ -1,0 +1,180 @@
+"""Correlative scan matching (after Olson 2009) around the odometry / IMU prior.
+
+The map's occupied cells are turned into a likelihood field L = exp(-d^2 / 2 sigma^2),
+d the distance to the nearest occupied cell. A pose's score is the mean of L over the
+scan's end points placed from that pose (0..1; 1 = every return on a wall). The search is
+exhaustive: a coarse pass on the cell lattice over the whole window (every 1 deg in
+heading), then a fine pass around the best coarse pose at a quarter cell and 0.25 deg
+with bilinear interpolation. When the best score is below match_min_score, too few beams
+returned, or the map has too little structure, the prior is returned with ok=False: a
+wrong correction is worse than drift the next scans can still fix.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+from numba import njit
+
+from runtime.mapping.distance import distance_to_occupied
+from runtime.types import Pose, Scan, wrap_angle
+
+log = logging.getLogger(__name__)
+
+MAX_POINTS = 360
+MIN_POINTS = 20
+
+
+@dataclass(frozen=True)
+class MatchResult:
+    """pose: corrected LiDAR pose (the prior when ok is False); score: mean hit likelihood
+    at pose; prior_score: the same at the prior; points: beams used; reason: why a match
+    was rejected ("" when ok)."""
+
+    pose: Pose
+    score: float
+    ok: bool
+    prior_score: float = 0.0
+    points: int = 0
+    reason: str = ""
+
+
+@njit(cache=True, _nrt=False)
+def _coarse(field, xs, ys, ox, oy, res, px, py, pth, thetas, nxy, best):
+    """Exhaustive lattice search. best = [score, dx_cells, dy_cells, theta]."""
+    h, w = field.shape
+    n = xs.shape[0]
+    best[0] = -1.0
+    for ti in range(thetas.shape[0]):
+        th = pth + thetas[ti]
+        c = math.cos(th)
+        s = math.sin(th)
+        for dyi in range(-nxy, nxy + 1):
+            for dxi in range(-nxy, nxy + 1):
+                acc = 0.0
+                bx = (px - ox) / res + dxi
+                by = (py - oy) / res + dyi
+                for i in range(n):
+                    cx = bx + (c * xs[i] - s * ys[i]) / res
+                    cy = by + (s * xs[i] + c * ys[i]) / res
+                    ci = int(math.floor(cx))
+                    ri = int(math.floor(cy))
+                    if 0 <= ri < h and 0 <= ci < w:
+                        acc += field[ri, ci]
+                sc = acc / n
+                if sc > best[0]:
+                    best[0] = sc
+                    best[1] = dxi
+                    best[2] = dyi
+                    best[3] = thetas[ti]
+
+
+@njit(cache=True, _nrt=False)
+def _score_bilinear(field, xs, ys, ox, oy, res, px, py, th):
+    h, w = field.shape
+    n = xs.shape[0]
+    c = math.cos(th)
+    s = math.sin(th)
+    acc = 0.0
+    for i in range(n):
+        # field values sit at cell centres
+        cx = (px + c * xs[i] - s * ys[i] - ox) / res - 0.5
+        cy = (py + s * xs[i] + c * ys[i] - oy) / res - 0.5
+        c0 = int(math.floor(cx))
+        r0 = int(math.floor(cy))
+        if r0 < 0 or c0 < 0 or r0 + 1 >= h or c0 + 1 >= w:
+            continue
+        fx = cx - c0
+        fy = cy - r0
+        acc += ((1 - fx) * (1 - fy) * field[r0, c0] + fx * (1 - fy) * field[r0, c0 + 1]
+                + (1 - fx) * fy * field[r0 + 1, c0] + fx * fy * field[r0 + 1, c0 + 1])
+    return acc / n
+
+
+@njit(cache=True, _nrt=False)
+def _fine(field, xs, ys, ox, oy, res, px, py, pth, dxy, nxy, dth, nth, best):
+    best[0] = -1.0
+    for ti in range(-nth, nth + 1):
+        th = pth + ti * dth
+        for dyi in range(-nxy, nxy + 1):
+            for dxi in range(-nxy, nxy + 1):
+                sc = _score_bilinear(field, xs, ys, ox, oy, res, px + dxi * dxy,
+                                     py + dyi * dxy, th)
+                if sc > best[0]:
+                    best[0] = sc
+                    best[1] = px + dxi * dxy
+                    best[2] = py + dyi * dxy
+                    best[3] = th
+
+
+def likelihood_field(occupied: np.ndarray, resolution: float, sigma: float) -> np.ndarray:
+    d = distance_to_occupied(occupied) * resolution
+    return np.exp(-0.5 * (d / sigma) ** 2)
+
+
+def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = None,
+               window_theta: Optional[float] = None, min_score: Optional[float] = None,
+               sigma: Optional[float] = None) -> MatchResult:
+    """Align `scan` to `grid` (a SemanticGrid) near `prior_pose` (the LiDAR pose).
+
+    Windows default to settings.mapping.match_window_xy / match_window_deg; window_theta
+    is in radians. Integrate the scan at the returned pose afterwards.
+    """
+    cfg = grid.cfg
+    wxy = cfg.match_window_xy if window_xy is None else float(window_xy)
+    wth = math.radians(cfg.match_window_deg) if window_theta is None else float(window_theta)
+    smin = cfg.match_min_score if min_score is None else float(min_score)
+    sig = cfg.match_sigma if sigma is None else float(sigma)
+    if not (wxy >= 0 and wth >= 0 and sig > 0):
+        raise ValueError("match windows must be >= 0 and sigma > 0, got window_xy=%r "
+                         "window_theta=%r sigma=%r" % (wxy, wth, sig))
+    if not (math.isfinite(prior_pose.x) and math.isfinite(prior_pose.y)
+            and math.isfinite(prior_pose.theta)):
+        raise ValueError("prior pose must be finite, got %r" % (prior_pose,))
+    use = scan.valid & (np.asarray(scan.quality) > 0)
+    r = np.asarray(scan.ranges, np.float64)[use]
+    a = np.asarray(scan.angles, np.float64)[use]
+    if r.size > MAX_POINTS:  # evenly thinned: neighbouring beams carry the same wall
+        keep = np.linspace(0, r.size - 1, MAX_POINTS).astype(np.int64)
+        r, a = r[keep], a[keep]
+    xs = np.ascontiguousarray(r * np.cos(a))
+    ys = np.ascontiguousarray(r * np.sin(a))
+    if r.size < MIN_POINTS:
+        return MatchResult(prior_pose, 0.0, False, 0.0, int(r.size),
+                           "only %d returns (need %d)" % (r.size, MIN_POINTS))
+    occ = grid.occupied()
+    if int(occ.sum()) < MIN_POINTS:
+        return MatchResult(prior_pose, 0.0, False, 0.0, int(r.size),
+                           "map has too little structure to match against")
+    key = (grid.version, grid.geometry_version, sig)
+    cache = getattr(grid, "_match_field", None)
+    if cache is None or cache[0] != key:
+        cache = (key, likelihood_field(occ, grid.resolution, sig))
+        grid._match_field = cache
+    field = cache[1]
+    ox, oy = grid.origin
+    res = grid.resolution
+    prior_score = float(_score_bilinear(field, xs, ys, ox, oy, res, prior_pose.x,
+                                        prior_pose.y, prior_pose.theta))
+    nxy = int(math.ceil(wxy / res))
+    nth = int(math.ceil(math.degrees(wth)))
+    thetas = np.linspace(-wth, wth, 2 * nth + 1) if nth > 0 else np.zeros(1)
+    best = np.empty(4)
+    _coarse(field, xs, ys, ox, oy, res, prior_pose.x, prior_pose.y, prior_pose.theta,
+            thetas, nxy, best)
+    cx = prior_pose.x + best[1] * res
+    cy = prior_pose.y + best[2] * res
+    cth = prior_pose.theta + best[3]
+    dth_coarse = (thetas[1] - thetas[0]) if thetas.size > 1 else math.radians(1.0)
+    _fine(field, xs, ys, ox, oy, res, cx, cy, cth, res / 4.0, 4, dth_coarse / 4.0, 4, best)
+    score = float(best[0])
+    pose = Pose(float(best[1]), float(best[2]), wrap_angle(float(best[3])))
+    if score < smin:
+        return MatchResult(prior_pose, score, False, prior_score, int(r.size),
+                           "best score %.2f below match_min_score %.2f" % (score, smin))
+    if score < prior_score:  # the search includes the prior's neighbourhood; keep the prior
+        pose, score = prior_pose, prior_score
+    return MatchResult(pose, score, True, prior_score, int(r.size), "")
