@@ -1,0 +1,70 @@
+"""Correlative scan matcher: recovers a known offset, falls back to the prior when poor."""
+import math
+
+import numpy as np
+import pytest
+
+from mapping_scenes import box, cast, room_with_furniture
+from runtime.config import MappingConfig
+from runtime.mapping.grid import SemanticGrid
+from runtime.mapping.scan_match import match_scan
+from runtime.types import Pose, Scan
+
+
+@pytest.fixture(scope="module")
+def mapped_room():
+    g = SemanticGrid(MappingConfig(size=8.0, decay_half_life_s=0.0))
+    segs = room_with_furniture()
+    for k, (x, y, th) in enumerate([(0, 0, 0), (0.4, 0.3, 0.5), (-0.5, 0.2, -1.0),
+                                    (0.2, -0.6, 2.0)]):
+        g.integrate_scan(cast(segs, x, y, th, stamp=k), Pose(x, y, th))
+    return g, segs
+
+
+@pytest.mark.parametrize("truth,offset", [
+    ((0.31, -0.12, 0.4), (0.12, -0.08, math.radians(5))),
+    ((-0.83, 0.47, -2.2), (-0.15, 0.10, math.radians(-7))),
+    ((1.4, -0.9, 3.0), (0.05, 0.18, math.radians(3))),
+])
+def test_recovers_a_known_offset(mapped_room, truth, offset):
+    g, segs = mapped_room
+    scan = cast(segs, *truth, stamp=10.0)
+    prior = Pose(truth[0] + offset[0], truth[1] + offset[1], truth[2] + offset[2])
+    res = match_scan(g, scan, prior)
+    assert res.ok, res.reason
+    assert res.score > res.prior_score
+    assert math.hypot(res.pose.x - truth[0], res.pose.y - truth[1]) < 0.02
+    assert abs(math.remainder(res.pose.theta - truth[2], 2 * math.pi)) < math.radians(0.6)
+
+
+def test_prior_kept_when_it_is_already_right(mapped_room):
+    g, segs = mapped_room
+    res = match_scan(g, cast(segs, 0.1, 0.1, 0.2), Pose(0.1, 0.1, 0.2))
+    assert res.ok
+    assert math.hypot(res.pose.x - 0.1, res.pose.y - 0.1) < 0.015
+
+
+def test_falls_back_to_the_prior_when_the_scan_does_not_fit(mapped_room):
+    g, _ = mapped_room
+    other = cast(box(-0.7, -0.4, 0.9, 0.6), 0.0, 0.0, 0.0)  # a closet, not this room
+    prior = Pose(0.0, 0.0, 0.0)
+    res = match_scan(g, other, prior)
+    assert not res.ok and res.pose == prior and "below" in res.reason
+
+
+def test_falls_back_with_too_few_returns_or_an_empty_map(mapped_room):
+    g, segs = mapped_room
+    sparse = cast(segs, 0, 0, 0, n=10)
+    res = match_scan(g, sparse, Pose(0.0, 0.0, 0.0))
+    assert not res.ok and "returns" in res.reason
+    empty = SemanticGrid(MappingConfig(size=8.0))
+    res = match_scan(empty, cast(segs, 0, 0, 0), Pose(0.2, 0.0, 0.0))
+    assert not res.ok and res.pose == Pose(0.2, 0.0, 0.0) and "structure" in res.reason
+
+
+def test_rejects_bad_arguments(mapped_room):
+    g, segs = mapped_room
+    with pytest.raises(ValueError, match="prior pose"):
+        match_scan(g, cast(segs, 0, 0, 0), Pose(math.nan, 0, 0))
+    with pytest.raises(ValueError, match="sigma"):
+        match_scan(g, cast(segs, 0, 0, 0), Pose(0, 0, 0), sigma=0.0)
