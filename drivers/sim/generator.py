@@ -269,8 +269,9 @@ def _assign_types(rects: List[Rect], hall: int, rng: random.Random) -> List[str]
     idx.sort(key=lambda i: -(rects[i][2] - rects[i][0]) * (rects[i][3] - rects[i][1]))
     k = len(idx)
     pool = {1: ["living room"], 2: ["living room", rng.choice(["kitchen", "bedroom"])],
-            3: ["living room", "kitchen", "bedroom"],
-            4: ["living room", "kitchen", "bedroom", "bathroom"],
+            3: ["living room", "kitchen", rng.choice(["bedroom", "bedroom", "office"])],
+            4: ["living room", "kitchen", rng.choice(["bedroom", "bedroom", "office"]),
+                "bathroom"],
             5: ["living room", "kitchen", "bedroom", rng.choice(["office", "bedroom"]),
                 "bathroom"]}[k]
     types = ["hallway"] * len(rects)
@@ -474,7 +475,7 @@ def _living(b: _Builder, room: _Room) -> bool:
                          ("cell phone", 0.25)):
             if rng.random() < p:
                 _on(b, room, rng.choice(supports), label)
-        if rng.random() < 0.2:
+        if rng.random() < 0.3:
             _laptop_set(b, room, rng.choice(supports), 0.15, 0.3)
     if rng.random() < 0.25:
         _floor_anywhere(b, room, "sports ball")
@@ -512,7 +513,7 @@ def _bedroom(b: _Builder, room: _Room) -> None:
         anchor = wardrobe if wardrobe is not None and rng.random() < 0.6 else bed
         if anchor is not None:
             _floor_near(b, room, anchor, "suitcase")
-    if rng.random() < 0.3:
+    if rng.random() < 0.45:
         _desk(b, room, office=False)
     if rng.random() < 0.35:
         dresser = _wall_piece(b, room, False, "dresser", 1.0, 0.45, 0.8)
@@ -673,8 +674,7 @@ def _walls(rects: List[Rect], doors: List[Tuple[str, float, float, float, float]
             for i, w in enumerate(walls)]
 
 
-def _candidate(seed: int, rng: random.Random) -> Optional[Scene]:
-    n = rng.randint(2, 5)
+def _candidate(seed: int, n: int, rng: random.Random) -> Optional[Scene]:
     lay = _layout(rng, n)
     if lay is None:
         return None
@@ -794,9 +794,11 @@ def generate_scene(seed: int, accept: Optional[Callable[[Scene], bool]] = None) 
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError("scene seed must be an integer >= 0, got %r" % (seed,))
     check = accept or _acceptable
+    # The room count is fixed by the seed, so retries do not bias towards small flats.
+    n_rooms = random.Random(seed).randint(2, 5)
     for attempt in range(MAX_ATTEMPTS):
         rng = random.Random(seed * 1009 + attempt)
-        scene = _candidate(seed, rng)
+        scene = _candidate(seed, n_rooms, rng)
         if scene is not None and check(scene):
             return scene
     raise RuntimeError("no valid apartment for seed %d after %d attempts" % (seed, MAX_ATTEMPTS))

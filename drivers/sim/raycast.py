@@ -84,58 +84,96 @@ def _ray_circle(ox, oy, dx, dy, cx, cy, r):
 
 
 @njit(cache=True)
-def cast_rays(ox, oy, z, angles, boxes, circles, max_range, out_r, out_cos, out_ref):
-    """Nearest hit along each beam from (ox, oy) at height z (world angles, radians).
+def cast_rays(ox, oy, z, local, yaw0, boxes, circles, max_range, out_r, out_cos, out_ref):
+    """Nearest hit along each beam from (ox, oy) at height z.
 
+    local: beam angles sorted in [0, 2 pi) in the sensor frame; the world angle of beam i
+    is yaw0 + local[i]. Each primitive is tested only against the beams inside the angular
+    span of its bounding circle, so the cost grows with the beams that can hit it, not
+    with beams x primitives.
     out_r: range in metres (inf beyond max_range); out_cos: |cos| of the incidence angle
     (1 = head on); out_ref: reflectivity of the surface hit (0 when nothing was hit).
     """
+    n = local.shape[0]
+    two_pi = 2.0 * math.pi
+    dxs = np.empty(n)
+    dys = np.empty(n)
+    for i in range(n):
+        dxs[i] = math.cos(local[i] + yaw0)
+        dys[i] = math.sin(local[i] + yaw0)
+        out_r[i] = max_range
+        out_cos[i] = 0.0
+        out_ref[i] = 0.0
     nb = boxes.shape[0]
     nc = circles.shape[0]
-    for i in range(angles.shape[0]):
-        dx = math.cos(angles[i])
-        dy = math.sin(angles[i])
-        best = max_range
-        bcos = 0.0
-        bref = 0.0
-        for j in range(nb):
-            b = boxes[j]
-            if z < b[B_ZLO] or z > b[B_ZHI]:
+    for j in range(nb + nc):
+        jc = 0
+        if j < nb:
+            if z < boxes[j, B_ZLO] or z > boxes[j, B_ZHI]:
                 continue
-            t0, t1, axis = _ray_box(ox, oy, dx, dy, b)
-            if t1 < t0 or t1 < 0.0:
+            pcx = boxes[j, B_CX]
+            pcy = boxes[j, B_CY]
+            rad = math.sqrt(boxes[j, B_HX] ** 2 + boxes[j, B_HY] ** 2)
+        else:
+            jc = j - nb
+            if z < circles[jc, C_ZLO] or z > circles[jc, C_ZHI]:
                 continue
-            t = t0 if t0 > 0.0 else 0.0
-            if t < best:
-                best = t
-                if axis == 0:
-                    bcos = abs(b[B_C] * dx + b[B_S] * dy)
-                else:
-                    bcos = abs(-b[B_S] * dx + b[B_C] * dy)
-                bref = b[B_REF]
-        for j in range(nc):
-            cc = circles[j]
-            if z < cc[C_ZLO] or z > cc[C_ZHI]:
-                continue
-            t0, t1 = _ray_circle(ox, oy, dx, dy, cc[C_CX], cc[C_CY], cc[C_R])
-            if t1 < t0 or t1 < 0.0:
-                continue
-            t = t0 if t0 > 0.0 else 0.0
-            if t < best:
-                best = t
-                hx = ox + t * dx - cc[C_CX]
-                hy = oy + t * dy - cc[C_CY]
-                hn = math.sqrt(hx * hx + hy * hy)
-                bcos = abs(hx * dx + hy * dy) / hn if hn > 0 else 1.0
-                bref = cc[C_REF]
-        if best >= max_range:
+            pcx = circles[jc, C_CX]
+            pcy = circles[jc, C_CY]
+            rad = circles[jc, C_R]
+        dist = math.sqrt((pcx - ox) ** 2 + (pcy - oy) ** 2)
+        if dist - rad >= max_range:
+            continue
+        if dist <= rad * 1.0000001:
+            k0 = 0
+            count = n
+            lo = 0.0
+            hi = two_pi * 2.0
+        else:
+            half = math.asin(rad / dist)
+            lo = (math.atan2(pcy - oy, pcx - ox) - half - yaw0) % two_pi
+            hi = lo + 2.0 * half
+            k0 = np.searchsorted(local, lo)
+            count = n
+        off = 0.0
+        k = k0
+        for _ in range(count):
+            if k >= n:
+                k = 0
+                off = two_pi
+            a = local[k] + off
+            if a > hi:
+                break
+            dx = dxs[k]
+            dy = dys[k]
+            if j < nb:
+                t0, t1, axis = _ray_box(ox, oy, dx, dy, boxes[j])
+                if t1 >= t0 and t1 >= 0.0:
+                    t = t0 if t0 > 0.0 else 0.0
+                    if t < out_r[k]:
+                        out_r[k] = t
+                        if axis == 0:
+                            out_cos[k] = abs(boxes[j, B_C] * dx + boxes[j, B_S] * dy)
+                        else:
+                            out_cos[k] = abs(-boxes[j, B_S] * dx + boxes[j, B_C] * dy)
+                        out_ref[k] = boxes[j, B_REF]
+            else:
+                t0, t1 = _ray_circle(ox, oy, dx, dy, pcx, pcy, rad)
+                if t1 >= t0 and t1 >= 0.0:
+                    t = t0 if t0 > 0.0 else 0.0
+                    if t < out_r[k]:
+                        out_r[k] = t
+                        hx = ox + t * dx - pcx
+                        hy = oy + t * dy - pcy
+                        hn = math.sqrt(hx * hx + hy * hy)
+                        out_cos[k] = abs(hx * dx + hy * dy) / hn if hn > 0 else 1.0
+                        out_ref[k] = circles[jc, C_REF]
+            k += 1
+    for i in range(n):
+        if out_r[i] >= max_range:
             out_r[i] = _INF
             out_cos[i] = 0.0
             out_ref[i] = 0.0
-        else:
-            out_r[i] = best
-            out_cos[i] = bcos
-            out_ref[i] = bref
 
 
 @njit(cache=True)
