@@ -190,6 +190,7 @@ class Rp2040Link:
         self._motion: Optional[asyncio.Lock] = None
         self._tasks: List[asyncio.Task] = []
         self._closing = False
+        self._bye = False
 
     # -- public API ----------------------------------------------------------------------
 
@@ -208,6 +209,7 @@ class Rp2040Link:
             self._connected = asyncio.Event()
             self._motion = asyncio.Lock()
         self._closing = False
+        self._bye = False
         self.state = "connecting"
         try:
             info = await self._open_and_hello()
@@ -243,6 +245,9 @@ class Rp2040Link:
                 return PrimitiveResult(primitive, Outcome.ERROR, duration=self.clock.now() - t0,
                                        detail=str(exc))
             if ack[0] == "NAK":
+                if ack[1] == "E_NOSESSION":
+                    # The firmware forgot us (reset, session timeout): open a new session.
+                    self._lost("firmware has no session for us")
                 return PrimitiveResult(primitive, Outcome.ERROR, duration=self.clock.now() - t0,
                                        detail="firmware refused %s: %s" % (primitive, ack[1]))
             return await self._await_done(primitive, seq, p, t0)
@@ -300,6 +305,7 @@ class Rp2040Link:
         if self._closing and self.state == "closed":
             return
         if self.connected:
+            self._bye = True        # the SESSION_END that follows is ours
             try:
                 await self._command("STOP,%d")
                 await self._command("BYE,%d")
@@ -658,8 +664,7 @@ class Rp2040Link:
         self.last_event = ",".join(f)
         if name in ("BOOT", "SESSION_END"):
             # The firmware forgot our session (reboot, or it timed out): HELLO again.
-            if self.state == "connected" and not (name == "SESSION_END" and len(f) > 1
-                                                  and f[1] == "bye"):
+            if self.state == "connected" and not self._bye:
                 self._lost("firmware event %s" % ",".join(f))
         elif name == "WATCHDOG":
             log.warning("firmware watchdog stopped the motors (%s ms without a frame)",

@@ -1,0 +1,297 @@
+"""End to end: drivers/rp2040.py on a pty <-> the real firmware in `micropython`.
+
+The firmware runs its own control loop on the simulated HAL; the world side of the plant
+link (PlantLink) sees every tick's wheel travel and duty and can block wheels.
+Motion tests run the firmware's simulated time 2x faster (the driver's clock matches);
+watchdog timing is measured in real time in test_rp2040_watchdog.py.
+"""
+import asyncio
+import math
+import random
+
+import pytest
+import serial
+
+from drivers.rp2040 import LinkError, Rp2040Link, VersionMismatch, frame
+from drivers.sim.firmware_sim import FirmwareSim
+from drivers.sim.plant_link import PlantLink
+from runtime.clock import RealClock
+from runtime.config import Rp2040Config
+from runtime.types import Outcome, Primitive
+
+pytestmark = [pytest.mark.firmware, pytest.mark.hil, pytest.mark.timeout(60)]
+
+SCALE = 2.0
+TPR, WR, WB = 1400, 0.0325, 0.12
+M_PER_TICK = 2 * math.pi * WR / TPR
+
+
+class World:
+    """A plant callback whose wheels a test can block."""
+
+    def __init__(self):
+        self.blocked = (False, False)
+        self.calls = 0
+
+    def apply(self, dl, dr):
+        self.calls += 1
+        return self.blocked
+
+
+@pytest.fixture
+def world():
+    return World()
+
+
+@pytest.fixture
+def plant(world):
+    with PlantLink(world.apply) as p:
+        yield p
+
+
+@pytest.fixture
+def sim(plant):
+    s = FirmwareSim(plant=plant.address, time_scale=SCALE)
+    s.start()
+    yield s
+    s.close()
+
+
+async def _link(path, serial_factory=None, **cfg):
+    link = Rp2040Link(path, Rp2040Config(**cfg), RealClock(SCALE),
+                      serial_factory=serial_factory)
+    await link.connect()
+    return link
+
+
+@pytest.fixture
+async def link(sim):
+    lk = await _link(sim.path)
+    yield lk
+    await lk.close()
+
+
+async def _settled(plant, timeout=1.0):
+    """True once the plant's newest tick shows both duties at zero (next control tick)."""
+    return await asyncio.get_running_loop().run_in_executor(
+        None, plant.wait_for, lambda p: p.last_tick() is not None and not p.last_tick().driven,
+        timeout)
+
+
+def _driven_ticks(plant):
+    return sum(1 for t in list(plant.ticks) if t.driven)
+
+
+async def test_forward_10cm_expected_ticks(link, plant):
+    r = await link.execute(Primitive.forward(0.10))
+    assert r.outcome is Outcome.DONE, r
+    want = 0.10 / M_PER_TICK                     # 685.6 ticks
+    assert abs(r.ticks[0] - want) <= 0.02 * want and abs(r.ticks[1] - want) <= 0.02 * want
+    assert r.odom.x == pytest.approx(0.10, abs=0.003) and abs(r.odom.theta) < 0.02
+    # The world saw the same motion through the plant link.
+    assert plant.travel[0] == pytest.approx(0.10, abs=0.004)
+    assert plant.travel[1] == pytest.approx(0.10, abs=0.004)
+    assert 0.3 < r.duration < 3.0                # firmware-measured, simulated seconds
+    assert await _settled(plant)
+
+
+@pytest.mark.parametrize("angle", [math.pi / 2, -math.pi / 2])
+async def test_rotation_expected_ticks(link, angle):
+    r = await link.execute(Primitive.rotate(angle))
+    assert r.outcome is Outcome.DONE, r
+    want = abs(angle) * WB / 2 / M_PER_TICK      # 646 ticks per wheel, opposite signs
+    tl, tr = r.ticks
+    assert tl * angle < 0 and tr * angle > 0, r.ticks
+    assert abs(abs(tl) - want) <= 0.03 * want and abs(abs(tr) - want) <= 0.03 * want
+    assert r.odom.theta == pytest.approx(angle, abs=math.radians(3))
+    assert math.hypot(r.odom.x, r.odom.y) < 0.005
+
+
+async def test_stop_mid_motion_halts_wheels(link, plant):
+    task = asyncio.ensure_future(link.execute(Primitive.forward(0.50)))
+    assert await asyncio.get_running_loop().run_in_executor(
+        None, plant.wait_for, lambda p: p.travel[0] > 0.05, 5.0)
+    assert await link.stop() is True
+    r = await task
+    assert r.outcome is Outcome.ABORTED and "stop" in r.detail, r
+    assert 0.04 < r.ticks[0] * M_PER_TICK < 0.30
+    # Wheels spin down and stay still: no driven ticks, no more travel.
+    await asyncio.sleep(0.3)
+    before = tuple(plant.travel)
+    await asyncio.sleep(0.3)
+    assert tuple(plant.travel) == before
+    assert await _settled(plant)
+
+
+async def test_long_motion_survives_on_heartbeats(link):
+    # 0.5 m takes ~2.8 s of firmware time, nine times the watchdog: heartbeats feed it.
+    r = await link.execute(Primitive.forward(0.50))
+    assert r.outcome is Outcome.DONE, r
+    st = await link.query_status()
+    assert st["wd"] == 0 and st["motions"] == 1 and st["st"] == "idle"
+
+
+@pytest.mark.parametrize("blocked,outcome,reason", [
+    ((True, False), Outcome.STALLED, "left"),
+    ((False, True), Outcome.STALLED, "right"),
+    ((True, True), Outcome.BLOCKED, "both")])
+async def test_blocked_wheel_fails_the_primitive(link, world, plant, blocked, outcome, reason):
+    world.blocked = blocked
+    r = await link.execute(Primitive.forward(0.10))
+    assert r.outcome is outcome and not r.ok, r
+    assert reason in r.detail
+    for w in (0, 1):
+        if blocked[w]:
+            assert abs(r.ticks[w]) <= 2      # that wheel never turned
+    assert await _settled(plant)
+
+
+class _DropFirstMotionAck:
+    """A serial port that loses the first ACK of the first motion command (line noise)."""
+
+    def __init__(self, port):
+        self.ser = serial.Serial(port, timeout=0.05, exclusive=True)
+        self.armed = None
+        self.dropped = []
+        self._buf = b""
+
+    @property
+    def in_waiting(self):
+        return self.ser.in_waiting
+
+    def reset_input_buffer(self):
+        self.ser.reset_input_buffer()
+
+    def write(self, data):
+        if self.armed is None and (data.startswith(b"$FWD,") or data.startswith(b"$ROT,")):
+            self.armed = b"$ACK," + data.split(b",")[1] + b"*"
+        return self.ser.write(data)
+
+    def read(self, n):
+        self._buf += self.ser.read(n)
+        out = b""
+        while b"\n" in self._buf:
+            line, self._buf = self._buf.split(b"\n", 1)
+            if self.armed and not self.dropped and line.startswith(self.armed):
+                self.dropped.append(line)
+                continue
+            out += line + b"\n"
+        return out
+
+    def close(self):
+        self.ser.close()
+
+
+async def test_lost_ack_resends_same_seq_and_executes_once(sim):
+    port = {}
+
+    def factory(path):
+        port["p"] = _DropFirstMotionAck(path)
+        return port["p"]
+
+    link = await _link(sim.path, serial_factory=factory)
+    try:
+        r = await link.execute(Primitive.forward(0.10))
+        assert port["p"].dropped, "the test did not drop an ACK"
+        assert r.outcome is Outcome.DONE, r
+        assert link.counters["resent"] >= 1 and link.counters["dups"] >= 1
+        st = await link.query_status()
+        assert st["motions"] == 1 and st["dup"] >= 1       # executed once
+        want = 0.10 / M_PER_TICK
+        assert abs(st["tl"] - want) <= 0.02 * want        # one 10 cm, not two
+    finally:
+        await link.close()
+
+
+async def test_version_mismatch_is_a_clear_error(sim, monkeypatch):
+    import drivers.rp2040 as mod
+    monkeypatch.setattr(mod, "PROTOCOL_VERSION", 2)
+    link = Rp2040Link(sim.path, Rp2040Config(), RealClock(SCALE))
+    with pytest.raises(VersionMismatch) as ei:
+        await link.connect()
+    msg = str(ei.value)
+    assert "protocol 1" in msg and "protocol 2" in msg and "flash" in msg
+    assert link.state == "failed"
+    r = await link.execute(Primitive.forward(0.1))
+    assert r.outcome is Outcome.ERROR
+
+
+async def test_missing_port_is_a_clear_error(tmp_path):
+    link = Rp2040Link(str(tmp_path / "ttyACM9"), Rp2040Config(), RealClock())
+    with pytest.raises(LinkError) as ei:
+        await link.connect()
+    assert "cannot open" in str(ei.value) and "ttyACM9" in str(ei.value)
+
+
+async def test_no_motion_without_hello_over_the_wire(sim, plant):
+    ser = serial.Serial(sim.path, timeout=0.2)
+    try:
+        ser.reset_input_buffer()
+        ser.write(frame("FWD,5,100"))
+        line = ser.readline()
+        assert line.startswith(b"$NAK,5,E_NOSESSION*"), line
+    finally:
+        ser.close()
+    await asyncio.sleep(0.2)
+    assert _driven_ticks(plant) == 0
+
+
+# --- fuzz over the pty ---------------------------------------------------------------
+
+_PRINTABLE = bytes(c for c in range(32, 127) if c not in (36, 42))
+
+
+def _fuzz_items(rng, n, max_frame=120):
+    """(bytes, reason) pairs, one segment each (reason names as in the firmware STAT)."""
+    items = []
+    for i in range(n):
+        seq = 1000 + i
+        good = frame(rng.choice(["FWD,%d,100", "ROT,%d,90", "FWD,%d,-200"]) % seq)[:-2]
+        k = rng.randrange(6)
+        if k == 0:
+            b = bytes(rng.choice([c for c in range(256) if c not in (10, 13, 36)])
+                      for _ in range(rng.randrange(1, 60)))
+            if not b.strip(b" \t"):
+                b += b"x"
+            items.append((b + b"\n", "noise"))
+        elif k == 1:
+            items.append((good[:rng.randrange(1, len(good) - 1)] + b"\n", "bad_format"))
+        elif k == 2:
+            cs = int(good[-2:], 16)
+            items.append((good[:-2] + b"%02X" % ((cs + rng.randrange(1, 256)) % 256) + b"\n",
+                          "bad_checksum"))
+        elif k == 3:
+            items.append((b"$" + bytes(rng.choice(_PRINTABLE) for _ in range(
+                max_frame + rng.randrange(1, 80))) + b"*00\n", "oversize"))
+        elif k == 4:
+            i2 = rng.randrange(1, len(good) - 3)
+            items.append((good[:i2] + bytes([rng.choice([c for c in range(32) if c not in (10, 13)])]) + good[i2 + 1:] + b"\n",
+                          "bad_char"))
+        else:   # cut short by the next "$" (a frame with a wrong checksum)
+            cs = int(good[-2:], 16)
+            items.append((good[:rng.randrange(1, len(good))] + good[:-2]
+                          + b"%02X" % ((cs + 1) % 256) + b"\r\n", "truncated"))
+    return items
+
+
+async def test_fuzz_over_pty_no_motion_and_counted(link, plant):
+    rng = random.Random(7)
+    items = _fuzz_items(rng, 3000)
+    before = await link.query_status()
+    for i in range(0, len(items), 50):
+        link._write(b"".join(b for b, _ in items[i:i + 50]))
+        await asyncio.sleep(0.005)
+    await asyncio.sleep(0.3)
+    after = await link.query_status()
+    want = {}
+    for _, reason in items:
+        want[reason] = want.get(reason, 0) + 1
+    want["bad_checksum"] += want["truncated"]      # the frame that cut each one short
+    for reason in ("noise", "bad_format", "bad_checksum", "oversize", "bad_char", "truncated"):
+        assert after[reason] - before[reason] == want.get(reason, 0), (reason, before, after)
+    assert after["motions"] == before["motions"] == 0
+    assert after["txdrop"] == 0
+    assert _driven_ticks(plant) == 0
+    # Still obedient.
+    r = await link.execute(Primitive.forward(0.05))
+    assert r.outcome is Outcome.DONE, r
