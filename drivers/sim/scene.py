@@ -38,11 +38,14 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from drivers.sim.coco import COCO_ID
+
+_NUM_LIST = re.compile(r"\[\s*((?:-?[0-9.eE+-]+,?\s*)+)\]")
 
 FORMAT = "grip-r-scene"
 VERSION = 1
@@ -224,7 +227,10 @@ class Scene:
         }
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=1, sort_keys=False) + "\n"
+        text = json.dumps(self.to_dict(), indent=1, sort_keys=False)
+        # Keep number lists (points, sizes) on one line; deterministic and readable.
+        return _NUM_LIST.sub(lambda m: "[" + ", ".join(m.group(1).split()).replace(",,", ",")
+                             + "]", text) + "\n"
 
     @staticmethod
     def from_dict(d: Any) -> "Scene":
