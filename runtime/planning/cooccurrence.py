@@ -92,17 +92,41 @@ class CooccurrenceGraph:
         self.cluster_resolution = float(cluster_resolution)
         self._clustering: Optional[Clustering] = None
         self._weights: Optional[np.ndarray] = None
+        # label -> room type -> scenes (when scenes are typed rooms): explains clusters
+        self.room_types: Dict[str, Dict[str, int]] = {}
 
     # --- building -----------------------------------------------------------------
 
     @classmethod
     def from_scenes(cls, scenes: Iterable[Iterable[str]], provenance: Optional[Dict[str, Any]]
-                    = None, **kw: Any) -> "CooccurrenceGraph":
+                    = None, room_types: Optional[Sequence[Optional[str]]] = None,
+                    **kw: Any) -> "CooccurrenceGraph":
+        """The graph of these scenes; room_types (parallel to scenes) records what kind of
+        room each scene was, to explain the clusters."""
         scene_sets = [{_clean_label(l, "scene %d" % i) for l in s} for i, s in enumerate(scenes)]
+        if room_types is not None and len(room_types) != len(scene_sets):
+            raise KnowledgeGraphError("room_types: got %d for %d scenes, expected one per "
+                                      "scene" % (len(room_types), len(scene_sets)))
         g = cls(set().union(*scene_sets) if scene_sets else (), provenance, **kw)
-        for s in scene_sets:
+        for k, s in enumerate(scene_sets):
             g._add(s)
+            rt = room_types[k] if room_types is not None else None
+            if rt:
+                for l in s:
+                    h = g.room_types.setdefault(l, {})
+                    h[rt] = h.get(rt, 0) + 1
         return g
+
+    def dominant_room(self, labels: Iterable[str]) -> Optional[Tuple[str, float]]:
+        """The room type most of these labels' scenes were, and its share."""
+        total: Dict[str, int] = {}
+        for l in labels:
+            for rt, n in self.room_types.get(l, {}).items():
+                total[rt] = total.get(rt, 0) + n
+        if not total:
+            return None
+        rt, n = max(total.items(), key=lambda kv: (kv[1], kv[0]))
+        return rt, n / float(sum(total.values()))
 
     def _grow(self, new_labels: Iterable[str]) -> None:
         merged = sorted(set(self.labels) | set(new_labels))
@@ -242,6 +266,7 @@ class CooccurrenceGraph:
             "clustering": {"method": "louvain", "seed": c.seed, "resolution": c.resolution,
                            "modularity": c.modularity,
                            "clusters": [list(m) for m in c.communities]},
+            "room_types": {l: dict(sorted(h.items())) for l, h in sorted(self.room_types.items())},
         }
 
     @classmethod
@@ -308,6 +333,15 @@ class CooccurrenceGraph:
             if g._co[i, j]:
                 raise bad(where, p, "each pair listed once")
             g._co[i, j] = g._co[j, i] = c
+        rts = d.get("room_types", {})
+        if not isinstance(rts, dict):
+            raise bad("room_types", rts, "an object label -> {room type: scenes}")
+        for l, h in rts.items():
+            if l not in g._index or not isinstance(h, dict) or not all(
+                    isinstance(k, str) and isinstance(v, int) and not isinstance(v, bool)
+                    and v >= 0 for k, v in h.items()):
+                raise bad("room_types[%r]" % l, h, "a known label -> {room type: count}")
+            g.room_types[l] = dict(h)
         return g
 
     def save(self, path: str) -> None:
@@ -352,6 +386,13 @@ def scene_label_sets(scene: Any, unit: str = "room",
     Only objects whose label is in `vocabulary` count when one is given (structural
     furniture the detector cannot report must not enter the graph).
     """
+    return [labels for _, labels in typed_label_sets(scene, unit, vocabulary)]
+
+
+def typed_label_sets(scene: Any, unit: str = "room",
+                     vocabulary: Optional[Iterable[str]] = None
+                     ) -> List[Tuple[Optional[str], List[str]]]:
+    """(room type or None, labels) per room or per apartment of a simulator Scene."""
     if unit not in ("room", "apartment"):
         raise KnowledgeGraphError("unit: got %r, expected 'room' or 'apartment'" % (unit,))
     keep = set(vocabulary) if vocabulary is not None else None
@@ -362,7 +403,10 @@ def scene_label_sets(scene: Any, unit: str = "room",
             continue
         key = getattr(obj, "room", None) if unit == "room" else 0
         groups.setdefault(key, set()).add(label)
-    return [sorted(s) for _, s in sorted(groups.items(), key=lambda kv: str(kv[0])) if s]
+    rtype = {getattr(r, "id", None): getattr(r, "type", None)
+             for r in getattr(scene, "rooms", [])}
+    return [(rtype.get(k) if unit == "room" else None, sorted(s))
+            for k, s in sorted(groups.items(), key=lambda kv: str(kv[0])) if s]
 
 
 def parse_labels_file(path: str) -> List[List[str]]:
