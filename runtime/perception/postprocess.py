@@ -1,4 +1,7 @@
-"""Decode the Ultralytics YOLOv8 detection output and run class-aware NMS, in numpy.
+"""Decode the Ultralytics YOLOv8 detection output and run class-aware NMS.
+
+Both are pure functions of numpy arrays; the greedy NMS loop is a numba kernel (a crowded
+frame has thousands of candidates, and a Python loop over them would cost milliseconds).
 
 The YOLOv8 ONNX export ("output0") is 1 x (4 + nc) x anchors: per anchor the box centre
 and size (cx, cy, w, h) in network-input pixels, then one sigmoid score per class (no
@@ -10,6 +13,7 @@ from __future__ import annotations
 from typing import Optional, Tuple
 
 import numpy as np
+from numba import njit
 
 # Ultralytics' cap on candidates entering NMS: a degenerate frame cannot stall the loop.
 MAX_CANDIDATES = 30000
@@ -74,38 +78,58 @@ def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: Optional[np.ndarray],
         iou_threshold: float, max_detections: int = 300) -> np.ndarray:
     """Greedy class-aware NMS: indices of kept boxes, best score first.
 
-    A box is dropped when it overlaps a better box of the same class by IoU above
-    iou_threshold; boxes of different classes never suppress each other (each class is
-    shifted to its own region of the plane, Ultralytics' offset trick).
+    A box is dropped when it overlaps a better kept box of the same class by IoU above
+    iou_threshold; boxes of different classes never suppress each other. class_ids None
+    makes it class-agnostic.
     """
-    boxes = np.asarray(boxes, dtype=np.float32)
-    scores = np.asarray(scores, dtype=np.float32)
+    boxes = np.asarray(boxes, dtype=np.float64)
+    scores = np.asarray(scores, dtype=np.float64)
     n = scores.shape[0]
     if boxes.shape != (n, 4):
         raise ValueError("nms: boxes must be N x 4 for N = %d scores, got shape %s"
                          % (n, boxes.shape))
-    if n == 0:
+    if class_ids is None:
+        cls = np.zeros(n, np.int64)
+    else:
+        cls = np.asarray(class_ids).astype(np.int64)
+        if cls.shape != (n,):
+            raise ValueError("nms: class_ids must have shape (%d,), got %s" % (n, cls.shape))
+    if n == 0 or max_detections <= 0:
         return np.zeros(0, np.int64)
-    if class_ids is not None:
-        class_ids = np.asarray(class_ids)
-        if class_ids.shape != (n,):
-            raise ValueError("nms: class_ids must have shape (%d,), got %s"
-                             % (n, class_ids.shape))
-        # float64: the shifted coordinates must keep sub-pixel precision.
-        span = float(np.abs(boxes).max()) * 2.0 + 1.0
-        boxes = boxes.astype(np.float64) + (class_ids.astype(np.float64) * span)[:, None]
-    x1, y1, x2, y2 = boxes[:, 0], boxes[:, 1], boxes[:, 2], boxes[:, 3]
-    areas = np.clip(x2 - x1, 0.0, None) * np.clip(y2 - y1, 0.0, None)
     order = np.argsort(-scores, kind="stable")
-    keep = []
-    while order.size and len(keep) < max_detections:
-        i = order[0]
-        keep.append(i)
-        rest = order[1:]
-        iw = np.minimum(x2[i], x2[rest]) - np.maximum(x1[i], x1[rest])
-        ih = np.minimum(y2[i], y2[rest]) - np.maximum(y1[i], y1[rest])
-        inter = np.clip(iw, 0.0, None) * np.clip(ih, 0.0, None)
-        union = areas[i] + areas[rest] - inter
-        iou = inter / np.maximum(union, 1e-12)
-        order = rest[iou <= iou_threshold]
-    return np.asarray(keep, dtype=np.int64)
+    keep = np.empty(min(n, int(max_detections)), np.int64)
+    count = _greedy_nms(np.ascontiguousarray(boxes[order]), cls[order],
+                        float(iou_threshold), keep)
+    return order[keep[:count]]
+
+
+@njit(cache=True)
+def _greedy_nms(boxes, cls, iou_threshold, keep):  # pragma: no cover - compiled
+    """Boxes sorted best first; writes kept positions into keep, returns their count."""
+    n = boxes.shape[0]
+    suppressed = np.zeros(n, np.bool_)
+    count = 0
+    for i in range(n):
+        if suppressed[i]:
+            continue
+        keep[count] = i
+        count += 1
+        if count == keep.shape[0]:
+            break
+        x1, y1, x2, y2 = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3]
+        area = max(x2 - x1, 0.0) * max(y2 - y1, 0.0)
+        for j in range(i + 1, n):
+            if suppressed[j] or cls[j] != cls[i]:
+                continue
+            iw = min(x2, boxes[j, 2]) - max(x1, boxes[j, 0])
+            if iw <= 0.0:
+                continue
+            ih = min(y2, boxes[j, 3]) - max(y1, boxes[j, 1])
+            if ih <= 0.0:
+                continue
+            inter = iw * ih
+            union = area + max(boxes[j, 2] - boxes[j, 0], 0.0) * \
+                max(boxes[j, 3] - boxes[j, 1], 0.0) - inter
+            if inter > iou_threshold * union:  # IoU above the threshold, no division
+                suppressed[j] = True
+    return count
