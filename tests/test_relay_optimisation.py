@@ -73,6 +73,9 @@ def test_paper_objective_prefers_more_hops_and_penalty_counters_it():
     # one relay: a-b-g scores 1.0, ties the direct edge, which has fewer relays
     assert RelayPlanner(g, max_relays=1).best("g", "a").relays == ()
     assert RelayPlanner(g, max_relays=1, top_k=2).chains("g", "a")[1].relays == ("b",)
+    per = RelayPlanner(g, max_relays=3).best_per_length("g", "a")
+    assert [c.relays for c in per] == [(), ("b",), ("c", "d")]
+    assert [c.score for c in per] == pytest.approx([1.0, 1.0, 1.5])
     short = RelayPlanner(g, max_relays=3, hop_penalty=0.3).best("g", "a")
     assert short.relays == () and short.objective == pytest.approx(0.7)
     assert short.score == pytest.approx(1.0)

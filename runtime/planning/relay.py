@@ -215,11 +215,13 @@ class RelayPlanner:
 
     def chains(self, goal: str, start: Optional[str] = None, exclude: Iterable[str] = (),
                top_k: Optional[int] = None, max_relays: Optional[int] = None,
-               allowed: Optional[Iterable[str]] = None) -> List[RelayChain]:
+               allowed: Optional[Iterable[str]] = None,
+               min_relays: int = 0) -> List[RelayChain]:
         """The top-k chains from `start` (or from nowhere) to `goal`, best first.
 
         exclude: labels never used as relays (failed anchors); allowed: if given, the only
-        labels usable as relays.
+        labels usable as relays; min_relays: shortest chain considered (without a start
+        anchor a chain has at least one relay).
         """
         kg = self.kg
         g = kg.index(goal)
@@ -245,8 +247,8 @@ class RelayPlanner:
         w = kg.weights()
         adj = w > 0
         obj = np.where(adj, w - self.hop_penalty, 0.0)
-        min_relays = 1 if s < 0 else 0
-        if s < 0 and h == 0:
+        min_relays = max(int(min_relays), 1 if s < 0 else 0)
+        if min_relays > h:
             return []
         top_s = np.zeros(k)
         top_l = np.zeros(k, np.int64)
@@ -260,6 +262,17 @@ class RelayPlanner:
             seq = ([s] if s >= 0 else []) + [kg.index(x) for x in relays] + [g]
             ew = tuple(float(w[a, b]) for a, b in zip(seq[:-1], seq[1:]))
             out.append(RelayChain(start, relays, goal, ew, float(sum(ew)), float(top_s[r]), r))
+        return out
+
+    def best_per_length(self, goal: str, start: Optional[str] = None,
+                        exclude: Iterable[str] = ()) -> List[RelayChain]:
+        """The best chain for each number of relays 0 (or 1) .. max_relays: the paper's sum
+        grows with length, so this shows what each extra hop buys."""
+        ex = list(exclude)
+        out = []
+        for h in range(0 if start is not None else 1, self.max_relays + 1):
+            found = self.chains(goal, start, ex, top_k=1, max_relays=h, min_relays=h)
+            out += found
         return out
 
     def best(self, goal: str, start: Optional[str] = None,
@@ -302,6 +315,11 @@ class RelayPlanner:
             lines.append("  none: %s has no co-occurrence path%s within %d relays"
                          % (goal, " from " + start if start else "", self.max_relays))
         lines += ["  " + c.explain() for c in chains]
+        per = self.best_per_length(goal, start, exclude)
+        if per:
+            lines.append("Best chain per number of relays (mean w per edge):")
+            lines += ["  %d: %s (mean %.3f)" % (len(c.relays), " -> ".join(c.labels),
+                                                c.score / len(c.edge_weights)) for c in per]
         cands = self.candidates(goal, exclude, top=top_k or self.top_k)
         if cands:
             lines.append("Direct relay candidates by w(o, %s): %s" % (goal, ", ".join(
