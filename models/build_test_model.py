@@ -45,7 +45,7 @@ from onnx import TensorProto, helper, numpy_helper
 HERE = os.path.dirname(os.path.abspath(__file__))
 STRIDES = (8, 16, 32)
 REG_MAX = 16
-OPSET = 17
+OPSET = 13  # loads in onnxruntime 1.10 (JetPack 4.6)
 
 # Ultralytics' class ids for the two synthetic classes.
 TV_CLASS = 62
@@ -301,7 +301,7 @@ def _finish(g: Graph, out: str, imgsz: int, nc: int, description: str) -> onnx.M
         g.inits)
     model = helper.make_model(graph, producer_name="grip-r build_test_model.py",
                               opset_imports=[helper.make_opsetid("", OPSET)])
-    model.ir_version = 8
+    model.ir_version = 7
     names = coco_names()
     meta = {
         "description": description,

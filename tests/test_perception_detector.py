@@ -151,18 +151,17 @@ def test_missing_empty_truncated_and_garbage_models(tmp_path):
         Detector(cfg(model_path=str(tmp_path)))
 
 
-def const_model(path, in_shape, out_shape, names=None):
+def const_model(path, in_shape, out_shape, names=None, dtype=TensorProto.FLOAT):
     """A valid ONNX graph with the given input and (constant) output shapes."""
-    node = helper.make_node("ConstantOfShape",
-                            [helper.make_tensor("s", TensorProto.INT64, [len(out_shape)],
-                                                out_shape).name], ["output0"])
+    node = helper.make_node("ConstantOfShape", ["s"], ["output0"],
+                            value=helper.make_tensor("v", dtype, [1], [0.0]))
     shape = helper.make_tensor("s", TensorProto.INT64, [len(out_shape)], out_shape)
     g = helper.make_graph([node], "g",
-                          [helper.make_tensor_value_info("images", TensorProto.FLOAT, in_shape)],
-                          [helper.make_tensor_value_info("output0", TensorProto.FLOAT,
-                                                         out_shape)], [shape])
-    m = helper.make_model(g, opset_imports=[helper.make_opsetid("", 17)])
-    m.ir_version = 8
+                          [helper.make_tensor_value_info("images", dtype, in_shape)],
+                          [helper.make_tensor_value_info("output0", dtype, out_shape)],
+                          [shape])
+    m = helper.make_model(g, opset_imports=[helper.make_opsetid("", 13)])
+    m.ir_version = 7
     if names is not None:
         m.metadata_props.append(onnx.StringStringEntryProto(key="names", value=repr(names)))
     onnx.save(m, str(path))
@@ -180,6 +179,14 @@ def test_wrong_shaped_models(tmp_path, in_shape, out_shape, match):
     path = const_model(tmp_path / "m.onnx", in_shape, out_shape)
     with pytest.raises(ModelError, match=match):
         Detector(cfg(model_path=path))
+
+
+def test_fp16_export_is_accepted(tmp_path):
+    path = const_model(tmp_path / "h.onnx", [1, 3, 320, 320], [1, 84, 2100],
+                       dtype=TensorProto.FLOAT16)
+    d = Detector(cfg(model_path=path))
+    blob, _ = d.preprocess(scene(64, 48, []))
+    assert blob.dtype == np.float16 and d.detect(scene(64, 48, [])) == []
 
 
 def test_transposed_output_layout_is_accepted(tmp_path):
