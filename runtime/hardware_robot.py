@@ -130,7 +130,7 @@ class HardwareRobot(Robot):
             from drivers.rp2040 import Rp2040Link
         except ImportError as exc:
             raise RobotError("the RP2040 link driver (drivers/rp2040.py) is missing: %s" % exc)
-        link = Rp2040Link(port, cfg, self.clock)
+        link = Rp2040Link(port, cfg, self.clock, geometry=self.settings.robot)
         try:
             await link.connect()
         except Exception as exc:

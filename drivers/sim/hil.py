@@ -20,13 +20,15 @@ any object with the SimWorld methods used here (drivers/sim/box_room.BoxRoom in 
 """
 from __future__ import annotations
 
+import collections
 import logging
+import math
 import os
 import shutil
 import tempfile
 import threading
 import time
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Deque, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -34,11 +36,14 @@ from drivers.sim.camera_fake import FrameServer
 from drivers.sim.lidar_fake import RplidarFake
 from drivers.sim.mpu9250_fake import Mpu9250Bus
 from runtime.config import Settings
+from runtime.types import wrap_angle
 
 log = logging.getLogger(__name__)
 
 # Without a plant tick for this long (real seconds) the wheels are taken to be at rest.
 REST_AFTER_S = 0.1
+# Window (simulated seconds) over which the IMU fake's true rates are taken.
+RATE_WINDOW_S = 0.03
 
 
 def build_world(settings: Settings) -> Any:
@@ -76,6 +81,9 @@ class HilRig:
         self.rp2040_port = ""
         self._last_tick = time.monotonic()
         self._moving = False
+        self._hist: Deque[Tuple[float, float, float]] = collections.deque(maxlen=64)
+        self._last_theta = 0.0
+        self._last_xy = (0.0, 0.0)
         self.started = False
 
     # --- world access (all under the lock) ---------------------------------------------
@@ -86,14 +94,54 @@ class HilRig:
         return s.angles, s.ranges
 
     def _imu_source(self) -> Tuple[Any, Any, Any, float]:
+        now = time.monotonic()
         with self.lock:
-            if self._moving and time.monotonic() - self._last_tick > REST_AFTER_S:
+            if self._moving and now - self._last_tick > REST_AFTER_S:
                 self._moving = False
                 hold = getattr(self.world, "hold", None)
                 if hold is not None:
                     hold()
-            s = self.world.imu_sample(time.monotonic())
-        return s.accel, s.gyro, s.mag, s.temperature
+            s = self.world.imu_sample(now)
+            w_world = float(getattr(self.world, "angular_velocity",
+                                    getattr(self.world, "yaw_rate", 0.0)))
+            v_world = float(getattr(self.world, "linear_velocity",
+                                    getattr(self.world, "speed", 0.0)))
+            w, v = self._rates(now)
+        # The world's rates come from one tick's travel over that tick's (jittery) arrival
+        # interval, so sampling them is biased; a gyro measures the heading's derivative.
+        # Replace the true-rate part of the reading by the heading's change over a short
+        # window, which integrates back to exactly the heading the world turned.
+        gyro = (s.gyro[0], s.gyro[1], s.gyro[2] - w_world + w)
+        accel = (s.accel[0], s.accel[1] - v_world * w_world + v * w, s.accel[2])
+        return accel, gyro, s.mag, s.temperature
+
+    def _rates(self, now: float) -> Tuple[float, float]:
+        """Yaw rate and speed from the pose history over the last RATE_WINDOW_S."""
+        if len(self._hist) < 2:
+            return 0.0, 0.0
+        h = np.asarray(self._hist)
+        if now - h[-1, 0] > REST_AFTER_S:  # no ticks: the wheels stand still
+            return 0.0, 0.0
+        win = RATE_WINDOW_S / self.time_scale
+        # End the window at the newest tick, not at `now`: the travel since that tick is
+        # not known yet, and a window ending at `now` would drop it (rates read low).
+        t_ref = min(now, float(h[-1, 0]))
+        th = np.interp([t_ref - win, t_ref], h[:, 0], h[:, 1])
+        ds = np.interp([t_ref - win, t_ref], h[:, 0], h[:, 2])
+        return (float(th[1] - th[0]) / RATE_WINDOW_S, float(ds[1] - ds[0]) / RATE_WINDOW_S)
+
+    def _record(self, now: float) -> None:
+        p = self.world.pose
+        if self._hist:
+            t_last, th_last, s_last = self._hist[-1]
+            dth = wrap_angle(p.theta - self._last_theta)
+            ds = math.hypot(p.x - self._last_xy[0], p.y - self._last_xy[1])
+            fwd = math.cos(math.atan2(p.y - self._last_xy[1], p.x - self._last_xy[0])
+                           - p.theta) >= 0 if ds > 0 else True
+            self._hist.append((now, th_last + dth, s_last + (ds if fwd else -ds)))
+        else:
+            self._hist.append((now, p.theta, 0.0))
+        self._last_theta, self._last_xy = p.theta, (p.x, p.y)
 
     def _render(self, width: int, height: int) -> np.ndarray:
         with self.lock:
@@ -106,10 +154,13 @@ class HilRig:
             dt = min(max((now - self._last_tick) * self.time_scale, 1e-3), 0.1)
             self._last_tick = now
             self._moving = d_left != 0.0 or d_right != 0.0
+            if not self._hist:
+                self._record(now - dt / self.time_scale)
             try:
                 _, _, blocked = self.world.move_wheels(d_left, d_right, dt)
             except TypeError:  # a world without the dt argument (BoxRoom)
                 _, _, blocked = self.world.move_wheels(d_left, d_right)
+            self._record(now)
         return bool(blocked), bool(blocked)
 
     # --- lifecycle ---------------------------------------------------------------------
