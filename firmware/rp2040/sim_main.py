@@ -31,7 +31,12 @@ def main():
         sys.exit(2)
     from hal_sim import SimHal
     import app
+    import time
     app.run(cfg, SimHal(cfg))
+    # REPL requested. A board keeps its USB port and shows the prompt; here the process
+    # ends, and a pty loses unread data when its master closes: linger so the host reads
+    # the last replies first.
+    time.sleep_ms(500)
 
 
 main()
