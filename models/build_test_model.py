@@ -18,7 +18,7 @@ synthetic (default, shipped as models/test_yolov8.onnx):
     The class head scores "tv" for white and "backpack" for red rectangles, highest at
     the anchor nearest the centre, and gates out levels whose distances leave the range
     the 16 DFL bins can encode. Exact for axis-aligned rectangles at least ~2 cells of a
-    level on each side (>= 40 px at 320 input); rectangles touching each other merge.
+    level on each side (>= ~48 px at the input); rectangles touching each other merge.
 
 yolov8n (random weights, for benchmarks; ~13 MB, built on demand, not shipped):
     The YOLOv8n architecture (Conv-BN-SiLU folded, C2f, SPPF, PAN neck, decoupled head,
