@@ -287,7 +287,7 @@ def _assign_types(rects: List[Rect], hall: int, rng: random.Random) -> List[str]
 # --- furnishing -----------------------------------------------------------------------
 
 def _on(b: _Builder, room: _Room, support: dict, label: str, near_item: Optional[dict] = None,
-        tries: int = 25, geom: Optional[Tuple[Tuple[float, float, float], str]] = None,
+        tries: int = 60, geom: Optional[Tuple[Tuple[float, float, float], str]] = None,
         material: str = "matte") -> Optional[dict]:
     """Place a small COCO object on the support's top surface (geom overrides its size)."""
     rng = b.rng
@@ -297,10 +297,14 @@ def _on(b: _Builder, room: _Room, support: dict, label: str, near_item: Optional
     for _ in range(tries):
         yaw = support["yaw"] + rng.uniform(-0.35, 0.35)
         if near_item is not None:
+            # Just beside the item: the gap between the two footprints is 1-15 cm.
             na = near_item["_aabb"]
             cx, cy = 0.5 * (na[0] + na[2]), 0.5 * (na[1] + na[3])
             ang = rng.uniform(-math.pi, math.pi)
-            dist = rng.uniform(0.22, 0.40)
+            ext_a = 0.5 * abs(math.cos(ang)) * (na[2] - na[0]) + \
+                0.5 * abs(math.sin(ang)) * (na[3] - na[1])
+            ext_b = 0.5 * abs(math.cos(ang)) * size[0] + 0.5 * abs(math.sin(ang)) * size[1]
+            dist = ext_a + ext_b + rng.uniform(0.01, 0.15)
             x, y = cx + dist * math.cos(ang), cy + dist * math.sin(ang)
         else:
             x, y = rng.uniform(top[0], top[2]), rng.uniform(top[1], top[3])
@@ -476,7 +480,7 @@ def _living(b: _Builder, room: _Room) -> bool:
             if rng.random() < p:
                 _on(b, room, rng.choice(supports), label)
         if rng.random() < 0.3:
-            _laptop_set(b, room, rng.choice(supports), 0.15, 0.3)
+            _laptop_set(b, room, rng.choice(supports), 0.3, 0.4)
     if rng.random() < 0.25:
         _floor_anywhere(b, room, "sports ball")
     return dining
@@ -543,7 +547,7 @@ def _desk(b: _Builder, room: _Room, office: bool) -> None:
             _overlap(box, k) for k in room.keepout):
         b.add(room, True, "chair", fx, fy, 0.0, yaw + math.pi, (0.5, 0.5, 0.9), "legs")
     if rng.random() < (0.7 if office else 0.5):
-        _laptop_set(b, room, desk, 0.55, 0.65)
+        _laptop_set(b, room, desk, 0.7, 0.75)
     elif rng.random() < 0.6:
         # A desktop: the monitor is a COCO "tv", with keyboard and mouse in front.
         kb = _on(b, room, desk, "keyboard")
