@@ -162,12 +162,13 @@ class Rp2040Link:
     """Async link to the firmware. See the module docstring for the API."""
 
     def __init__(self, port: str, config: Any, clock: Clock, *, geometry: Any = None,
-                 reconnect_s: float = 0.5, serial_factory: Any = None) -> None:
+                 reconnect_s: Optional[float] = None, serial_factory: Any = None) -> None:
         self.port = port
         self.config = config
         self.clock = clock
         self.geometry = geometry            # RobotConfig (wheel_radius, wheel_base) to check
-        self.reconnect_s = reconnect_s
+        self.reconnect_s = (reconnect_s if reconnect_s is not None
+                            else getattr(config, "reconnect_s", 0.5))
         self._serial_factory = serial_factory
         self.info: Optional[FirmwareInfo] = None
         self.state = "closed"               # closed, connecting, connected, reconnecting, failed

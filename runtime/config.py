@@ -58,6 +58,8 @@ class Rp2040Config:
     retries: int = _f(3, "resends of an unacknowledged command before giving up", lo=0, hi=20)
     motion_timeout_s: float = _f(10.0, "longest a primitive may take to complete",
                                  lo=0.5, hi=120.0, unit="s")
+    reconnect_s: float = _f(0.5, "pause between attempts to reopen a vanished port",
+                            lo=0.05, hi=30.0, unit="s")
 
 
 @dataclass
