@@ -12,7 +12,7 @@ For network inputs 320 and 640, on a 640x480 BGR camera frame with six objects:
         clusters), against the usual OpenCV post-processing (transpose, per-anchor class
         max, cv2.dnn.NMSBoxesBatched) on the same tensors, checked to keep the same boxes.
 
-    python bench/bench_detector.py [--repeat 30]
+    python bench/bench_detector.py [--repeat 30] [--threads 1]
 """
 from __future__ import annotations
 
@@ -119,19 +119,24 @@ def timed(fn, repeat):
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
+    timed.best = min(ts) * 1e3  # the least disturbed run, shown for inference
     return statistics.median(ts) * 1e3
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=30)
+    ap.add_argument("--threads", type=int, default=0,
+                    help="onnxruntime intra-op threads (0: its default, one per core); 1 is "
+                         "steadier on a shared machine")
     args = ap.parse_args()
     builder = load_builder()
     img = frame()
     tmp = tempfile.mkdtemp(prefix="bench_detector_")
     rows = []
-    print("CPU, onnxruntime %s, %d cores visible; median of %d runs, ms"
-          % (__import__("onnxruntime").__version__, os.cpu_count(), args.repeat))
+    print("CPU, onnxruntime %s, %d cores visible, %s intra-op threads; median of %d runs, ms"
+          % (__import__("onnxruntime").__version__, os.cpu_count(),
+             args.threads or "default", args.repeat))
     for size in (320, 640):
         syn_path = os.path.join(tmp, "syn%d.onnx" % size)
         y8_path = os.path.join(tmp, "y8n%d.onnx" % size)
@@ -140,6 +145,7 @@ def main() -> int:
         builder.save(y8, y8_path)
         p = Settings().perception
         p.input_size = size
+        p.threads = args.threads
         p.model_path = syn_path
         det_syn = Detector(p)
         p.model_path = y8_path
@@ -151,7 +157,9 @@ def main() -> int:
         out_crowd = crowded(out_syn.shape[2], info)
         t_pre = timed(lambda: det_syn.preprocess(img), args.repeat)
         t_inf_syn = timed(lambda: det_syn.infer(blob), args.repeat)
+        best_syn = timed.best
         t_inf_y8 = timed(lambda: det_y8.infer(blob), max(5, args.repeat // 3))
+        best_y8 = timed.best
         res = {}
         for name, out in (("frame", out_syn), ("yolov8n-rand", out_y8), ("crowded", out_crowd)):
             ours = det_syn.postprocess(out, info)
@@ -166,8 +174,10 @@ def main() -> int:
         print("\ninput %d (%d anchors), frame 640x480, %d detections on the frame"
               % (size, out_syn.shape[2], len(dets)))
         print("  pre-processing (letterbox + blob)          %8.3f" % t_pre)
-        print("  inference, synthetic test graph %5.2f GFLOPs %8.3f" % (gf_syn, t_inf_syn))
-        print("  inference, yolov8n random      %5.2f GFLOPs %8.3f" % (gf_y8, t_inf_y8))
+        print("  inference, synthetic test graph %5.2f GFLOPs %8.3f  (best %.3f)"
+              % (gf_syn, t_inf_syn, best_syn))
+        print("  inference, yolov8n random      %5.2f GFLOPs %8.3f  (best %.3f)"
+              % (gf_y8, t_inf_y8, best_y8))
         for name, (n, t_ours, t_cv, same) in res.items():
             print("  post-processing, %-13s %4d kept: ours %7.3f  opencv %7.3f  "
                   "ours/opencv %.2f  same boxes %s" % (name, n, t_ours, t_cv, t_ours / t_cv,

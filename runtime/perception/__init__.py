@@ -7,6 +7,7 @@
     localise.py     localise(): box + LiDAR scan + pose -> ObjectObservation (world)
     object_sizes.py typical object heights for the box-size range fallback
     vocabulary.py   Vocabulary: instruction -> detector label, label similarity
+    pipeline.py     PerceptionPipeline: a Frame (+ scan, pose) -> detections, observations
 
 Submodules are imported on use: the detector pulls in onnxruntime, which the rest of the
 core (and the tests of the vocabulary) do not need.
