@@ -54,7 +54,7 @@ def _update_vertex(g, rhs, heap, pos, k1, k2, size, u, wp, sr, sc, km):
 
 
 @njit(cache=True, _nrt=False)
-def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km):
+def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km, ties):
     """ComputeShortestPath() on the flat padded grid; returns the number of expansions."""
     sr = s // wp
     sc = s - sr * wp
@@ -64,9 +64,21 @@ def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km):
         ks1 = ms + km
         ko1 = k1[0]
         ko2 = k2[0]
-        if not (ko1 < ks1 or (ko1 == ks1 and ko2 < ms) or rhs[s] > g[s]):
-            break
         u = heap[0]
+        # Keys are sums of floats, so an exact tie on k1 (which k2 must break) can come
+        # out an ulp either way and leave a vertex that k2 should have put first below
+        # the top. k1 is therefore compared with a tolerance; a tie can still be
+        # misordered in the heap itself, so plan() checks the extracted path and, if a
+        # tie left it incomplete, resumes with ties=True, which expands every vertex
+        # tied with the start (never wrong, only more work).
+        if ks1 < np.inf:
+            tol = 1e-9 * (1.0 + ks1)
+            if ties:
+                go = ko1 <= ks1 + tol
+            else:
+                go = ko1 < ks1 - tol or (ko1 <= ks1 + tol and ko2 < ms)
+            if not (go or rhs[s] > g[s] or (u == s and g[s] != rhs[s])):
+                break
         ur = u // wp
         mu = min(g[u], rhs[u])
         kn1 = mu + octile(sr, sc, ur, u - ur * wp) + km
@@ -305,7 +317,7 @@ class DStarLite:
         gi = self._index(t)
         si = self._index(s)
         exp = _compute(self._cp, self._wp, self._offs, self._g, self._rhs, self._heap,
-                       self._pos, self._k1, self._k2, self._size, si, gi, self._km)
+                       self._pos, self._k1, self._k2, self._size, si, gi, self._km, False)
         self.last_expansions = int(exp)
         if s == t:
             return PlanResult([s], 0.0, True, "start is the goal", int(exp))
@@ -317,8 +329,16 @@ class DStarLite:
             return PlanResult([], math.inf, False,
                               "goal %r is not connected to start %r through passable cells"
                               % (t, s), int(exp))
+        best = float(self._rhs[si])
         n, total = _extract(self._cp, self._wp, self._offs, self._g, si, gi, self._out)
-        if n == 0:  # cannot happen with a consistent search; report rather than loop
+        if n == 0 or not math.isclose(total, best, rel_tol=1e-9, abs_tol=1e-9):
+            exp += _compute(self._cp, self._wp, self._offs, self._g, self._rhs, self._heap,
+                            self._pos, self._k1, self._k2, self._size, si, gi, self._km,
+                            True)
+            n, total = _extract(self._cp, self._wp, self._offs, self._g, si, gi, self._out)
+        self.last_expansions = int(exp)
+        if n == 0:  # cannot happen after the tie pass; report rather than loop
+            log.warning("D* Lite path extraction failed from %r to %r", s, t)
             return PlanResult([], math.inf, False, "path extraction failed", int(exp))
         path = [(int(r), int(c)) for r, c in self._out[:n]]
         return PlanResult(path, float(total), True, "ok", int(exp))
