@@ -1,0 +1,118 @@
+"""path_to_primitives: axis-aligned forward / 90 deg primitives that follow a cell path."""
+import math
+
+import numpy as np
+import pytest
+
+from runtime.config import MappingConfig
+from runtime.mapping.grid import SemanticGrid
+from runtime.planning.astar import astar
+from runtime.planning.primitives import execute, path_to_primitives
+from runtime.types import Pose, Primitive, PrimitiveKind
+
+
+def kinds(prims):
+    return ["F" if p.kind is PrimitiveKind.FORWARD else ("L" if p.amount > 0 else "R")
+            for p in prims]
+
+
+def cell_world(cell, res=0.05):
+    return ((cell[1] + 0.5) * res, (cell[0] + 0.5) * res)
+
+
+def test_straight_path_is_forward_steps():
+    path = [(10, c) for c in range(10, 31)]  # 20 cells = 1.0 m along +x
+    start = Pose(*cell_world((10, 10)), 0.0)
+    prims = path_to_primitives(path, start, 0.05)
+    assert kinds(prims) == ["F"] * 10
+    assert all(p.amount == pytest.approx(0.10) for p in prims)
+    end = execute(start, prims)[-1]
+    assert (end.x, end.y) == pytest.approx(cell_world((10, 30)))
+
+
+def test_l_shaped_path_turns_left_once():
+    path = [(10, c) for c in range(10, 21)] + [(r, 20) for r in range(11, 21)]
+    start = Pose(*cell_world((10, 10)), 0.0)
+    prims = path_to_primitives(path, start, 0.05)
+    assert kinds(prims) == ["F"] * 5 + ["L"] + ["F"] * 5
+    assert prims[5].amount == pytest.approx(math.pi / 2)
+
+
+def test_goal_behind_the_robot_turns_around_with_two_quarter_turns():
+    path = [(10, c) for c in range(20, 9, -1)]
+    start = Pose(*cell_world((10, 20)), 0.0)
+    prims = path_to_primitives(path, start, 0.05)
+    assert kinds(prims) == ["L", "L"] + ["F"] * 5
+    end = execute(start, prims)[-1]
+    assert (end.x, end.y) == pytest.approx(cell_world((10, 10)))
+
+
+def test_diagonal_paths_become_a_staircase_that_ends_near_the_goal():
+    cost = np.ones((60, 60))
+    res = astar(cost, (5, 5), (45, 38))
+    start = Pose(*cell_world((5, 5)), 0.0)
+    prims = path_to_primitives(res.path, start, 0.05)
+    poses = execute(start, prims)
+    gx, gy = cell_world((45, 38))
+    assert math.hypot(poses[-1].x - gx, poses[-1].y - gy) <= 0.10 / math.sqrt(2) + 1e-9
+    # every primitive is one of the two kinds, turns are exactly +-90 deg
+    assert set(kinds(prims)) <= {"F", "L", "R"}
+    assert all(abs(p.amount) == pytest.approx(math.pi / 2) for p in prims
+               if p.kind is PrimitiveKind.ROTATE)
+
+
+def test_staircase_stays_on_traversable_cells_around_obstacles():
+    g = SemanticGrid(MappingConfig(size=4.0, inflation_radius=0.10, cost_scale=0.0))
+    g.logodds[:] = -2.0
+    g.logodds[20:60, 40:44] = 3.0  # a cabinet between robot and goal
+    cost = g.traversability()
+    s, t = (30, 20), (50, 65)
+    plan = astar(cost, s, t)
+    assert plan.reachable
+    start = Pose(*g.cell_to_world(*s), 0.0)
+    prims = path_to_primitives(plan.path, start, g)
+    poses = execute(start, prims)
+    for a, b in zip(poses, poses[1:]):
+        for f in np.linspace(0, 1, 9):
+            x, y = a.x + f * (b.x - a.x), a.y + f * (b.y - a.y)
+            assert math.isfinite(cost[g.world_to_cell(x, y)]), (x, y)
+    gx, gy = g.cell_to_world(*t)
+    assert math.hypot(poses[-1].x - gx, poses[-1].y - gy) <= 0.075
+
+
+def test_lattice_follows_the_robots_own_heading():
+    theta = math.radians(30)
+    start = Pose(0.025, 0.025, theta)
+    # a straight path of cells along the 30 deg heading
+    pts = [(0.025 + d * math.cos(theta), 0.025 + d * math.sin(theta))
+           for d in np.arange(0, 1.0, 0.02)]
+    path = []
+    for x, y in pts:
+        c = (int(math.floor(y / 0.05)), int(math.floor(x / 0.05)))
+        if not path or path[-1] != c:
+            if path and max(abs(c[0] - path[-1][0]), abs(c[1] - path[-1][1])) > 1:
+                path.append((path[-1][0], c[1]))
+            path.append(c)
+    prims = path_to_primitives(path, start, 0.05)
+    assert kinds(prims).count("F") >= 8 and kinds(prims)[:8] == ["F"] * 8
+
+
+def test_empty_and_single_cell_paths_need_no_motion():
+    assert path_to_primitives([], Pose(), 0.05) == []
+    assert path_to_primitives([(3, 3)], Pose(0.175, 0.175, 0.0), 0.05) == []
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(path_cells=[(0, 0), (0, 2)]), "not 8-neighbours"),
+    (dict(path_cells=[(0, 0), "x"]), "pair"),
+    (dict(rotate_step=math.pi / 4), "not supported"),
+    (dict(forward_step=0.0), "forward_step"),
+    (dict(grid=-1.0), "resolution"),
+    (dict(start_pose=Pose(math.nan, 0, 0)), "start pose"),
+])
+def test_bad_inputs_are_rejected(kwargs, match):
+    args = dict(path_cells=[(0, 0), (0, 1), (0, 2)], start_pose=Pose(0.025, 0.025, 0.0),
+                grid=0.05)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        path_to_primitives(**args)
