@@ -188,6 +188,10 @@ class SceneGraph:
         self.next_id = 1
         self.stamp = 0.0
         self._edges: Optional[List[Edge]] = None
+        # structure-of-arrays view of the nodes (ids, positions, embeddings), rebuilt when
+        # nodes are added or pruned, patched in place when one is fused
+        self._arr: Optional[Tuple[List[int], np.ndarray, np.ndarray]] = None
+        self._rel: Optional[Tuple[List[int], np.ndarray, np.ndarray]] = None
         self._emb_cache: Dict[str, np.ndarray] = {}
 
     # --- basic access ---------------------------------------------------------------
@@ -233,14 +237,29 @@ class SceneGraph:
 
     # --- incremental update -----------------------------------------------------------
 
+    def _arrays(self) -> Tuple[List[int], np.ndarray, np.ndarray]:
+        if self._arr is None:
+            ids = sorted(self.nodes)
+            if ids:
+                pos = np.stack([self.nodes[i].position for i in ids])
+                emb = np.stack([self.nodes[i].embedding for i in ids])
+            else:
+                pos, emb = np.zeros((0, 3)), np.zeros((0, 0))
+            self._arr = (ids, pos, emb)
+        return self._arr
+
     def similarity_matrix(self, observations: Sequence[ObjectObservation],
-                          ids: Sequence[int]) -> np.ndarray:
-        """sim(v_i, v_j) for nodes ids (rows) and observations (columns)."""
+                          ids: Optional[Sequence[int]] = None) -> np.ndarray:
+        """sim(v_i, v_j) for nodes (rows; all by default, sorted by id) and observations."""
         p = self.params
-        if not ids or not observations:
+        all_ids, p_all, f_all = self._arrays()
+        if ids is None or list(ids) == all_ids:
+            ids, p_nodes, f_nodes = all_ids, p_all, f_all
+        else:
+            p_nodes = np.stack([self.nodes[i].position for i in ids]) if ids else p_all[:0]
+            f_nodes = np.stack([self.nodes[i].embedding for i in ids]) if ids else f_all[:0]
+        if not len(ids) or not observations:
             return np.zeros((len(ids), len(observations)))
-        f_nodes = np.stack([self.nodes[i].embedding for i in ids])
-        p_nodes = np.stack([self.nodes[i].position for i in ids])
         f_obs = np.stack([self._embed(o.label) for o in observations])
         p_obs = np.array([o.position for o in observations], dtype=np.float64)
         cos = f_nodes @ f_obs.T
@@ -263,11 +282,12 @@ class SceneGraph:
                                  % (k, o.label, o.score))
         self.stamp = max(self.stamp, float(stamp))
         report = UpdateReport(float(stamp))
-        ids = sorted(self.nodes)
-        sim = self.similarity_matrix(observations, ids)
+        ids, pos_n, _ = self._arrays()
+        ids = list(ids)
+        pos_n = pos_n.copy()
+        sim = self.similarity_matrix(observations)
         taken_nodes, taken_obs = set(), set()
         if sim.size:
-            pos_n = np.stack([self.nodes[i].position for i in ids])
             pos_o = np.array([o.position for o in observations], dtype=np.float64)
             dist = np.linalg.norm(pos_n[:, None, :] - pos_o[None, :, :], axis=2)
             order = sorted(zip(*np.nonzero(sim >= p.match_threshold)),
@@ -278,17 +298,22 @@ class SceneGraph:
                 taken_nodes.add(r)
                 taken_obs.add(c)
                 self._fuse(self.nodes[ids[r]], observations[c], stamp)
+                if self._arr is not None:
+                    self._arr[1][r] = self.nodes[ids[r]].position
+                    self._arr[2][r] = self.nodes[ids[r]].embedding
                 report.matched.append((ids[r], int(c), float(sim[r, c])))
         for c, o in enumerate(observations):
             if c not in taken_obs:
                 report.added.append(self._add(o, stamp))
+                self._arr = None
         if view is not None:
             seen_ids = {n for n, _, _ in report.matched} | set(report.added)
-            for nid in ids:
+            inview = view.contains(pos_n[:, 0], pos_n[:, 1]) if ids else np.zeros(0, bool)
+            for nid, vis in zip(ids, inview.tolist()):
                 node = self.nodes[nid]
                 if nid in seen_ids:
                     continue
-                if bool(view.contains(node.position[0], node.position[1])):
+                if vis:
                     node.confidence = self.confidence(node, stamp) * p.miss_factor
                     node.conf_stamp = max(node.conf_stamp, float(stamp))
                     node.misses += 1
@@ -300,7 +325,9 @@ class SceneGraph:
             if self.confidence(node, stamp) < p.prune_confidence:
                 del self.nodes[nid]
                 report.pruned.append((nid, node.label))
+                self._arr = None
         self._edges = None
+        self._rel = None
         if report.added or report.pruned:
             log.debug("scene graph: %s", report.explain())
         return report
@@ -335,26 +362,31 @@ class SceneGraph:
 
     # --- relations ------------------------------------------------------------------
 
+    def relations(self) -> Tuple[List[int], np.ndarray, np.ndarray]:
+        """(ids, rel, rho): relation codes and affinities between nodes (numba kernel)."""
+        if self._rel is None:
+            ids, pos, _ = self._arrays()
+            p = self.params
+            rel, aff = compute_relations(pos, p.on_top_radius, p.next_to_radius, p.sigma,
+                                         p.min_dz)
+            self._rel = (list(ids), rel, aff)
+        return self._rel
+
     def edges(self) -> List[Edge]:
+        """Every edge: node relations (rel_ij, rho_ij), then in-room edges to regions."""
         if self._edges is None:
-            ids = sorted(self.nodes)
-            out: List[Edge] = []
-            if ids:
-                pos = np.stack([self.nodes[i].position for i in ids])
-                p = self.params
-                rel, aff = compute_relations(pos, p.on_top_radius, p.next_to_radius, p.sigma,
-                                             p.min_dz)
-                for a, b in zip(*np.nonzero(rel)):
-                    out.append(Edge(ids[a], ids[b], RELATION_NAMES[int(rel[a, b])],
-                                    float(aff[a, b])))
-                for i in ids:
-                    room = self.room_of(self.nodes[i])
-                    if room is not None:
-                        out.append(Edge(i, room.id, RELATION_NAMES[REL_IN_ROOM], 1.0))
+            ids, rel, aff = self.relations()
+            out = [Edge(ids[a], ids[b], RELATION_NAMES[int(rel[a, b])], float(aff[a, b]))
+                   for a, b in zip(*np.nonzero(rel))]
+            for i in ids:
+                room = self.room_of(self.nodes[i])
+                if room is not None:
+                    out.append(Edge(i, room.id, RELATION_NAMES[REL_IN_ROOM], 1.0))
             self._edges = out
         return self._edges
 
     def edges_of(self, node_id: int) -> List[Edge]:
+        """Edges with this node at either end."""
         return [e for e in self.edges() if e.src == node_id or e.dst == node_id]
 
     # --- language grounding -----------------------------------------------------------
@@ -373,37 +405,54 @@ class SceneGraph:
         """v* = argmax Score(v | q); None when the graph holds no eligible node."""
         q = parse_query(query)
         alpha = self.params.ground_alpha
-        want = RELATION_CODES.get(q.relation) if q.relation else None
+        ids, rel, aff = self.relations()
+        if not ids:
+            return None
+        labels = [self.nodes[i].label for i in ids]
+        sim_of: Dict[str, float] = {}
+        for lab in set(labels):
+            sim_of[lab] = text_similarity(self.vocab, q.target, lab)
+        n = len(ids)
+        best_rho = np.zeros(n)
+        best_k = np.full(n, -1, np.int64)
+        via: List[Optional[Edge]] = [None] * n
+        if q.relation in ("on-top-of", "next-to"):
+            code = RELATION_CODES[q.relation]
+            ref = {lab: text_similarity(self.vocab, q.reference or "", lab)
+                   for lab in set(labels)}
+            ref_ok = np.array([ref[lab] >= self.params.ref_threshold for lab in labels])
+            if q.relation == "next-to" or q.target_is_subject:
+                m = np.where((rel == code) & ref_ok[None, :], aff, 0.0)   # row a -> dst b
+            else:
+                m = np.where((rel.T == code) & ref_ok[None, :], aff.T, 0.0)  # src k of a
+            np.fill_diagonal(m, 0.0)
+            best_k = np.argmax(m, axis=1)
+            best_rho = m[np.arange(n), best_k]
+            for a in np.nonzero(best_rho > 0)[0]:
+                k = int(best_k[a])
+                src, dst = (a, k) if (q.relation == "next-to" or q.target_is_subject) else (k, a)
+                via[a] = Edge(ids[src], ids[dst], q.relation, float(best_rho[a]))
+        elif q.relation == "in-room":
+            for a, nid in enumerate(ids):
+                room = self.room_of(self.nodes[nid])
+                if room is not None and self._end_label_sim(room.id, q.reference or "") >= \
+                        self.params.ref_threshold:
+                    best_rho[a] = 1.0
+                    via[a] = Edge(nid, room.id, "in-room", 1.0)
         scored = []
-        edges = self.edges() if want is not None else []
-        for node in self.nodes.values():
+        for a, nid in enumerate(ids):
+            node = self.nodes[nid]
             if self.confidence(node) < min_confidence:
                 continue
-            s = text_similarity(self.vocab, q.target, node.label)
-            best_rho, via = 0.0, None
-            for e in edges:
-                if RELATION_CODES[e.relation] != want:
-                    continue
-                if q.relation == "next-to":
-                    other = e.dst if e.src == node.id else (e.src if e.dst == node.id
-                                                            else None)
-                elif q.target_is_subject:
-                    other = e.dst if e.src == node.id else None
-                else:
-                    other = e.src if e.dst == node.id else None
-                if other is None or other == node.id:
-                    continue
-                if self._end_label_sim(other, q.reference) >= self.params.ref_threshold \
-                        and e.rho > best_rho:
-                    best_rho, via = e.rho, e
-            score = alpha * s + (1.0 - alpha) * best_rho
-            scored.append((score, s, best_rho, via, node))
+            s = sim_of[node.label]
+            r = float(best_rho[a])
+            scored.append((alpha * s + (1.0 - alpha) * r, s, r, via[a], node))
         if not scored:
             return None
         scored.sort(key=lambda t: (-t[0], -self.confidence(t[4]), t[4].id))
-        score, s, r, via, node = scored[0]
+        score, s, r, v, node = scored[0]
         alts = tuple((t[4].id, t[4].label, t[0]) for t in scored[1:1 + top])
-        return Grounding(node, score, s, r, via, q, alts)
+        return Grounding(node, score, s, r, v, q, alts)
 
     # --- introspection and persistence -----------------------------------------------
 
