@@ -26,7 +26,7 @@ import math
 import os
 import socket
 import threading
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 import serial
@@ -171,17 +171,12 @@ class RplidarA1:
         self._thread: Optional[threading.Thread] = None
         self._lidar: Optional[RPLidar] = None
         self._lidar_lock = threading.Lock()
-        self._last_node = 0.0
-        self._scanning = False
+        self._progress = 0  # bumped per node and per session step; the watchdog reads it
         self.state = "stopped"
         self.info: Dict[str, Any] = {}
         self.health_status: Tuple[str, int] = ("unknown", 0)
         self.counters = {"scans": 0, "resyncs": 0, "reconnects": 0, "errors": 0}
         self.last_error = ""
-        # Preallocated revolution buffers, reused for every turn.
-        self._ang = np.empty(MAX_NODES_PER_REV, dtype=np.float64)
-        self._dist = np.empty(MAX_NODES_PER_REV, dtype=np.float64)
-        self._qual = np.empty(MAX_NODES_PER_REV, dtype=np.uint8)
 
     # --- public ------------------------------------------------------------------------
 
@@ -256,7 +251,7 @@ class RplidarA1:
         lidar = open_lidar(self.port, self.config.baudrate, self.config.timeout)
         with self._lidar_lock:
             self._lidar = lidar
-        self._last_node = self.clock.now()
+        self._progress += 1
         lidar.stop()  # a stream left running by a previous owner would garble replies
         info = _query(lidar, "info")
         self.info = {"model": info["model"], "firmware": "%d.%02d" % info["firmware"],
@@ -281,49 +276,48 @@ class RplidarA1:
                 # scan on the open port (STOP, flush, health, SCAN).
                 self.counters["resyncs"] += 1
                 self._note_error("RPLIDAR stream out of sync (%s); restarting the scan" % exc)
-                self._scanning = False
                 lidar.stop()
-                self._last_node = self.clock.now()
+                self._progress += 1
 
     def _stream(self, lidar: RPLidar) -> None:
         self.state = "scanning"
-        n = 0
+        rev: List[Tuple[float, float, int]] = []
+        append = rev.append
         # iter_measures starts the motor and the scan, and restarts the scan itself when
-        # more than max_buf_bytes wait (the consumer fell behind).
+        # more than max_buf_bytes wait (the consumer fell behind; 0 disables that).
         for new_scan, quality, angle, distance in lidar.iter_measures("normal",
                                                                       self.max_buf_bytes):
-            self._scanning = True
-            self._last_node = self.clock.now()
-            if (new_scan and n > 0) or n >= MAX_NODES_PER_REV:
-                self._publish(n)
-                n = 0
-            self._ang[n] = angle
-            self._dist[n] = distance
-            self._qual[n] = quality
-            n += 1
-            if self._stop.is_set():
-                return
+            self._progress += 1
+            if (new_scan and rev) or len(rev) >= MAX_NODES_PER_REV:
+                self._publish(rev)
+                rev.clear()
+                if self._stop.is_set():
+                    return
+            append((angle, distance, quality))
 
-    def _publish(self, n: int) -> None:
-        if n < 5:  # a fragment around a restart is not a revolution
+    def _publish(self, rev: List[Tuple[float, float, int]]) -> None:
+        if len(rev) < 5:  # a fragment around a restart is not a revolution
             return
-        ccw = np.radians(-self._ang[:n])
-        angles = (ccw + math.pi) % (2.0 * math.pi) - math.pi
-        d = self._dist[:n]
+        a = np.asarray(rev, dtype=np.float64)
+        angles = (np.radians(-a[:, 0]) + math.pi) % (2.0 * math.pi) - math.pi
+        d = a[:, 1]
         ranges = np.where(d > 0, d / 1000.0, np.inf)
         scan = Scan(stamp=self.clock.now(), angles=angles, ranges=ranges,
-                    quality=self._qual[:n].copy(), range_min=self.config.range_min,
+                    quality=a[:, 2].astype(np.uint8), range_min=self.config.range_min,
                     range_max=self.config.range_max)
         self.counters["scans"] += 1
         self.scans.publish(scan)
 
     def _watchdog(self) -> None:
+        seen, since = -1, self.clock.now()
         while not self._stop.wait(0.25):
-            if self.state in ("scanning", "connecting") and \
-                    self.clock.now() - self._last_node > self.stall_timeout_s:
+            now = self.clock.now()
+            if self._progress != seen or self.state not in ("scanning", "connecting"):
+                seen, since = self._progress, now
+            elif now - since > self.stall_timeout_s:
                 log.warning("RPLIDAR silent for %.1f s: closing the port to recover",
                             self.stall_timeout_s)
-                self._last_node = self.clock.now()
+                since = now
                 self._force_close()
 
     def _force_close(self) -> None:
@@ -338,7 +332,6 @@ class RplidarA1:
     def _release(self) -> None:
         with self._lidar_lock:
             lidar, self._lidar = self._lidar, None
-        self._scanning = False
         if lidar is None:
             return
         ser = lidar._serial

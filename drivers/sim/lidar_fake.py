@@ -32,7 +32,8 @@ Rate: 360 nodes per revolution at 5.5 Hz is 1980 nodes/s = 9900 B/s; at 115200 b
 8N1 the line carries 11520 B/s, so the stream uses 86 % of it (checked at construction).
 A pty has no baud rate, so the fake paces the bytes itself (in 10 ms bursts) and, like a
 real UART, drops what the reader's full buffer cannot take (non-blocking writes).
-`time_scale` runs the head faster for tests; the budget check then scales with it.
+`time_scale` runs the head faster for tests (the budget check is for real time);
+`lossless` makes writes wait for the reader instead (benchmarks of decode capacity).
 
 Each revolution samples the source once at its start (no motion distortion within a
 revolution). The source returns (angles, ranges): CCW radians in the LiDAR frame and
@@ -123,7 +124,7 @@ class RplidarFake:
                  hardware: int = 7, serial_number: bytes = bytes(range(0x10, 0x20)),
                  health: Tuple[int, int] = (0, 0), range_max_m: float = 12.0,
                  angle_jitter_deg: float = 0.3, clears_on_reset: bool = True,
-                 seed: int = 0) -> None:
+                 lossless: bool = False, seed: int = 0) -> None:
         if not 1.0 <= rate_hz <= 15.0:
             raise ValueError("rate_hz %r outside the A1's 1..15 Hz" % (rate_hz,))
         if not 16 <= nodes_per_rev <= 2000:
@@ -151,6 +152,7 @@ class RplidarFake:
         self.info = bytes((model, firmware[1], firmware[0], hardware)) + bytes(serial_number)
         self.health = health
         self.clears_on_reset = clears_on_reset
+        self.lossless = lossless
         self._rng = np.random.default_rng(seed)
         self._master = -1
         self._slave = -1
@@ -414,6 +416,9 @@ class RplidarFake:
         fd = self._master
         if fd < 0:
             return
+        if self.lossless:
+            self._write_all(fd, data)
+            return
         try:
             n = os.write(fd, data)
         except BlockingIOError:
@@ -424,6 +429,21 @@ class RplidarFake:
             n = 0
         self.stats["bytes_out"] += n
         self.stats["bytes_dropped"] += len(data) - n
+
+
+    def _write_all(self, fd: int, data: bytes) -> None:
+        """Benchmarks: wait for the reader instead of dropping (no UART does this)."""
+        view = memoryview(data)
+        while view and not self._stop.is_set() and self._master == fd:
+            try:
+                n = os.write(fd, view)
+            except BlockingIOError:
+                select.select([], [fd], [], 0.05)
+                continue
+            except OSError:
+                return
+            self.stats["bytes_out"] += n
+            view = view[n:]
 
 
 def _unlink(path: str) -> None:
