@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import onnx
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 from onnx import TensorProto, helper
 
 from runtime.config import Settings
@@ -245,3 +246,18 @@ def test_real_image_pipeline_is_deterministic(detector):
     a, b = detector.detect(img), detector.detect(img.copy())
     assert a == b and len(a) == 1
     assert_box(a[0], (100, 80, 300, 240), 2.0)
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(x=st.integers(0, 500), y=st.integers(0, 360), w=st.integers(100, 400),
+       h=st.integers(100, 400), red=st.booleans())
+def test_any_large_rectangle_is_found_to_an_input_pixel(detector, x, y, w, h, red):
+    """Within one network-input pixel (2 frame pixels at 640 -> 320): an edge on an odd
+    frame pixel is resampled into a half-covered input pixel, below the mask threshold."""
+    x2, y2 = min(x + w, 640), min(y + h, 480)
+    if x2 - x < 100 or y2 - y < 100:
+        return
+    dets = detector.detect(scene(640, 480, [(x, y, x2, y2, RED if red else WHITE)]))
+    assert [d.label for d in dets] == ["backpack" if red else "tv"]
+    assert_box(dets[0], (x, y, x2, y2), 2.0 + 1e-3)

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings as hyp_settings, strategies as st
 
 from runtime.config import Settings
 from runtime.perception.localise import Localiser, localise
@@ -262,3 +263,26 @@ def test_occluder_at_the_box_edge_is_not_the_object():
     obs = localise(det, scan, Pose(), s)
     assert obs.range_source == "lidar"
     assert obs.position[0] == pytest.approx(c.x + 2.0, abs=1e-6)
+
+
+@hyp_settings(max_examples=50, deadline=None)
+@given(x=st.floats(-20, 20), y=st.floats(-20, 20), th=st.floats(-math.pi, math.pi),
+       bearing_deg=st.floats(-25, 25), dist=st.floats(0.5, 3.5))
+def test_world_position_is_the_robot_frame_position_moved_by_the_pose(x, y, th,
+                                                                     bearing_deg, dist):
+    s = settings()
+    c = s.robot.camera
+    b = math.radians(bearing_deg)
+    centre = (c.x + dist * math.cos(b), c.y + dist * math.sin(b))
+    rect = face(centre, 0.4, 0.0, 0.5, b + math.pi)
+    det = Detection("suitcase", 0.9, box_of(s, rect), 28)
+    scan = scan_of(s, [rect[:2]], n=1440)
+    here = localise(det, scan, Pose(), s)
+    there = localise(det, scan, Pose(x, y, th), s)
+    assert here is not None and there is not None
+    wx, wy = Pose(x, y, th).transform_point(here.position[0], here.position[1])
+    assert there.position[0] == pytest.approx(wx, abs=1e-9)
+    assert there.position[1] == pytest.approx(wy, abs=1e-9)
+    assert there.sigma == here.sigma and there.position[2] == here.position[2]
+    # and the robot-frame position is where the object is
+    assert math.hypot(here.position[0] - centre[0], here.position[1] - centre[1]) < 5e-3
