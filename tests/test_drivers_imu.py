@@ -207,3 +207,32 @@ def test_reader_thread_keeps_sampling_through_error_bursts():
         assert ss[-1].gyro[2] == pytest.approx(0.3, abs=0.02)
     finally:
         reader.close()
+
+
+def test_an_independent_driver_reads_the_register_fake_too():
+    """mpu9250-jmdev (unmodified, its own register handling) agrees with the physics."""
+    pytest.importorskip("mpu9250_jmdev")
+    import contextlib
+    import io
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mpu9250_jmdev.mpu_9250 import MPU9250
+        from mpu9250_jmdev.registers import AK8963_ADDRESS, GFS_500, MPU9050_ADDRESS_68
+    motion = Motion(theta=0.4, wz=math.radians(100.0), temp=27.0)
+    bus = Mpu9250Bus(motion, time_scale=50.0, gyro_noise_dps=0.0, accel_noise_ug=0.0,
+                     mag_noise_ut=0.0)
+    peer = MPU9250(address_ak=AK8963_ADDRESS, address_mpu_master=MPU9050_ADDRESS_68,
+                   bus=None, gfs=GFS_500)  # SMBus(None) opens nothing: the fake goes in
+    peer.bus = bus
+    peer.configure()
+    time.sleep(0.05)
+    assert peer.searchMPUDevice()
+    ax, ay, az = peer.readAccelerometerMaster()
+    assert (ax, ay) == (pytest.approx(0.0, abs=0.01), pytest.approx(0.0, abs=0.01))
+    assert az == pytest.approx(1.0, abs=0.01)  # g
+    assert peer.readGyroscopeMaster()[2] == pytest.approx(100.0, rel=0.01)  # deg/s
+    assert peer.readTemperatureMaster() == pytest.approx(27.0, abs=0.1)
+    time.sleep(0.02)
+    hx, hy, hz = peer.readMagnetometerMaster()  # AK8963 axes: x=MPU y, y=MPU x, z=-MPU z
+    _, _, (mx, my, mz), _ = motion()
+    assert (hx, hy, hz) == (pytest.approx(my, abs=0.3), pytest.approx(mx, abs=0.3),
+                            pytest.approx(-mz, abs=0.3))

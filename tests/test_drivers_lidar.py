@@ -214,3 +214,36 @@ def test_probe_reports_info_and_missing_ports(fake, tmp_path):
     assert out["model"] == 0x18 and out["health"] == "Good" and out["firmware"] == "1.29"
     with pytest.raises(LidarError, match="does not exist"):
         probe(str(tmp_path / "nothing"))
+
+
+def test_an_independent_decoder_reads_the_fake_too(fake, room):
+    """pyrplidar (unmodified, its own protocol code) decodes the same stream."""
+    pytest.importorskip("pyrplidar")
+    import contextlib
+    import io
+    import socket
+    from pyrplidar import PyRPlidar
+    lidar = PyRPlidar()
+    with contextlib.redirect_stdout(io.StringIO()):
+        lidar.connect(port=fake.device_path, baudrate=115200, timeout=3)
+    try:
+        info = lidar.get_info()
+        assert info.model == 0x18 and info.hardware == 7
+        assert lidar.get_health().status == 0
+        # pyrplidar drives DTR with an ioctl a pty lacks: send the line level out of band.
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        s.sendto(b"0", fake.device_path + ".dtr")
+        s.close()
+        gen = lidar.start_scan()()
+        nodes = [next(gen) for _ in range(800)]
+        lidar.stop()
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            lidar.disconnect()
+    starts = [i for i, m in enumerate(nodes) if m.start_flag]
+    assert len(starts) >= 2 and starts[1] - starts[0] == 360
+    rev = [m for m in nodes[starts[0]:starts[1]] if m.distance > 0]
+    cw = np.array([m.angle for m in rev])
+    mm = np.array([m.distance for m in rev])
+    err = np.abs(mm / 1000.0 - room.lidar_ranges(-np.radians(cw)))
+    assert np.median(err) < 0.01
