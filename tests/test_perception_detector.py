@@ -130,6 +130,29 @@ def test_provider_selection():
         Detector(cfg(providers=["NoSuchExecutionProvider"]))
 
 
+def test_a_provider_that_fails_to_start_falls_back(monkeypatch, caplog):
+    """An accelerator whose libraries are missing raises at session creation; the
+    detector goes on with the next configured provider (simulated: this machine has no
+    GPU, so the first provider is made to fail)."""
+    import onnxruntime
+
+    real = onnxruntime.InferenceSession
+
+    def session(path, sess_options=None, providers=None):
+        first = providers[0] if isinstance(providers[0], str) else providers[0][0]
+        if first == "AzureExecutionProvider":
+            raise RuntimeError("Failed to create AzureExecutionProvider: libfoo.so missing")
+        return real(path, sess_options=sess_options, providers=providers)
+
+    monkeypatch.setattr(onnxruntime, "InferenceSession", session)
+    with caplog.at_level(logging.WARNING, logger="runtime.perception.detector"):
+        d = Detector(cfg(providers=["AzureExecutionProvider", "CPUExecutionProvider"]))
+    assert d.provider == "CPUExecutionProvider"
+    assert "AzureExecutionProvider failed to start" in caplog.text
+    with pytest.raises(ModelError, match="cannot load"):
+        Detector(cfg(providers=["AzureExecutionProvider"]))
+
+
 # --- bad model files and labels -------------------------------------------------------
 
 def test_missing_empty_truncated_and_garbage_models(tmp_path):

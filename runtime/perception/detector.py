@@ -29,6 +29,9 @@ from runtime.types import Detection
 log = logging.getLogger(__name__)
 
 STRIDES = (8, 16, 32)
+# onnxruntime exception types that mean the file itself is bad, whatever the provider.
+_MODEL_FAULTS = frozenset(("InvalidProtobuf", "InvalidGraph", "NoSuchFile", "InvalidArgument",
+                           "NotImplemented"))
 _README_HINT = "see models/README.md for exporting yolov8n with `yolo export`"
 
 
@@ -111,14 +114,7 @@ class Detector:
         opts.log_severity_level = 3  # onnxruntime's own warnings go through our checks
         if settings.threads:
             opts.intra_op_num_threads = int(settings.threads)
-        try:
-            self.session = ort.InferenceSession(self.model_path, sess_options=opts,
-                                                providers=self._provider_options(providers))
-        except Exception as exc:  # onnxruntime raises its own exception types per failure
-            raise ModelError("perception.model_path: cannot load %s as an ONNX model (%s: %s); "
-                             "a truncated download or not an ONNX file? %s"
-                             % (self.model_path, type(exc).__name__, _first_line(exc),
-                                _README_HINT)) from None
+        self.session = self._open_session(ort, opts, providers)
         self.provider = self.session.get_providers()[0]
         log.info("detector %s: running on %s (requested %s; available %s)",
                  os.path.basename(self.model_path), self.provider,
@@ -145,15 +141,37 @@ class Detector:
         if os.path.getsize(path) == 0:
             raise ModelError("perception.model_path: model file %s is empty" % path)
 
+    def _open_session(self, ort: Any, opts: Any, providers: List[str]) -> Any:
+        """The session on the first provider that starts; a bad model file fails at once."""
+        for i in range(len(providers)):
+            chain = providers[i:]
+            try:
+                return ort.InferenceSession(self.model_path, sess_options=opts,
+                                            providers=self._provider_options(chain))
+            except Exception as exc:  # onnxruntime raises its own types per failure
+                kind = type(exc).__name__
+                if kind in _MODEL_FAULTS or len(chain) == 1:
+                    raise ModelError("perception.model_path: cannot load %s as an ONNX model "
+                                     "(%s: %s); a truncated download or not an ONNX file? %s"
+                                     % (self.model_path, kind, _first_line(exc),
+                                        _README_HINT)) from None
+                log.warning("detector: %s failed to start (%s: %s); trying %s",
+                            chain[0], kind, _first_line(exc), chain[1])
+        raise ModelError("perception.providers is empty")  # select_providers prevents this
+
     def _provider_options(self, providers: List[str]) -> List[Any]:
         out: List[Any] = []
         for p in providers:
             if p == "TensorrtExecutionProvider":
+                opts = {"trt_fp16_enable": bool(self.settings.trt_fp16)}
                 cache = resolve(self.settings.trt_cache_dir)
-                os.makedirs(cache, exist_ok=True)
-                out.append((p, {"trt_fp16_enable": bool(self.settings.trt_fp16),
-                                "trt_engine_cache_enable": True,
-                                "trt_engine_cache_path": cache}))
+                try:
+                    os.makedirs(cache, exist_ok=True)
+                    opts.update(trt_engine_cache_enable=True, trt_engine_cache_path=cache)
+                except OSError as exc:  # read-only install: run, but rebuild every start
+                    log.warning("detector: TensorRT engine cache %s unusable (%s); engines "
+                                "will be rebuilt at every start", cache, exc.strerror)
+                out.append((p, opts))
             else:
                 out.append(p)
         return out
