@@ -106,6 +106,12 @@ def _query(lidar: RPLidar, what: str) -> Any:
         out = fn()
         if isinstance(out, str):
             raise LidarError("RPLIDAR keeps streaming; cannot read its %s" % what)
+    if what == "health":
+        # The health error code is a little-endian u16 on the wire (SLAMTEC SDK:
+        # packed {u8 status; u16 error_code}); rplidar-roboticia 0.9.5 assembles it
+        # big-endian, so swap its bytes back.
+        status, code = out
+        out = (status, ((code & 0xFF) << 8) | (code >> 8))
     return out
 
 
@@ -142,9 +148,11 @@ def probe(port: str, baudrate: int = 115200, timeout: float = 1.0,
                 "hardware": info["hardware"], "serial": info["serialnumber"],
                 "health": status, "error_code": code}
     except Exception as exc:  # whatever the library raises on garbage or a closed port
-        if expired.is_set():
+        # A short descriptor means the serial read timed out: nothing answered.
+        if expired.is_set() or "Descriptor length mismatch" in str(exc):
             raise LidarError("%s gave no RPLIDAR reply within %.1f s (is it an RPLIDAR, "
-                             "at %d baud?)" % (port, deadline_s, baudrate))
+                             "at %d baud?)" % (port, min(deadline_s, timeout) if not
+                                               expired.is_set() else deadline_s, baudrate))
         raise LidarError("%s answered badly: %s: %s" % (port, type(exc).__name__, exc))
     finally:
         timer.cancel()
