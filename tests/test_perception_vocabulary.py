@@ -157,3 +157,14 @@ def test_shipped_embeddings_cover_every_label(vocab):
 def test_bad_text_types(vocab):
     with pytest.raises(TypeError, match="expected text"):
         vocab.resolve(None)
+
+
+def test_from_settings(tmp_path):
+    from runtime.config import Settings
+    p = Settings().perception
+    v = Vocabulary.from_settings(p)
+    assert len(v.labels) == 80 and v.has_embeddings
+    assert Vocabulary.from_settings(p, labels=["tv", "cup"]).labels == ["tv", "cup"]
+    p.labels_path = str(tmp_path / "none.names")
+    with pytest.raises(ValueError, match="perception.labels_path: cannot read"):
+        Vocabulary.from_settings(p)

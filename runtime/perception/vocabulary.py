@@ -198,6 +198,22 @@ class Vocabulary:
                         "raises", len(missing), ", ".join(missing[:10]))
         return vocab
 
+    @classmethod
+    def from_settings(cls, perception: object,
+                      labels: Optional[Sequence[str]] = None) -> "Vocabulary":
+        """From settings.perception: its label file (unless the detector's own labels are
+        given, e.g. Detector.names) and its embeddings file."""
+        if labels is None and getattr(perception, "labels_path", ""):
+            path = resolve_path(getattr(perception, "labels_path"))
+            try:
+                with open(path, encoding="utf-8") as fh:
+                    labels = [ln.strip() for ln in fh
+                              if ln.strip() and not ln.strip().startswith("#")]
+            except OSError as exc:
+                raise ValueError("perception.labels_path: cannot read %s (%s)"
+                                 % (path, exc.strerror)) from None
+        return cls.load(labels, getattr(perception, "embeddings_path", "") or None)
+
     # --- lookup -------------------------------------------------------------------------
 
     def __contains__(self, label: object) -> bool:
