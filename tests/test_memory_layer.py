@@ -42,3 +42,18 @@ def test_scene_graph_survives_a_restart(tmp_path):
     assert rep.decisions[0].ok and rep.decisions[0].grounded
     b.learn_scene(["bed", "backpack"])
     assert b.kg.online_scenes == 1
+
+
+def test_learn_from_graph_counts_a_room_as_a_scene():
+    layer = SymbolicLayer.from_settings(_settings())
+    before = layer.kg.co_freq("bed", "backpack")
+    layer.graph.add_region("b1", "bedroom", [(0, 0), (3, 0), (3, 3), (0, 3)])
+    layer.observe([ObjectObservation("bed", 0.9, (1.0, 1.0, 0.3), 0.1, 0.0),
+                   ObjectObservation("backpack", 0.9, (1.5, 1.0, 0.2), 0.1, 0.0),
+                   ObjectObservation("tv", 0.9, (5.0, 1.0, 0.8), 0.1, 0.0)], 0.0)
+    assert layer.learn_from_graph("b1") == ["backpack", "bed"]
+    assert layer.kg.co_freq("bed", "backpack") == before + 1
+    assert layer.kg.online_scenes == 1
+    import pytest
+    with pytest.raises(ValueError, match="region 'k9'"):
+        layer.learn_from_graph("k9")

@@ -57,30 +57,48 @@ class Introspector:
                 diagnoses, trace.goal), top=10)
         except ValueError:
             cands = []
-        return build_messages(trace, diagnoses, summary, cands, self.planner.kg.labels)
+        msgs = build_messages(trace, diagnoses, summary, cands, self.planner.kg.labels)
+        self.last_messages = msgs
+        return msgs
 
     # --- repair -----------------------------------------------------------------------
 
     def repair(self, trace: NavTrace) -> RepairPlan:
+        """Diagnose and repair, blocking (up to timeout_s when the LLM is used)."""
         diagnoses = self.diagnose(trace)
-        if self.use_llm and self.client is not None:
-            try:
-                return self._llm_repair(trace, diagnoses)
-            except (LlmError, AnswerError) as exc:
-                why = str(exc)
-            except Exception as exc:  # noqa: BLE001 - any failure falls back to the rules
-                log.debug("LLM repair raised", exc_info=True)
-                why = "%s: %s" % (type(exc).__name__, exc)
-            plan = self._rules(trace, diagnoses)
-            plan.fallback = why
-            log.warning("LLM repair failed, using the rules: %s", why)
-            return plan
-        return self._rules(trace, diagnoses)
+        if not (self.use_llm and self.client is not None):
+            return self._rules(trace, diagnoses)
+        try:
+            msgs = self.messages(trace, diagnoses)
+            return self._plan_from_answer(trace, diagnoses, self.client.complete(msgs))
+        except Exception as exc:  # noqa: BLE001 - any failure falls back to the rules
+            return self._fallback(trace, diagnoses, exc)
 
     async def repair_async(self, trace: NavTrace, executor: Any = None) -> RepairPlan:
-        """repair() off the event loop (the LLM call blocks for up to timeout_s)."""
+        """repair() for the event loop: only the HTTP call runs in the executor; the scene
+        graph and the grid are read on the loop's thread, so they need no locking."""
+        diagnoses = self.diagnose(trace)
+        if not (self.use_llm and self.client is not None):
+            return self._rules(trace, diagnoses)
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(executor, self.repair, trace)
+        try:
+            msgs = self.messages(trace, diagnoses)
+            content = await loop.run_in_executor(executor, self.client.complete, msgs)
+            return self._plan_from_answer(trace, diagnoses, content)
+        except Exception as exc:  # noqa: BLE001 - any failure falls back to the rules
+            return self._fallback(trace, diagnoses, exc)
+
+    def _fallback(self, trace: NavTrace, diagnoses: Sequence[Diagnosis],
+                  exc: BaseException) -> RepairPlan:
+        if isinstance(exc, (LlmError, AnswerError)):
+            why = str(exc)
+        else:
+            log.debug("LLM repair raised", exc_info=exc)
+            why = "%s: %s" % (type(exc).__name__, exc)
+        plan = self._rules(trace, diagnoses)
+        plan.fallback = why
+        log.warning("LLM repair failed, using the rules: %s", why)
+        return plan
 
     def _rules(self, trace: NavTrace, diagnoses: Sequence[Diagnosis]) -> RepairPlan:
         return rule_repair(trace, diagnoses, self.planner, self.validator,
@@ -97,10 +115,9 @@ class Introspector:
                 return None
         return None
 
-    def _llm_repair(self, trace: NavTrace, diagnoses: Sequence[Diagnosis]) -> RepairPlan:
-        msgs = self.messages(trace, diagnoses)
-        self.last_messages = msgs
-        answer: LlmAnswer = parse_answer(self.client.complete(msgs))
+    def _plan_from_answer(self, trace: NavTrace, diagnoses: Sequence[Diagnosis],
+                          content: str) -> RepairPlan:
+        answer: LlmAnswer = parse_answer(content)
         goal = trace.goal
         failed = set(failed_anchors(diagnoses, goal))
         plan = RepairPlan("llm", goal, [], dropped=sorted(failed), diagnoses=list(diagnoses))

@@ -98,6 +98,24 @@ class SymbolicLayer:
         """Online knowledge-graph update from a room the robot has seen."""
         self.kg.observe_scene(labels)
 
+    def learn_from_graph(self, region_id: Optional[str] = None,
+                         min_confidence: Optional[float] = None) -> List[str]:
+        """Count what the scene graph holds (in one region, or everywhere) as one scene of
+        the knowledge graph; returns the labels counted (nothing is counted if empty)."""
+        thr = self.settings.planning.anchor_min_confidence if min_confidence is None \
+            else min_confidence
+        region = self.graph.regions.get(region_id) if region_id is not None else None
+        if region_id is not None and region is None:
+            raise ValueError("region %r: not in the scene graph (known: %s)"
+                             % (region_id, ", ".join(sorted(self.graph.regions)) or "none"))
+        labels = sorted({n.label for n in self.graph.nodes.values()
+                         if self.graph.confidence(n) >= thr and
+                         (region is None or region.contains(float(n.position[0]),
+                                                            float(n.position[1])))})
+        if labels:
+            self.kg.observe_scene(labels)
+        return labels
+
     def save(self) -> bool:
         """Persist the scene graph if a path is configured; False (logged) if refused."""
         if self.store is None:
