@@ -6,6 +6,7 @@ import fwconfig
 
 class VirtualHal:
     def __init__(self, cfg):
+        self.cfg = cfg
         self.motors = MotorModel(cfg)
         self.t = 0
         self.events = []
