@@ -263,6 +263,9 @@ class Detector:
         except Exception as exc:
             raise ModelError("%s: the warm-up inference failed (%s: %s)"
                              % (self.model_path, type(exc).__name__, _first_line(exc))) from None
+        # compile (or load from numba's cache) the NMS kernel now, not on the first object
+        nms(np.array([[0.0, 0.0, 2.0, 2.0], [0.0, 0.0, 2.0, 2.0]]), np.array([0.9, 0.8]),
+            np.zeros(2, np.int64), 0.5)
         want = {(1, 4 + self.num_classes, self.anchors), (1, self.anchors, 4 + self.num_classes)}
         if tuple(out.shape) not in want:
             raise ModelError("%s: the model produced output shape %s, expected (1, %d, %d)"
