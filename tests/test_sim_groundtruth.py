@@ -62,6 +62,20 @@ def test_min_primitives_on_the_action_lattice():
     assert gt.min_primitives(Pose(-1.0, 1.5, 0.0), "sports ball", 1.0) == -1
 
 
+def test_primitive_field_agrees_with_the_lattice_search():
+    gt = GroundTruth(room_scene(depth=4.0, width=3.0, objects=[BALL]))
+    field = gt.primitive_field("sports ball", 1.0)
+    r, c = gt.cell(0.525, 1.525)
+    x, y = gt.xs[r, c], gt.ys[r, c]
+    for h in range(4):
+        assert field[h, r, c] == gt.min_primitives(Pose(x, y, h * math.pi / 2),
+                                                    "sports ball", 1.0)
+    assert field[0, r, c] == 20 and field[2, r, c] == 22
+    assert np.all(field[:, ~gt.free] == -1)
+    with pytest.raises(ValueError, match="whole number"):
+        gt.primitive_field("sports ball", 1.0, step=0.07)
+
+
 def test_start_poses_are_reachable_deterministic_and_not_at_the_goal():
     scene = generate_scene(5)
     gt = GroundTruth(scene)

@@ -10,7 +10,9 @@ Success region of a label: free cells of the main component within ``success_rad
 (metres, planar) of the centre of any instance of that label. Geodesic distance is a
 Dijkstra over 16-connected moves (axial, diagonal and knight moves; at most ~3 % above
 the Euclidean length in open space). The minimal number of primitives is a BFS over the
-robot's own action lattice (forward `step`, rotate +-90 deg) anchored at the start pose.
+robot's own action lattice (forward `step`, rotate +-90 deg) anchored at the start pose
+(``min_primitives``), or for every cell and the four axis headings at once
+(``primitive_field``).
 
 Evaluation (SPL): l_i = ``gt.distance(start, label, success_radius)``.
 """
@@ -176,6 +178,54 @@ def _lattice_bfs(free, x0, y0, res, sx, sy, sth, step, goals, radius, max_half):
     return -1
 
 
+@njit(cache=True)
+def _primitive_field(free, goal, k, out):
+    """Reverse BFS on the axis-aligned action lattice: out[h, r, c] = fewest primitives
+    from cell (r, c) facing h (0 +x, 1 +y, 2 -x, 3 -y) to a goal cell; -1 unreachable.
+    A forward moves k cells; every cell it passes must be free."""
+    rows, cols = free.shape
+    dr = np.array([0, 1, 0, -1])
+    dc = np.array([1, 0, -1, 0])
+    out[:, :, :] = -1
+    q = np.empty(4 * rows * cols, dtype=np.int64)
+    qt = 0
+    for r in range(rows):
+        for c in range(cols):
+            if goal[r, c] and free[r, c]:
+                for h in range(4):
+                    out[h, r, c] = 0
+                    q[qt] = (h * rows + r) * cols + c
+                    qt += 1
+    qh = 0
+    while qh < qt:
+        s = q[qh]
+        qh += 1
+        c = s % cols
+        r = (s // cols) % rows
+        h = s // (rows * cols)
+        d = out[h, r, c]
+        # Predecessors: the same cell facing h -+ 1 (a rotation), or k cells behind.
+        for hh in ((h + 1) % 4, (h + 3) % 4):
+            if out[hh, r, c] < 0:
+                out[hh, r, c] = d + 1
+                q[qt] = (hh * rows + r) * cols + c
+                qt += 1
+        ok = True
+        for m in range(1, k + 1):
+            pr = r - dr[h] * m
+            pc = c - dc[h] * m
+            if pr < 0 or pc < 0 or pr >= rows or pc >= cols or not free[pr, pc]:
+                ok = False
+                break
+        if ok:
+            pr = r - dr[h] * k
+            pc = c - dc[h] * k
+            if out[h, pr, pc] < 0:
+                out[h, pr, pc] = d + 1
+                q[qt] = (h * rows + pr) * cols + pc
+                qt += 1
+
+
 def _points_in_polygon(xs: np.ndarray, ys: np.ndarray, poly) -> np.ndarray:
     inside = np.zeros(xs.shape, dtype=bool)
     n = len(poly)
@@ -295,6 +345,22 @@ class GroundTruth:
         return int(_lattice_bfs(self.free, self.origin[0], self.origin[1], self.resolution,
                                 pose.x, pose.y, pose.theta, step, goals,
                                 float(success_radius), half))
+
+    def primitive_field(self, label: str, success_radius: float, step: float = 0.10
+                        ) -> np.ndarray:
+        """Fewest primitives from every cell for axis-aligned headings: array (4, rows,
+        cols) indexed by heading 0 (+x), 1 (+y), 2 (-x), 3 (-y); -1 where unreachable.
+        The forward step must be a whole number of cells."""
+        k = step / self.resolution
+        if abs(k - round(k)) > 1e-6 or round(k) < 1:
+            raise ValueError("step %g m is not a whole number of %g m cells"
+                             % (step, self.resolution))
+        if label not in self.scene.labels:
+            raise KeyError("label %r is not in scene %s" % (label, self.scene.name))
+        out = np.empty((4,) + self.shape, dtype=np.int64)
+        _primitive_field(self.free, self.success_region(label, success_radius),
+                         int(round(k)), out)
+        return out
 
     def object_reachable(self, obj: SceneObject, success_radius: float) -> bool:
         x, y = obj.position[0], obj.position[1]
