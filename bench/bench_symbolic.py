@@ -108,25 +108,31 @@ def bench_relay(quick):
     t0 = time.perf_counter()
     RelayPlanner(kg, 1, 1).chains("backpack", "bed")
     print("first call (numba compile or cache load): %s" % ms(time.perf_counter() - t0))
-    cases = [("shipped KG %d labels" % len(kg), kg, "bed", "backpack", 3, 5, True)]
+    # (name, graph, start, goal, max relays, k, peers: 2 = networkx + python, 1 = python)
+    cases = [("shipped KG %d labels" % len(kg), kg, "bed", "backpack", 3, 5, 2)]
     rk = random_kg(80, 0.15, 1)
-    cases.append(("random 80 labels, density 0.15", rk, rk.labels[0], rk.labels[1], 3, 5,
-                  True))
+    cases.append(("random 80 labels, density 0.15", rk, rk.labels[0], rk.labels[1], 3, 5, 2))
     if not quick:
         cases.append(("random 80 labels, density 0.15", rk, rk.labels[0], rk.labels[1], 5, 5,
-                      False))
-        cases.append(("shipped KG %d labels" % len(kg), kg, "bed", "backpack", 6, 5, False))
+                      1))
+        cases.append(("shipped KG %d labels" % len(kg), kg, "bed", "backpack", 6, 5, 0))
+        cases.append(("shipped KG %d labels" % len(kg), kg, "bed", "backpack", 8, 5, 0))
     rows = []
-    for name, g, s, goal, h, k, with_nx in cases:
+    for name, g, s, goal, h, k, peers in cases:
         planner = RelayPlanner(g, h, k)
         t_ours, chains = best_of(lambda: planner.chains(goal, s), 5)
         expanded = planner.last_expanded
         ours = [(round(c.score, 9), c.relays) for c in chains]
-        t_py, py = best_of(lambda: python_dfs_topk(g, s, goal, h, k), 1 if h > 3 else 3)
-        assert [r for _, r in py] == [r for _, r in ours], (name, py, ours)
-        line = "%-34s relays<=%d top-%d: ours %s (%d nodes expanded), python DFS %s (x%.0f)" % (
-            name, h, k, ms(t_ours), expanded, ms(t_py), t_py / t_ours)
-        if with_nx:
+        line = "%-34s relays<=%d top-%d: ours %s (%d nodes expanded)" % (
+            name, h, k, ms(t_ours), expanded)
+        if peers == 0:
+            line += "; exhaustive peers infeasible (~%.0e simple paths)" % float(
+                (len(g) - 2) ** h)
+        if peers >= 1:
+            t_py, py = best_of(lambda: python_dfs_topk(g, s, goal, h, k), 1 if h > 3 else 3)
+            assert [r for _, r in py] == [r for _, r in ours], (name, py, ours)
+            line += ", python DFS %s (x%.0f)" % (ms(t_py), t_py / t_ours)
+        if peers >= 2:
             t_nx, nxr = best_of(lambda: nx_topk(g, s, goal, h, k), 1)
             assert [r for _, r in nxr] == [r for _, r in ours], (name, nxr, ours)
             line += ", networkx all_simple_paths %s (x%.0f)" % (ms(t_nx), t_nx / t_ours)

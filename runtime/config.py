@@ -281,6 +281,8 @@ class IntrospectionConfig:
     timeout_s: float = _f(10.0, "LLM request timeout", lo=0.1, hi=300.0, unit="s")
     beta: float = _f(0.5, "FinalScore weight of LLMScore against w(o, o_g)", lo=0.0, hi=1.0)
     max_tokens: int = _f(400, "longest LLM answer requested", lo=16, hi=8192)
+    json_mode: bool = _f(True, "ask for response_format json_object (turn off for servers "
+                         "that reject it; the answer is validated either way)")
     temperature: float = _f(0.0, "LLM sampling temperature", lo=0.0, hi=2.0)
     prolonged_search_steps: int = _f(60, "primitives without progress that count as a "
                                      "prolonged search", lo=1, hi=100000)

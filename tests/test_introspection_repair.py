@@ -264,6 +264,19 @@ def test_llm_failures_fall_back_to_rules_with_a_usable_plan(server, caplog, mode
     assert KEY not in plan.fallback and KEY not in caplog.text
 
 
+def test_bad_endpoint_in_config_degrades_to_rules():
+    g, kg, planner, val = world()
+    intro = Introspector(cfg(mode="llm", endpoint="localhost:8000", model="m"), planner, g, val)
+    plan = intro.repair(trace())
+    assert plan.source == "rules" and "http:// or https://" in plan.fallback
+
+
+def test_json_mode_can_be_turned_off(server):
+    c = ChatClient(server.url, "m", "GRIP_TEST_KEY", timeout_s=2.0, json_mode=False)
+    c.complete([{"role": "user", "content": "x"}])
+    assert "response_format" not in server.requests[-1][2]
+
+
 def test_unreachable_endpoint_and_bad_config():
     with pytest.raises(ValueError, match="http:// or https://"):
         ChatClient("localhost:8000", "m")

@@ -1,7 +1,7 @@
 """A minimal OpenAI-compatible chat-completions client on the standard library.
 
 POST {endpoint}/chat/completions with {"model", "messages", "temperature", "max_tokens",
-"response_format": {"type": "json_object"}} and an "Authorization: Bearer <key>" header when
+"response_format": {"type": "json_object"} (unless json_mode is off)} and an "Authorization: Bearer <key>" header when
 the environment variable named by introspection.api_key_env is set. The key is read at call
 time, never logged, and scrubbed from every error message (servers sometimes echo headers).
 Every failure (connection, timeout, HTTP status, a body that is not a chat completion)
@@ -30,7 +30,7 @@ class LlmError(RuntimeError):
 class ChatClient:
     def __init__(self, endpoint: str, model: str, api_key_env: str = "GRIP_LLM_API_KEY",
                  timeout_s: float = 10.0, max_tokens: int = 400,
-                 temperature: float = 0.0) -> None:
+                 temperature: float = 0.0, json_mode: bool = True) -> None:
         if not endpoint.startswith(("http://", "https://")):
             raise ValueError("introspection.endpoint: got %r, expected an http:// or https:// "
                              "base URL such as http://127.0.0.1:8000/v1" % (endpoint,))
@@ -44,11 +44,12 @@ class ChatClient:
         self.timeout_s = float(timeout_s)
         self.max_tokens = int(max_tokens)
         self.temperature = float(temperature)
+        self.json_mode = bool(json_mode)
 
     @classmethod
     def from_config(cls, cfg: Any) -> "ChatClient":
         return cls(cfg.endpoint, cfg.model, cfg.api_key_env, cfg.timeout_s, cfg.max_tokens,
-                   cfg.temperature)
+                   cfg.temperature, cfg.json_mode)
 
     def _key(self) -> Optional[str]:
         key = os.environ.get(self.api_key_env) if self.api_key_env else None
@@ -62,9 +63,12 @@ class ChatClient:
     def complete(self, messages: List[Dict[str, str]]) -> str:
         """The assistant message content of one chat completion."""
         key = self._key()
-        body = json.dumps({"model": self.model, "messages": messages,
-                           "temperature": self.temperature, "max_tokens": self.max_tokens,
-                           "response_format": {"type": "json_object"}}).encode("utf-8")
+        req_doc: Dict[str, Any] = {"model": self.model, "messages": messages,
+                                   "temperature": self.temperature,
+                                   "max_tokens": self.max_tokens}
+        if self.json_mode:
+            req_doc["response_format"] = {"type": "json_object"}
+        body = json.dumps(req_doc).encode("utf-8")
         headers = {"Content-Type": "application/json", "Accept": "application/json"}
         if key:
             headers["Authorization"] = "Bearer " + key

@@ -37,8 +37,13 @@ class Introspector:
         self.validator = validator
         self.vocab = vocabulary if vocabulary is not None else getattr(graph, "vocab", None)
         self.use_llm = bool(cfg.enabled and cfg.mode == "llm")
+        self.llm_unavailable: Optional[str] = None
         if client is None and self.use_llm:
-            client = ChatClient.from_config(cfg)
+            try:
+                client = ChatClient.from_config(cfg)
+            except ValueError as exc:   # a bad endpoint must not stop the robot
+                self.llm_unavailable = str(exc)
+                log.error("LLM repair unavailable, using the rules: %s", exc)
         self.client = client
         self.last_messages: Optional[List[dict]] = None
 
@@ -101,8 +106,11 @@ class Introspector:
         return plan
 
     def _rules(self, trace: NavTrace, diagnoses: Sequence[Diagnosis]) -> RepairPlan:
-        return rule_repair(trace, diagnoses, self.planner, self.validator,
+        plan = rule_repair(trace, diagnoses, self.planner, self.validator,
                            self.cfg.widen_factor)
+        if self.use_llm and self.llm_unavailable:
+            plan.fallback = "LLM client not configured: %s" % self.llm_unavailable
+        return plan
 
     def _label(self, text: str) -> Optional[str]:
         kg = self.planner.kg
