@@ -295,3 +295,43 @@ async def test_fuzz_over_pty_no_motion_and_counted(link, plant):
     # Still obedient.
     r = await link.execute(Primitive.forward(0.05))
     assert r.outcome is Outcome.DONE, r
+
+
+async def test_silent_device_times_out_cleanly():
+    import os
+    master, slave = os.openpty()          # a serial device with nothing answering
+    try:
+        link = Rp2040Link(os.ttyname(slave), Rp2040Config(ack_timeout_s=0.05, retries=2),
+                          RealClock())
+        with pytest.raises(LinkError) as ei:
+            await link.connect()
+        assert "no ACK for HELLO" in str(ei.value) and "3 tries" in str(ei.value)
+        assert link.state == "closed"
+        # Exactly three HELLOs went out, all with the same sequence number.
+        sent = os.read(master, 4096).split(b"\r\n")
+        hellos = [s for s in sent if s.startswith(b"$HELLO,")]
+        assert len(hellos) == 3 and len(set(hellos)) == 1
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+async def test_motion_timeout_stops_and_reports(sim, plant):
+    link = await _link(sim.path, motion_timeout_s=0.5)
+    try:
+        r = await link.execute(Primitive.forward(1.0))     # needs ~5 s: cut at 0.5 s
+        assert r.outcome is Outcome.TIMEOUT, r
+        assert 0 < r.ticks[0] < 1.0 / M_PER_TICK / 2      # moved, then was stopped
+        assert await _settled(plant)
+        st = await link.query_status()
+        assert st["last"] == "aborted:stop" and st["st"] == "idle"
+    finally:
+        await link.close()
+
+
+async def test_rejected_primitive_is_an_error_result(link, plant):
+    r = await link.execute(Primitive.forward(5.0))          # beyond max_distance_mm
+    assert r.outcome is Outcome.ERROR and "E_RANGE" in r.detail
+    r = await link.execute(Primitive.rotate(float("nan")))
+    assert r.outcome is Outcome.ERROR and "finite" in r.detail
+    assert _driven_ticks(plant) == 0
