@@ -72,10 +72,10 @@ class DetectionModel:
                 self.samples[i, k + 1] = (x + c * px - s * py, y + s * px + c * py,
                                           z + 0.35 * h)
 
-    def project_boxes(self, pose: Pose, intr: Intrinsics) -> Tuple[np.ndarray, np.ndarray,
-                                                                    np.ndarray]:
-        """Clipped boxes (n, 4), in-frame fraction (n,) and validity mask (n,)."""
-        R, t = camera_pose(self.settings, pose)
+    def project_boxes(self, R: np.ndarray, t: np.ndarray, intr: Intrinsics
+                      ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Clipped boxes (n, 4), in-frame fraction (n,) and validity mask (n,) for the
+        camera at (R, t) (camera_model.camera_pose)."""
         pc = to_camera(self.corners, R, t)                      # (n, 8, 3)
         z = pc[..., 2]
         ok = z.max(axis=1) > NEAR
@@ -99,7 +99,7 @@ class DetectionModel:
         out: List[Detection] = []
         if len(self.objects):
             R, t = camera_pose(self.settings, pose)
-            boxes, frac, ok = self.project_boxes(pose, intr)
+            boxes, frac, ok = self.project_boxes(R, t, intr)
             dist = np.hypot(self.centres[:, 0] - t[0], self.centres[:, 1] - t[1])
             sides = np.minimum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
             cand = np.flatnonzero(ok & (dist <= self.settings.robot.camera.max_range)

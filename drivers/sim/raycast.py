@@ -177,6 +177,36 @@ def cast_rays(ox, oy, z, local, yaw0, boxes, circles, max_range, out_r, out_cos,
 
 
 @njit(cache=True)
+def lidar_returns(r, cosi, ref, gauss, uni, sigma, dropout, range_min, range_max, quality):
+    """RPLIDAR A1 measurement model over true ranges r (inf = nothing within range_max).
+
+    In place: range noise sigma * r quantised to 0.25 mm; dropout with probability
+    dropout + dark-surface and glancing-incidence terms; inf outside [range_min,
+    range_max]; quality 0..63 (0 = no return). gauss/uni: standard normal / uniform draws
+    (one per beam) or empty arrays for the noise-free model.
+    """
+    noisy = gauss.shape[0] == r.shape[0]
+    for i in range(r.shape[0]):
+        x = r[i]
+        if math.isfinite(x) and noisy:
+            x = x * (1.0 + sigma * gauss[i])
+            x = math.floor(x * 4000.0 + 0.5) / 4000.0
+            p = dropout + (1.0 - ref[i]) * min(x / 6.0, 1.0) * 0.8
+            if cosi[i] < 0.2:
+                p += 0.6 * (1.0 - cosi[i] / 0.2)
+            if uni[i] < p:
+                x = _INF
+        if x < range_min or x > range_max:
+            x = _INF
+        r[i] = x
+        if math.isfinite(x):
+            q = 47.0 * ref[i] * (0.6 + 0.4 * cosi[i]) * min(max(1.2 - x / range_max, 0.2), 1.0)
+            quality[i] = min(max(int(q + 0.5), 1), 63)
+        else:
+            quality[i] = 0
+
+
+@njit(cache=True)
 def segment_blocked(ox, oy, oz, tx, ty, tz, boxes, box_owner, circles, circle_owner, skip):
     """True when a primitive (not owned by `skip`) cuts the 3D segment o -> t."""
     ddx = tx - ox

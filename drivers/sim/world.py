@@ -43,7 +43,7 @@ import numpy as np
 from drivers.sim.camera_model import intrinsics_from
 from drivers.sim.detection_model import DetectionModel
 from drivers.sim.geometry import compile_scene
-from drivers.sim.raycast import cast_rays, clearance, sweep_motion
+from drivers.sim.raycast import cast_rays, clearance, lidar_returns, sweep_motion
 from drivers.sim.scene import Scene
 from runtime.config import Settings
 from runtime.types import Detection, ImuSample, Pose, Scan, wrap_angle
@@ -79,6 +79,7 @@ class SimWorld:
         self._cos = np.empty(n)
         self._ref = np.empty(n)
         self._sweep = np.empty(5)
+        self._empty = np.empty(0)
         # Per-world sensor biases (a real IMU's turn-on bias).
         nz = 1.0 if self.noise else 0.0
         self.gyro_bias = nz * self.rng.uniform(-1, 1, 3) * math.radians(s.sim.gyro_bias_dps)
@@ -219,27 +220,20 @@ class SimWorld:
         rng = self.rng
         if self.noise:
             # The A1 starts each revolution at an arbitrary angle, with slight jitter.
-            local = self._beam + (rng.random() * 2.0 * math.pi / n
-                                  + math.radians(0.05) * rng.standard_normal(n))
-            local = np.mod(local, 2.0 * math.pi)
+            gauss = rng.standard_normal(2 * n)
+            uni = rng.random(n + 1)
+            local = self._beam + (uni[n] * 2.0 * math.pi / n + math.radians(0.05) * gauss[n:])
+            np.mod(local, 2.0 * math.pi, out=local)
             local.sort()
         else:
+            gauss = uni = self._empty
             local = self._beam.copy()
         cast_rays(ox, oy, lc.mount_z, local, yaw0, self._lidar_boxes, self._lidar_circles,
                   lc.range_max, self._r, self._cos, self._ref)
         r = self._r.copy()
-        if self.noise:
-            r *= 1.0 + sim.lidar_range_sigma * rng.standard_normal(n)
-            r = np.round(r * 4000.0) / 4000.0   # the A1 reports quarter millimetres
-            # Dropouts: a base rate, dark surfaces far away, glancing incidence.
-            p_drop = sim.lidar_dropout + (1.0 - self._ref) * np.minimum(r / 6.0, 1.0) * 0.8 \
-                + np.maximum(0.0, 0.6 * (1.0 - self._cos / 0.2))
-            r[rng.random(n) < p_drop] = math.inf
-        r[(r < lc.range_min) | (r > lc.range_max)] = math.inf
-        ok = np.isfinite(r)
-        quality = np.zeros(n, dtype=np.int64)
-        q = 47.0 * self._ref * (0.6 + 0.4 * self._cos) * np.clip(1.2 - r / lc.range_max, 0.2, 1)
-        quality[ok] = np.clip(np.round(q[ok]), 1, 63).astype(np.int64)
+        quality = np.empty(n, dtype=np.int64)
+        lidar_returns(r, self._cos, self._ref, gauss[:n], uni, sim.lidar_range_sigma,
+                      sim.lidar_dropout, lc.range_min, lc.range_max, quality)
         return Scan(stamp=float(stamp), angles=local, ranges=r, quality=quality,
                     range_min=lc.range_min, range_max=lc.range_max)
 
