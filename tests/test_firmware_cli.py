@@ -154,6 +154,9 @@ def test_sim_command_runs_firmware_until_interrupted():
     try:
         path = proc.stdout.readline().decode().strip()
         assert path.startswith("/dev/pts/"), proc.stderr.read()
+        info = proc.stderr.readline().decode()
+        fw_pid = int(info.split("(pid ")[1].split(",")[0])
+        os.kill(fw_pid, 0)                      # the firmware process is running
         import serial
         from drivers.rp2040 import frame
         ser = serial.Serial(path, timeout=1.0)
@@ -167,6 +170,6 @@ def test_sim_command_runs_firmware_until_interrupted():
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=10)
     assert rc == 0
-    ps = subprocess.run(["pgrep", "-f", "sim_main.py"], capture_output=True, text=True)
-    # No firmware left behind by this command (others may run their own: check ours).
-    assert path not in ps.stdout
+    # No firmware left behind: Ctrl-C stopped the firmware process too.
+    with pytest.raises(ProcessLookupError):
+        os.kill(fw_pid, 0)
