@@ -73,3 +73,24 @@ def test_build_errors_are_clear(tmp_path, capsys):
     assert main(["kg", "explain", "cup", "--kg", str(tmp_path / "none.json")]) == 1
     assert "no such knowledge-graph file" in capsys.readouterr().err
     assert not (tmp_path / "o.json").exists()
+
+
+def test_scene_prints_a_saved_graph_and_grounds(tmp_path, capsys):
+    from runtime.memory.dovsg import SceneGraph
+    from runtime.memory.layer import load_vocabulary
+    from runtime.memory.store import SceneGraphStore
+    from runtime.config import Settings
+    from runtime.types import ObjectObservation
+    g = SceneGraph(load_vocabulary(Settings()))
+    g.update([ObjectObservation("cup", 0.9, (0.0, 0.0, 0.8), 0.1, 0.0),
+              ObjectObservation("dining table", 0.9, (0.05, 0.0, 0.38), 0.1, 0.0),
+              ObjectObservation("cup", 0.9, (3.0, 0.0, 0.05), 0.1, 0.0)], 0.0)
+    path = str(tmp_path / "sg.json")
+    SceneGraphStore(path).save(g)
+    assert main(["kg", "scene", path, "--ground", "the mug on the table"]) == 0
+    out = capsys.readouterr().out
+    assert "3 nodes" in out and "on-top-of" in out
+    assert "-> #1 cup" in out
+    (tmp_path / "bad.json").write_text("{")
+    assert main(["kg", "scene", str(tmp_path / "bad.json")]) == 1
+    assert "not valid JSON" in capsys.readouterr().err

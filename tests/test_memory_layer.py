@@ -12,6 +12,7 @@ def _settings(**planning):
 
 
 def test_defaults_load_the_shipped_graph_and_vocabulary():
+    SymbolicLayer.warmup()
     layer = SymbolicLayer.from_settings(_settings())
     assert layer.kg.provenance["split"] == "train" and "backpack" in layer.kg
     chains = layer.chains("backpack", "bed")

@@ -136,3 +136,28 @@ def test_eighty_label_graph_eight_hops_is_exact_against_relaxed_bound():
     scores = [c.objective for c in chains]
     assert scores == sorted(scores, reverse=True)
     assert all(len(c.relays) <= 6 for c in chains)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(3, 7), data=st.data())
+def test_property_matches_brute_force(n, data):
+    counts = data.draw(st.lists(st.integers(0, 3), min_size=n * (n - 1) // 2,
+                                max_size=n * (n - 1) // 2))
+    g = CooccurrenceGraph(["o%d" % i for i in range(n)])
+    k = 0
+    for i in range(n):
+        g._co[i, i] = 10
+        for j in range(i + 1, n):
+            g._co[i, j] = g._co[j, i] = counts[k]
+            k += 1
+    g.num_scenes = 10
+    goal = g.labels[data.draw(st.integers(0, n - 1))]
+    start = data.draw(st.one_of(st.none(), st.sampled_from([l for l in g.labels if l != goal])))
+    hops = data.draw(st.integers(0 if start else 1, 4))
+    top = data.draw(st.integers(1, 4))
+    got = RelayPlanner(g, hops, top).chains(goal, start)
+    want = _brute_force(g, start, goal, hops, top)
+    assert [c.relays for c in got] == [r for _, r in want]

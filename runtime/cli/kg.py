@@ -6,6 +6,7 @@
   grip kg build --labels-file F.txt --out FILE  one scene per line, labels comma-separated
   grip kg explain GOAL [--from ANCHOR] [--kg FILE] [--top K]   ranked relay chains
   grip kg show [--kg FILE]                      summary, clusters and modularity Q
+  grip kg scene [FILE] [--ground QUERY]         a saved scene graph, and grounding
 """
 from __future__ import annotations
 
@@ -46,6 +47,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--exclude", default="", metavar="A,B", help="labels never used as relays")
     add_config_arg(e)
     e.set_defaults(func=_explain)
+
+    g = ksub.add_parser("scene", help="print a saved scene graph (DovSG) and ground queries")
+    g.add_argument("file", nargs="?", help="scene-graph file (default: planning.sg_path)")
+    g.add_argument("--ground", action="append", default=[], metavar="QUERY",
+                   help="a description to ground, e.g. 'the cup on the table' (repeatable)")
+    g.add_argument("--min-confidence", type=float, default=None, metavar="C",
+                   help="ignore nodes below this confidence (planning.anchor_min_confidence)")
+    add_config_arg(g)
+    g.set_defaults(func=_scene)
 
     s = ksub.add_parser("show", help="summary, clusters and modularity Q of a graph")
     s.add_argument("--kg", metavar="FILE", help="graph file (default: planning.kg_path)")
@@ -219,4 +229,33 @@ def _show(args: argparse.Namespace) -> int:
     except KnowledgeGraphError as exc:
         return _err(str(exc))
     sys.stdout.write("%s: %s\n%s\n" % (path, kg.summary(), _clusters_text(kg)))
+    return 0
+
+
+def _scene(args: argparse.Namespace) -> int:
+    from runtime.cli.common import settings_from_args
+    from runtime.memory.layer import load_vocabulary
+    from runtime.memory.store import SceneGraphFileError, SceneGraphStore
+    from runtime.paths import resolve
+    settings = settings_from_args(args)
+    p = settings.planning
+    path = args.file or (resolve(p.sg_path) if p.sg_path else "")
+    if not path:
+        return _err("no scene-graph file given and planning.sg_path is empty")
+    try:
+        vocab = load_vocabulary(settings)
+        graph = SceneGraphStore(path).load(vocab)
+    except FileNotFoundError:
+        return _err("%s: no such scene-graph file" % path)
+    except (SceneGraphFileError, ValueError) as exc:
+        return _err(str(exc))
+    sys.stdout.write(graph.explain() + "\n")
+    thr = p.anchor_min_confidence if args.min_confidence is None else args.min_confidence
+    for q in args.ground:
+        try:
+            got = graph.ground(q, min_confidence=thr)
+        except ValueError as exc:
+            return _err(str(exc))
+        sys.stdout.write("ground: %s\n" % (got.explain(graph.params.ground_alpha) if got else
+                                           "%r: no node with confidence >= %.2f" % (q, thr)))
     return 0

@@ -98,6 +98,11 @@ def compute_relations(pos: np.ndarray, on_top_radius: float, next_to_radius: flo
     return rel, aff
 
 
+def warmup() -> None:
+    """Compile (or load from the numba cache) the relation kernel; run at startup."""
+    compute_relations(np.array([[0.0, 0.0, 0.8], [0.0, 0.0, 0.4]]), 0.45, 1.0, 1.0)
+
+
 def point_in_polygon(x: float, y: float, poly: Sequence[Tuple[float, float]]) -> bool:
     """Even-odd rule; points on an edge may go either way."""
     inside = False

@@ -141,6 +141,14 @@ def relay_topk(W, A, start, goal, banned, max_relays, min_relays, k, tol,
     return count, expanded
 
 
+def warmup() -> None:
+    """Compile (or load from the numba cache) the relay kernels on a toy graph, so the first
+    real query does not stall the caller; run it at startup, off the event loop."""
+    w = np.array([[0.0, 1.0, 0.5], [1.0, 0.0, 1.0], [0.5, 1.0, 0.0]])
+    top_s, top_l, top_n = np.zeros(2), np.zeros(2, np.int64), np.full((2, 2), -1, np.int64)
+    relay_topk(w, w > 0, 0, 2, np.zeros(3, np.bool_), 2, 0, 2, TIE_TOL, top_s, top_l, top_n)
+
+
 @dataclass(frozen=True)
 class RelayChain:
     """One ranked chain: start anchor (or None), relays, goal, and each edge's weight w."""
