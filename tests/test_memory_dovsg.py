@@ -188,6 +188,9 @@ def test_bad_observations_are_rejected_clearly():
     with pytest.raises(ValueError, match="sigma"):
         g.update([obs("cup", 0.0, 0.0, sigma=0.0)], 0.0)
     assert not g.nodes
+    with pytest.raises(ValueError, match="observation 1 \\(flux capacitor\\): no embedding"):
+        g.update([obs("cup", 0.0, 0.0), obs("flux capacitor", 1.0, 0.0)], 0.0)
+    assert not g.nodes                                  # all or nothing
     with pytest.raises(TypeError, match="embedding"):
         SceneGraph(object())
 

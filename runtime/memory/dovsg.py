@@ -268,7 +268,9 @@ class SceneGraph:
 
     def update(self, observations: Sequence[ObjectObservation], stamp: float,
                view: Optional[ViewCone] = None) -> UpdateReport:
-        """Integrate one frame's localised detections (and the view it was taken from)."""
+        """Integrate one frame's localised detections (and the view it was taken from).
+
+        Raises ValueError naming the first bad observation, before changing anything."""
         p = self.params
         for k, o in enumerate(observations):
             if len(o.position) != 3 or not all(math.isfinite(v) for v in o.position):
@@ -280,6 +282,11 @@ class SceneGraph:
             if not 0.0 <= o.score <= 1.0:
                 raise ValueError("observation %d (%s): got score %r, expected [0, 1]"
                                  % (k, o.label, o.score))
+            try:  # every embedding up front: a frame is applied whole or not at all
+                self._embed(o.label)
+            except (KeyError, ValueError, TypeError) as exc:
+                raise ValueError("observation %d (%s): no embedding for the label: %s"
+                                 % (k, o.label, exc)) from None
         self.stamp = max(self.stamp, float(stamp))
         report = UpdateReport(float(stamp))
         ids, pos_n, _ = self._arrays()
