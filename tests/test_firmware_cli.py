@@ -112,8 +112,9 @@ def test_flash_stops_running_firmware_copies_verifies_main_last(fake_mpremote, c
         out = capsys.readouterr()
         assert rc == 0, out.err
         assert "left its loop" in out.out and "firmware installed" in out.out
-        sim.proc.wait(timeout=5)          # REPL: the unix-port firmware exits its loop
-        assert sim.proc.returncode == 0
+        # The firmware left its loop; the "board" stays there at its prompt.
+        assert "left the main loop (REPL requested)" in sim.log_text()
+        assert sim.alive
     finally:
         sim.close()
     for name in board_files(FIRMWARE_DIR) + [ENTRY]:

@@ -72,3 +72,5 @@ def run(cfg, hal):
         micropython.kbd_intr(3)
     port.flush()
     hal.log("left the main loop (REPL requested)")
+    if hasattr(hal, "leave_to_repl"):
+        hal.leave_to_repl()

@@ -111,3 +111,17 @@ class Rp2Hal:
     def feed_hw_watchdog(self):
         if self.wdt is not None:
             self.wdt.feed()
+
+    def leave_to_repl(self):
+        """After REPL: the RP2040's WDT cannot be stopped once started, and would reset
+        the board in the middle of a flash. Leave a flag for main.py and reset now: the
+        board comes back at the prompt with the WDT never started."""
+        self.set_duty(0.0, 0.0)
+        if self.wdt is None:
+            return
+        with open(SAFE_FLAG, "w") as fh:
+            fh.write("repl requested\n")
+        machine.reset()
+
+
+SAFE_FLAG = "grip_safe.flag"

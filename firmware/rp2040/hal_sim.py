@@ -158,3 +158,6 @@ class SimHal:
 
     def feed_hw_watchdog(self):
         pass
+
+    def leave_to_repl(self):
+        self.set_duty(0.0, 0.0)     # the unix port simply ends (sim_main.py)

@@ -31,12 +31,16 @@ def main():
         sys.exit(2)
     from hal_sim import SimHal
     import app
-    import time
-    app.run(cfg, SimHal(cfg))
-    # REPL requested. A board keeps its USB port and shows the prompt; here the process
-    # ends, and a pty loses unread data when its master closes: linger so the host reads
-    # the last replies first.
-    time.sleep_ms(500)
+    hal = SimHal(cfg)
+    app.run(cfg, hal)
+    # REPL requested. A board keeps its USB port and shows the MicroPython prompt; the sim
+    # does the same (without a REPL behind it): the pty stays, input is discarded, the
+    # motors stay off, until the process is stopped.
+    hal.port.send(b"\r\nMicroPython (grip firmware sim: REPL requested, firmware stopped)\r\n>>> ")
+    hal.port.flush()
+    while True:
+        hal.port.read(256)
+        hal.port.wait(1000)
 
 
 main()

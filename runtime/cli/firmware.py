@@ -181,6 +181,18 @@ def _release_repl(port: str) -> str:
         ser.close()
 
 
+def _await_port(port: str, timeout: float = 8.0) -> None:
+    # A board whose hardware watchdog runs resets itself to reach the prompt (hal_rp2
+    # leave_to_repl): its USB port vanishes and comes back.
+    time.sleep(1.5)
+    end = time.monotonic() + timeout
+    while not os.path.exists(port):
+        if time.monotonic() > end:
+            raise FlashError("%s did not come back within %.0f s after the firmware left "
+                             "its loop" % (port, timeout + 1.5))
+        time.sleep(0.2)
+
+
 def _flash(args: argparse.Namespace) -> int:
     import hashlib
     from runtime.paths import FIRMWARE_DIR
@@ -192,7 +204,10 @@ def _flash(args: argparse.Namespace) -> int:
             raise FlashError("serial port %s does not exist (is the board plugged in? "
                              "try `mpremote devs`)" % args.port)
         files = board_files(FIRMWARE_DIR)
-        sys.stdout.write("%s\n" % _release_repl(args.port))
+        released = _release_repl(args.port)
+        sys.stdout.write("%s\n" % released)
+        if released.startswith("the running"):
+            _await_port(args.port)
         # 1. Disarm: without main.py a half-written board boots to the REPL, motors off.
         touched = True
         try:

@@ -67,10 +67,19 @@ class _WDT:
         _WDT.feeds += 1
 
 
+class _Reset(Exception):
+    pass
+
+
+def _reset():
+    raise _Reset()
+
+
 class _Machine:
     Pin = _Pin
     PWM = _PWM
     WDT = _WDT
+    reset = staticmethod(_reset)
 
 
 sys.modules["machine"] = _Machine()
@@ -163,3 +172,29 @@ def test_hardware_watchdog_fed_each_control_step():
     hal.control_step(10)
     assert _WDT.feeds == n + 2
     assert _hal(hw_wdt_ms=0).wdt is None
+
+
+def test_leave_to_repl_with_wdt_flags_and_resets():
+    import os
+    here = os.getcwd()
+    os.chdir("/tmp")
+    try:
+        hal = _hal(hw_wdt_ms=1000)
+        hal.set_duty(0.5, 0.5)
+        try:
+            hal.leave_to_repl()
+        except _Reset:
+            pass
+        else:
+            raise AssertionError("no reset with the WDT running")
+        assert all(p.duty == 0 for p in _PWM.all.values())
+        os.stat(hal_rp2.SAFE_FLAG)          # main.py will skip the firmware once
+        os.remove(hal_rp2.SAFE_FLAG)
+        _hal(hw_wdt_ms=0).leave_to_repl()   # no WDT: just return to the prompt
+        try:
+            os.stat(hal_rp2.SAFE_FLAG)
+            raise AssertionError("flag written without a WDT")
+        except OSError:
+            pass
+    finally:
+        os.chdir(here)
