@@ -160,9 +160,15 @@ def test_grounding_prefers_the_related_instance():
     floor_cup = [n for n in g.find("cup") if n.position[2] < 0.5][0]
     got = g.ground("the cup on the table")
     assert got.node.id == table_cup.id
+    # by hand: cup (0, 0, 0.8) on table (0.05, 0, 0.38), sigma 1
+    d2 = 0.05 ** 2 + 0.42 ** 2
+    rho_hand = math.exp(-d2) * 0.42 / math.sqrt(d2)
     e = [x for x in g.edges() if x.src == table_cup.id and x.relation == "on-top-of"][0]
-    assert got.relation_term == pytest.approx(e.rho)
-    assert got.score == pytest.approx(0.6 * 1.0 + 0.4 * e.rho, abs=1e-6)
+    assert e.rho == pytest.approx(rho_hand) and got.relation_term == pytest.approx(rho_hand)
+    assert got.score == pytest.approx(0.6 * 1.0 + 0.4 * rho_hand, abs=1e-6)
+    # the floor cup has no on-top-of edge to a table: its Score is the label term alone
+    assert dict((a[0], a[2]) for a in got.alternatives)[floor_cup.id] == \
+        pytest.approx(0.6 * 1.0, abs=1e-6)
     assert "on-top-of" in got.explain(0.6)
     near = g.ground("the cup next to the chair")
     assert near.node.id == floor_cup.id
