@@ -34,7 +34,7 @@ CONFUSIONS: Dict[str, Tuple[str, ...]] = {
     "backpack": ("handbag", "suitcase"), "handbag": ("backpack",), "suitcase": ("backpack",),
     "potted plant": ("vase",), "sink": ("toilet", "bowl"), "toilet": ("sink",),
     "oven": ("microwave",), "microwave": ("oven",), "teddy bear": ("dog",),
-    "dining table": ("bed",), "book": ("laptop",), "clock": ("vase",),
+    "book": ("laptop",), "clock": ("vase",),
 }
 FALSE_POSITIVE_LABELS = ("chair", "book", "bottle", "cup", "potted plant", "tv", "person",
                          "clock", "handbag")

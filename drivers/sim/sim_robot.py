@@ -102,7 +102,11 @@ def load_configured_scene(settings: Settings) -> Scene:
 
 
 class SimRobot(Robot):
-    """The simulated robot (see the module doc)."""
+    """The simulated robot (see the module doc).
+
+    With a manual ``VirtualClock(auto=False)`` every wait (execute, next_scan, next_frame)
+    blocks until the caller advances the clock; a RealClock runs in (scaled) real time.
+    """
 
     def __init__(self, settings: Optional[Settings] = None, scene: Optional[Scene] = None,
                  seed: int = 0, clock: Optional[Clock] = None, render: bool = False,
