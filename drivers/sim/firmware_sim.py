@@ -68,7 +68,7 @@ class FirmwareSim:
     def __init__(self, plant: Optional[str] = None, time_scale: float = 1.0,
                  overrides: Optional[Dict[str, Any]] = None, link: Optional[str] = None,
                  micropython: Optional[str] = None, firmware_dir: str = FIRMWARE_DIR,
-                 heapsize: str = "2M") -> None:
+                 heapsize: str = "2M", keep_log: bool = False) -> None:
         if not time_scale > 0:
             raise ValueError("time_scale must be > 0, got %r" % (time_scale,))
         self.plant = plant
@@ -78,6 +78,7 @@ class FirmwareSim:
         self.micropython = find_micropython(micropython)
         self.firmware_dir = firmware_dir
         self.heapsize = heapsize
+        self.keep_log = keep_log
         self.proc: Optional[subprocess.Popen] = None
         self.path: Optional[str] = None
         self._slave: Optional[int] = None
@@ -172,12 +173,15 @@ class FirmwareSim:
         return self.start(timeout)
 
     def close(self) -> None:
+        """Stop the firmware, remove the link and (unless keep_log) the log directory."""
         self.stop()
         if self.link and os.path.islink(self.link):
             try:
                 os.unlink(self.link)
             except OSError:
                 pass
+        if not self.keep_log:
+            shutil.rmtree(self._logdir, ignore_errors=True)
 
     def _close_fds(self) -> None:
         if self._slave is not None:
