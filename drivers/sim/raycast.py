@@ -207,6 +207,36 @@ def lidar_returns(r, cosi, ref, gauss, uni, sigma, dropout, range_min, range_max
 
 
 @njit(cache=True)
+def imu_fill(omega, accel_x, v, theta, h0, z, sig, gbias, abias, hard, acc, gyro, mag):
+    """Body-frame IMU channels for n samples of true motion (see SimWorld.imu_arrays).
+
+    h0: world magnetic field (3,); z: (n, 9) standard normal draws or an empty array for
+    the noise-free model; sig = (gyro, accel, vibration while moving, mag) sigmas.
+    """
+    noisy = z.shape[0] == omega.shape[0]
+    for i in range(omega.shape[0]):
+        c = math.cos(theta[i])
+        s = math.sin(theta[i])
+        gyro[i, 0] = 0.0
+        gyro[i, 1] = 0.0
+        gyro[i, 2] = omega[i]
+        acc[i, 0] = accel_x[i]
+        acc[i, 1] = v[i] * omega[i]
+        acc[i, 2] = 9.80665
+        mag[i, 0] = c * h0[0] + s * h0[1]
+        mag[i, 1] = -s * h0[0] + c * h0[1]
+        mag[i, 2] = h0[2]
+        if noisy:
+            sa = sig[1]
+            if v[i] != 0.0 or omega[i] != 0.0:
+                sa += sig[2]
+            for k in range(3):
+                gyro[i, k] += gbias[k] + sig[0] * z[i, k]
+                acc[i, k] += abias[k] + sa * z[i, 3 + k]
+                mag[i, k] += hard[k] + sig[3] * z[i, 6 + k]
+
+
+@njit(cache=True)
 def segment_blocked(ox, oy, oz, tx, ty, tz, boxes, box_owner, circles, circle_owner, skip):
     """True when a primitive (not owned by `skip`) cuts the 3D segment o -> t."""
     ddx = tx - ox

@@ -43,7 +43,8 @@ import numpy as np
 from drivers.sim.camera_model import intrinsics_from
 from drivers.sim.detection_model import DetectionModel
 from drivers.sim.geometry import compile_scene
-from drivers.sim.raycast import cast_rays, clearance, lidar_returns, sweep_motion
+from drivers.sim.raycast import (cast_rays, clearance, imu_fill, lidar_returns,
+                                 sweep_motion)
 from drivers.sim.scene import Scene
 from runtime.config import Settings
 from runtime.types import Detection, ImuSample, Pose, Scan, wrap_angle
@@ -80,6 +81,7 @@ class SimWorld:
         self._ref = np.empty(n)
         self._sweep = np.empty(5)
         self._empty = np.empty(0)
+        self._empty2 = np.empty((0, 9))
         # Per-world sensor biases (a real IMU's turn-on bias).
         nz = 1.0 if self.noise else 0.0
         self.gyro_bias = nz * self.rng.uniform(-1, 1, 3) * math.radians(s.sim.gyro_bias_dps)
@@ -260,28 +262,15 @@ class SimWorld:
         sim = self.settings.sim
         x, y = xy if xy is not None else (self._pose.x, self._pose.y)
         h0 = self.magnetic_field(x, y, 0.0)
-        c, s = np.cos(theta), np.sin(theta)
-        if self.noise:
-            # One draw for all nine channels keeps this cheap at 100 Hz.
-            z = self.rng.standard_normal((n, 9))
-            gyro = z[:, 0:3] * math.radians(sim.gyro_noise_dps) + self.gyro_bias
-            acc = z[:, 3:6] * sim.accel_noise + self.accel_bias
-            if np.any(v != 0.0) or np.any(omega != 0.0):
-                # Wheel and gear vibration while moving.
-                moving = ((v != 0.0) | (omega != 0.0)).astype(np.float64)
-                acc += z[:, 3:6] * (0.15 * moving)[:, None]
-            mag = z[:, 6:9] * 0.3 + self.mag_hard_iron
-        else:
-            gyro = np.zeros((n, 3))
-            acc = np.zeros((n, 3))
-            mag = np.zeros((n, 3))
-        gyro[:, 2] += omega
-        acc[:, 0] += accel_x
-        acc[:, 1] += v * omega
-        acc[:, 2] += G
-        mag[:, 0] += c * h0[0] + s * h0[1]
-        mag[:, 1] += -s * h0[0] + c * h0[1]
-        mag[:, 2] += h0[2]
+        # One draw for all nine channels keeps this cheap at 100 Hz.
+        z = self.rng.standard_normal((n, 9)) if self.noise else self._empty2
+        sig = np.array([math.radians(sim.gyro_noise_dps), sim.accel_noise, 0.15, 0.3])
+        acc, gyro, mag = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        imu_fill(np.ascontiguousarray(omega, dtype=np.float64),
+                 np.ascontiguousarray(accel_x, dtype=np.float64),
+                 np.ascontiguousarray(v, dtype=np.float64),
+                 np.ascontiguousarray(theta, dtype=np.float64), h0, z, sig,
+                 self.gyro_bias, self.accel_bias, self.mag_hard_iron, acc, gyro, mag)
         return acc, gyro, mag
 
     def imu_sample(self, stamp: float) -> ImuSample:
