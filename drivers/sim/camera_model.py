@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Tuple
 
 import numpy as np
+from numba import njit
 
 from runtime.config import Settings
 from runtime.types import Pose
@@ -55,3 +56,49 @@ def camera_pose(settings: Settings, robot: Pose) -> Tuple[np.ndarray, np.ndarray
 def to_camera(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """World points (..., 3) in the camera frame."""
     return (points - t) @ R.T
+
+
+@njit(cache=True)
+def project_boxes(corners, R, t, fx, fy, cx, cy, width, height, near, boxes, frac, ok):
+    """Image boxes of 3D boxes given by their corners (n, 8, 3).
+
+    boxes[i] = clipped (x1, y1, x2, y2); frac[i] = clipped / unclipped area; ok[i] =
+    some corner is in front of the camera and the clipped box is not empty. Corners
+    behind the near plane are clamped to it (the box then spills far off-image and its
+    in-frame fraction drops).
+    """
+    for i in range(corners.shape[0]):
+        u0 = np.inf
+        v0 = np.inf
+        u1 = -np.inf
+        v1 = -np.inf
+        zmax = -np.inf
+        for k in range(corners.shape[1]):
+            px = corners[i, k, 0] - t[0]
+            py = corners[i, k, 1] - t[1]
+            pz = corners[i, k, 2] - t[2]
+            xc = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz
+            yc = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz
+            zc = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz
+            if zc > zmax:
+                zmax = zc
+            if zc < near:
+                zc = near
+            u = fx * xc / zc + cx
+            v = fy * yc / zc + cy
+            u0 = min(u0, u)
+            u1 = max(u1, u)
+            v0 = min(v0, v)
+            v1 = max(v1, v)
+        area_raw = max(u1 - u0, 1e-9) * max(v1 - v0, 1e-9)
+        a0 = min(max(u0, 0.0), width)
+        a1 = min(max(u1, 0.0), width)
+        b0 = min(max(v0, 0.0), height)
+        b1 = min(max(v1, 0.0), height)
+        boxes[i, 0] = a0
+        boxes[i, 1] = b0
+        boxes[i, 2] = a1
+        boxes[i, 3] = b1
+        area = (a1 - a0) * (b1 - b0)
+        frac[i] = area / area_raw
+        ok[i] = zmax > near and area > 0.0

@@ -17,7 +17,7 @@ from typing import Dict, List, Tuple
 
 import numpy as np
 
-from drivers.sim.camera_model import Intrinsics, camera_pose, to_camera
+from drivers.sim.camera_model import Intrinsics, camera_pose, project_boxes
 from drivers.sim.coco import COCO_ID
 from drivers.sim.geometry import Geometry
 from drivers.sim.raycast import visible_fraction
@@ -76,22 +76,11 @@ class DetectionModel:
                       ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Clipped boxes (n, 4), in-frame fraction (n,) and validity mask (n,) for the
         camera at (R, t) (camera_model.camera_pose)."""
-        pc = to_camera(self.corners, R, t)                      # (n, 8, 3)
-        z = pc[..., 2]
-        ok = z.max(axis=1) > NEAR
-        zc = np.maximum(z, NEAR)
-        u = intr.fx * pc[..., 0] / zc + intr.cx
-        v = intr.fy * pc[..., 1] / zc + intr.cy
-        u0, u1, v0, v1 = u.min(1), u.max(1), v.min(1), v.max(1)
-        area_raw = np.maximum(u1 - u0, 1e-9) * np.maximum(v1 - v0, 1e-9)
-        cu0 = np.minimum(np.maximum(u0, 0.0), intr.width)
-        cu1 = np.minimum(np.maximum(u1, 0.0), intr.width)
-        cv0 = np.minimum(np.maximum(v0, 0.0), intr.height)
-        cv1 = np.minimum(np.maximum(v1, 0.0), intr.height)
-        area = (cu1 - cu0) * (cv1 - cv0)
-        clip = np.stack([cu0, cv0, cu1, cv1], axis=1)
-        frac = area / area_raw
-        return clip, frac, ok & (area > 0)
+        n = len(self.objects)
+        boxes, frac, ok = np.empty((n, 4)), np.empty(n), np.empty(n, dtype=np.bool_)
+        project_boxes(self.corners, R, t, intr.fx, intr.fy, intr.cx, intr.cy,
+                      float(intr.width), float(intr.height), NEAR, boxes, frac, ok)
+        return boxes, frac, ok
 
     def detect(self, pose: Pose, rng: np.random.Generator, noise: bool) -> List[Detection]:
         sim = self.settings.sim
