@@ -27,6 +27,7 @@ def test_geodesic_in_open_space_is_euclidean():
     # Success region: within 1 m of the ball; from (0.5, 1.5) that is 2 m straight ahead.
     assert gt.distance(Pose(0.5, 1.5, 0.0), "sports ball", 1.0) == pytest.approx(2.0, abs=0.06)
     assert gt.distance(Pose(3.2, 1.5, 0.0), "sports ball", 1.0) == 0.0
+    assert gt.goal_distance(3.2, 1.5, "sports ball") == pytest.approx(0.3)
     d = gt.distance(Pose(0.5, 0.4, 0.0), "sports ball", 1.0)
     assert d == pytest.approx(math.hypot(3.0, 1.1) - 1.0, rel=0.03)
     with pytest.raises(KeyError, match="not in scene"):

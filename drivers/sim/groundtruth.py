@@ -306,6 +306,15 @@ class GroundTruth:
         pts = [(o.position[0], o.position[1]) for o in self.scene.objects if o.label == label]
         return np.array(pts, dtype=np.float64).reshape(-1, 2)
 
+    def goal_distance(self, x: float, y: float, label: str) -> float:
+        """Planar distance from (x, y) to the nearest instance centre of label: an
+        episode succeeds when this is <= the success radius (the same test that defines
+        the success region)."""
+        pts = self.goal_points(label)
+        if len(pts) == 0:
+            raise KeyError("label %r is not in scene %s" % (label, self.scene.name))
+        return float(np.min(np.hypot(pts[:, 0] - x, pts[:, 1] - y)))
+
     def success_region(self, label: str, success_radius: float) -> np.ndarray:
         """Reachable free cells within success_radius of any instance of label."""
         mask = np.zeros(self.shape, dtype=bool)
