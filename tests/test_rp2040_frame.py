@@ -33,3 +33,51 @@ def test_odometry_straight_and_turn():
     # A gentle left arc moves forward and to the left.
     p = odometry(600, 700, INFO)
     assert p.x > 0 and p.y > 0 and p.theta > 0
+
+
+# --- properties and agreement with the firmware's own codec ----------------------------
+
+import json  # noqa: E402
+import random  # noqa: E402
+import subprocess  # noqa: E402
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from drivers.sim.firmware_sim import find_micropython  # noqa: E402
+from runtime.paths import FIRMWARE_DIR  # noqa: E402
+
+_BODY = st.text(alphabet=[chr(c) for c in range(32, 127) if chr(c) not in "$*"],
+                min_size=1, max_size=100)
+
+
+@given(_BODY)
+def test_frame_roundtrip_property(body):
+    assert parse_frame(frame(body)) == body
+
+
+@settings(max_examples=300)
+@given(_BODY, st.data())
+def test_any_single_byte_change_is_rejected(body, data):
+    f = bytearray(frame(body)[:-2])          # without CRLF
+    i = data.draw(st.integers(0, len(f) - 1))
+    new = data.draw(st.integers(0, 255).filter(lambda b: b != f[i] and b not in (10, 13)))
+    # Lower/upper case of a checksum hex digit is the same value: not a corruption.
+    if i >= len(f) - 2 and chr(new).upper() == chr(f[i]).upper():
+        return
+    f[i] = new
+    assert parse_frame(bytes(f)) is None
+
+
+def test_host_and_firmware_codecs_agree():
+    rng = random.Random(3)
+    alphabet = [chr(c) for c in range(32, 127) if chr(c) not in "$*"]
+    bodies = ["".join(rng.choice(alphabet) for _ in range(rng.randrange(1, 100)))
+              for _ in range(300)]
+    code = ("import json, sys, protocol\n"
+            "for b in json.loads(sys.stdin.read()):\n"
+            "    sys.stdout.write(protocol.frame(b).decode())\n")
+    r = subprocess.run([find_micropython(), "-c", code], input=json.dumps(bodies),
+                       capture_output=True, text=True, timeout=60, cwd=FIRMWARE_DIR)
+    assert r.returncode == 0, r.stderr
+    fw = r.stdout.splitlines()
+    assert fw == [frame(b).decode().rstrip("\r\n") for b in bodies]
