@@ -6,6 +6,7 @@ Peers, measured in the same run on the same data:
   relay top-k   networkx.all_simple_paths (cutoff = relays + 1) scored and sorted, and a
                 plain-Python exhaustive DFS; results are checked equal before timing counts
   relations     a vectorised numpy implementation of the same on-top-of / next-to rules
+  sim()         numpy with a BLAS matmul for the embedding term
   DovSG update  absolute per-frame times (no peer library does this update)
 """
 from __future__ import annotations
@@ -187,6 +188,30 @@ def bench_relations(quick):
     return rows
 
 
+def bench_matching(quick):
+    print("== DovSG matching score sim() (nodes x 10 detections, 384-d embeddings) ==")
+    from runtime.memory.matching import similarity
+    rng = np.random.default_rng(3)
+    rows = []
+    for n in ((50, 200) if quick else (50, 200, 500)):
+        f = rng.normal(size=(n, 384))
+        f /= np.linalg.norm(f, axis=1, keepdims=True)
+        p = rng.uniform(0, 10, (n, 3))
+        fo, po = f[:10].copy(), p[:10] + 0.1
+
+        def with_numpy():
+            dist = np.linalg.norm(p[:, None, :] - po[None, :, :], axis=2)
+            return 0.5 * (f @ fo.T) + 0.5 * (dist < 0.5), dist
+        t_nb, (s1, _) = best_of(lambda: similarity(f, p, fo, po, 0.5, 0.5), 7, 20)
+        t_np, (s2, _) = best_of(with_numpy, 7, 20)
+        assert np.allclose(s1, s2)
+        line = "%4d nodes: numba kernel %s, numpy (BLAS matmul) %s (x%.1f)" % (
+            n, ms(t_nb), ms(t_np), t_np / t_nb)
+        print(line)
+        rows.append(line)
+    return rows
+
+
 # --- DovSG update ----------------------------------------------------------------------
 
 class _HashVocab:
@@ -278,6 +303,7 @@ def main():
     args = ap.parse_args()
     bench_relay(args.quick)
     bench_relations(args.quick)
+    bench_matching(args.quick)
     bench_update(args.quick)
     bench_kg(args.quick)
 

@@ -38,7 +38,9 @@ def test_roundtrip_preserves_everything(tmp_path):
         assert g.confidence(a) == pytest.approx(h.confidence(b))
     assert [(e.src, e.relation, e.dst) for e in h.edges()] == \
         [(e.src, e.relation, e.dst) for e in g.edges()]
-    assert h.evidence.looks == g.evidence.looks and h.evidence.hits == g.evidence.hits
+    assert h.evidence.to_dict() == g.evidence.to_dict()
+    assert h.evidence.negative("backpack", 0.5, 0.0) == g.evidence.negative("backpack", 0.5, 0.0)
+    assert h.evidence.looked(0.5, 0.0) == 2
     assert h.params.half_life_s == 100.0
     assert h.ground("the cup on the table").node.label == "cup"
     assert not [f for f in os.listdir(tmp_path / "sg") if f.endswith(".tmp")]

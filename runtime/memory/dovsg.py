@@ -33,6 +33,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from runtime.memory.evidence import NegativeEvidence, ViewCone
+from runtime.memory.matching import similarity
 from runtime.memory.query import ParsedQuery, parse_query
 from runtime.memory.relations import (RELATION_CODES, RELATION_NAMES, REL_IN_ROOM,
                                       compute_relations, point_in_polygon)
@@ -251,6 +252,10 @@ class SceneGraph:
     def similarity_matrix(self, observations: Sequence[ObjectObservation],
                           ids: Optional[Sequence[int]] = None) -> np.ndarray:
         """sim(v_i, v_j) for nodes (rows; all by default, sorted by id) and observations."""
+        return self._similarity(observations, ids)[0]
+
+    def _similarity(self, observations: Sequence[ObjectObservation],
+                    ids: Optional[Sequence[int]] = None) -> Tuple[np.ndarray, np.ndarray]:
         p = self.params
         all_ids, p_all, f_all = self._arrays()
         if ids is None or list(ids) == all_ids:
@@ -259,12 +264,11 @@ class SceneGraph:
             p_nodes = np.stack([self.nodes[i].position for i in ids]) if ids else p_all[:0]
             f_nodes = np.stack([self.nodes[i].embedding for i in ids]) if ids else f_all[:0]
         if not len(ids) or not observations:
-            return np.zeros((len(ids), len(observations)))
+            z = np.zeros((len(ids), len(observations)))
+            return z, z.copy()
         f_obs = np.stack([self._embed(o.label) for o in observations])
         p_obs = np.array([o.position for o in observations], dtype=np.float64)
-        cos = f_nodes @ f_obs.T
-        dist = np.linalg.norm(p_nodes[:, None, :] - p_obs[None, :, :], axis=2)
-        return p.match_lambda * cos + (1.0 - p.match_lambda) * (dist < p.match_epsilon)
+        return similarity(f_nodes, p_nodes, f_obs, p_obs, p.match_lambda, p.match_epsilon)
 
     def update(self, observations: Sequence[ObjectObservation], stamp: float,
                view: Optional[ViewCone] = None) -> UpdateReport:
@@ -292,11 +296,9 @@ class SceneGraph:
         ids, pos_n, _ = self._arrays()
         ids = list(ids)
         pos_n = pos_n.copy()
-        sim = self.similarity_matrix(observations)
+        sim, dist = self._similarity(observations)
         taken_nodes, taken_obs = set(), set()
         if sim.size:
-            pos_o = np.array([o.position for o in observations], dtype=np.float64)
-            dist = np.linalg.norm(pos_n[:, None, :] - pos_o[None, :, :], axis=2)
             order = sorted(zip(*np.nonzero(sim >= p.match_threshold)),
                            key=lambda rc: (-sim[rc], dist[rc], rc))
             for r, c in order:

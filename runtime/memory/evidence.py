@@ -71,72 +71,118 @@ class ViewCone:
 
 
 class NegativeEvidence:
+    """Look and hit counts on a dense grid that grows to cover every view (vectorised)."""
+
+    GROW_MARGIN = 16   # cells added around a view that leaves the grid, to grow rarely
+
     def __init__(self, cell: float = 0.25, hit_radius: float = 0.5) -> None:
         if cell <= 0 or hit_radius < 0:
             raise ValueError("NegativeEvidence: cell > 0 and hit_radius >= 0 expected")
         self.cell = float(cell)
         self.hit_radius = float(hit_radius)
-        self.looks: Dict[Cell, int] = {}
-        self.hits: Dict[str, Dict[Cell, int]] = {}
+        self._r0 = 0                      # absolute (row, col) of array element [0, 0]
+        self._c0 = 0
+        self.looks = np.zeros((0, 0), np.int32)
+        self.hits: Dict[str, np.ndarray] = {}
         self.views = 0
 
     def _cell(self, x: float, y: float) -> Cell:
         return (int(math.floor(y / self.cell)), int(math.floor(x / self.cell)))
 
-    def _cells_in(self, view: ViewCone) -> List[Cell]:
-        c, r = self.cell, view.max_range
-        cols = np.arange(math.floor((view.x - r) / c), math.floor((view.x + r) / c) + 1)
-        rows = np.arange(math.floor((view.y - r) / c), math.floor((view.y + r) / c) + 1)
-        cc, rr = np.meshgrid(cols, rows)
-        mask = view.contains((cc + 0.5) * c, (rr + 0.5) * c)
-        return list(zip(rr[mask].tolist(), cc[mask].tolist()))
+    def _ensure(self, r_lo: int, r_hi: int, c_lo: int, c_hi: int) -> None:
+        """Grow the arrays to hold absolute rows r_lo..r_hi and columns c_lo..c_hi."""
+        h, w = self.looks.shape
+        if h and self._r0 <= r_lo and r_hi < self._r0 + h and self._c0 <= c_lo and \
+                c_hi < self._c0 + w:
+            return
+        m = self.GROW_MARGIN
+        if h:
+            r_lo, c_lo = min(r_lo - m, self._r0), min(c_lo - m, self._c0)
+            r_hi, c_hi = max(r_hi + m, self._r0 + h - 1), max(c_hi + m, self._c0 + w - 1)
+        else:
+            r_lo, c_lo, r_hi, c_hi = r_lo - m, c_lo - m, r_hi + m, c_hi + m
+
+        def moved(a: np.ndarray) -> np.ndarray:
+            b = np.zeros((r_hi - r_lo + 1, c_hi - c_lo + 1), np.int32)
+            if a.size:
+                b[self._r0 - r_lo:self._r0 - r_lo + h, self._c0 - c_lo:self._c0 - c_lo + w] = a
+            return b
+        self.looks = moved(self.looks)
+        self.hits = {k: moved(v) for k, v in self.hits.items()}
+        self._r0, self._c0 = r_lo, c_lo
+
+    def _index(self, cl: Cell) -> Optional[Cell]:
+        r, c = cl[0] - self._r0, cl[1] - self._c0
+        h, w = self.looks.shape
+        return (r, c) if 0 <= r < h and 0 <= c < w else None
 
     def record(self, view: ViewCone, seen: Iterable[Tuple[str, Tuple[float, float]]]) -> int:
         """Count one view and the labels detected in it (label, (x, y)); returns cells seen."""
-        cells = self._cells_in(view)
-        for cl in cells:
-            self.looks[cl] = self.looks.get(cl, 0) + 1
-        inview = set(cells)
-        marked: Dict[str, set] = {}
-        rad = int(math.ceil(self.hit_radius / self.cell))
+        c, rng = self.cell, view.max_range
+        c_lo, c_hi = math.floor((view.x - rng) / c), math.floor((view.x + rng) / c)
+        r_lo, r_hi = math.floor((view.y - rng) / c), math.floor((view.y + rng) / c)
+        self._ensure(r_lo, r_hi, c_lo, c_hi)
+        cx = (np.arange(c_lo, c_hi + 1) + 0.5) * c
+        cy = (np.arange(r_lo, r_hi + 1) + 0.5) * c
+        xx, yy = np.meshgrid(cx, cy)
+        mask = view.contains(xx, yy)
+        sub = (slice(r_lo - self._r0, r_hi - self._r0 + 1),
+               slice(c_lo - self._c0, c_hi - self._c0 + 1))
+        self.looks[sub] += mask
+        marked: Dict[str, np.ndarray] = {}
+        reach = self.hit_radius + 0.5 * c
         for label, (x, y) in seen:
-            r, c = self._cell(x, y)
-            for dr in range(-rad, rad + 1):
-                for dc in range(-rad, rad + 1):
-                    cl = (r + dr, c + dc)
-                    cx, cy = (cl[1] + 0.5) * self.cell, (cl[0] + 0.5) * self.cell
-                    if cl in inview and math.hypot(cx - x, cy - y) <= self.hit_radius + \
-                            0.5 * self.cell:
-                        marked.setdefault(label, set()).add(cl)
-        for label, cl_set in marked.items():
-            h = self.hits.setdefault(label, {})
-            for cl in cl_set:
-                h[cl] = h.get(cl, 0) + 1
+            near = (xx - x) ** 2 + (yy - y) ** 2 <= reach * reach
+            prev = marked.get(label)
+            marked[label] = near if prev is None else (prev | near)
+        for label, m in marked.items():
+            if label not in self.hits:
+                self.hits[label] = np.zeros_like(self.looks)
+            self.hits[label][sub] += m & mask
         self.views += 1
-        return len(cells)
+        return int(mask.sum())
 
     def looked(self, x: float, y: float) -> int:
-        return self.looks.get(self._cell(x, y), 0)
+        ix = self._index(self._cell(x, y))
+        return int(self.looks[ix]) if ix is not None else 0
 
     def negative(self, label: str, x: float, y: float) -> int:
         """Views of (x, y) in which `label` was not detected near it."""
-        cl = self._cell(x, y)
-        return max(0, self.looks.get(cl, 0) - self.hits.get(label, {}).get(cl, 0))
+        ix = self._index(self._cell(x, y))
+        if ix is None:
+            return 0
+        hits = self.hits.get(label)
+        return max(0, int(self.looks[ix]) - (int(hits[ix]) if hits is not None else 0))
 
     def looked_area(self) -> float:
-        return len(self.looks) * self.cell * self.cell
+        return int(np.count_nonzero(self.looks)) * self.cell * self.cell
+
+    def _entries(self, a: np.ndarray) -> List[List[int]]:
+        rows, cols = np.nonzero(a)
+        return [[int(r) + self._r0, int(q) + self._c0, int(a[r, q])] for r, q in zip(rows, cols)]
 
     def to_dict(self) -> Dict[str, Any]:
+        """Sparse: [absolute row, absolute col, count] per non-zero cell."""
         return {"cell": self.cell, "hit_radius": self.hit_radius, "views": self.views,
-                "looks": [[r, c, n] for (r, c), n in sorted(self.looks.items())],
-                "hits": {l: [[r, c, n] for (r, c), n in sorted(h.items())]
-                         for l, h in sorted(self.hits.items())}}
+                "looks": self._entries(self.looks),
+                "hits": {l: self._entries(h) for l, h in sorted(self.hits.items())}}
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "NegativeEvidence":
         e = cls(float(d["cell"]), float(d["hit_radius"]))
         e.views = int(d["views"])
-        e.looks = {(int(r), int(c)): int(n) for r, c, n in d["looks"]}
-        e.hits = {str(l): {(int(r), int(c)): int(n) for r, c, n in h}
-                  for l, h in d["hits"].items()}
+        entries = [(int(r), int(c), int(n)) for r, c, n in d["looks"]]
+        hits = {str(l): [(int(r), int(c), int(n)) for r, c, n in h]
+                for l, h in d["hits"].items()}
+        allc = entries + [t for h in hits.values() for t in h]
+        if allc:
+            e._ensure(min(t[0] for t in allc), max(t[0] for t in allc),
+                      min(t[1] for t in allc), max(t[1] for t in allc))
+        for r, c, n in entries:
+            e.looks[r - e._r0, c - e._c0] = n
+        for l, h in hits.items():
+            a = np.zeros_like(e.looks)
+            for r, c, n in h:
+                a[r - e._r0, c - e._c0] = n
+            e.hits[l] = a
         return e
