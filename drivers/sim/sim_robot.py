@@ -286,7 +286,6 @@ class SimRobot(Robot):
             self._abort = True
             self._sleep_task.cancel()
         self.world.hold()
-        await asyncio.sleep(0)
 
     # --- IMU -------------------------------------------------------------------------
 
