@@ -12,8 +12,8 @@ import numpy as np
 from numba import njit
 
 from runtime.planning import heap as hq
-from runtime.planning.graph_rules import (move_cost, octile, offsets, validate_cell,
-                                          validate_cost_grid)
+from runtime.planning.graph_rules import (diag_ok, octile, offsets, orth_mask, row_of,
+                                          validate_cell, validate_cost_grid)
 from runtime.planning.result import Cell, PlanResult
 
 
@@ -22,6 +22,7 @@ def _astar_kernel(cp, wp, s, goal, offs, g, parent, closed, heap, pos, k1, k2, s
     """A* on the flat padded grid; returns the number of expansions (g[goal] finite iff a
     path was found). g must be all inf and closed all 0 on entry."""
     hq.clear(heap, pos, size)
+    inv_wp = 1.0 / wp
     gr = goal // wp
     gc = goal - gr * wp
     g[s] = 0.0
@@ -36,18 +37,23 @@ def _astar_kernel(cp, wp, s, goal, offs, g, parent, closed, heap, pos, k1, k2, s
         closed[u] = 1
         expansions += 1
         gu = g[u]
+        mask = orth_mask(cp, u, offs)
         for k in range(8):
             v = u + offs[k]
             if closed[v]:
                 continue
-            ec = move_cost(cp, u, k, offs)
+            ec = cp[v]
             if ec == np.inf:
                 continue
+            if k >= 4:
+                if not diag_ok(mask, k):
+                    continue
+                ec *= 1.4142135623730951
             nv = gu + ec
             if nv < g[v]:
                 g[v] = nv
                 parent[v] = u
-                vr = v // wp
+                vr = row_of(v, wp, inv_wp)
                 hv = octile(vr, v - vr * wp, gr, gc)
                 # ties on f go to the vertex nearer the goal (fewer expansions)
                 hq.push(heap, pos, k1, k2, size, v, nv + hv, hv)
@@ -112,7 +118,7 @@ class AStar:
                               "goal %r is not connected to start %r through passable cells"
                               % (t, s), int(exp))
         n = _trace(self._parent, gi, wp, self._trace)
-        path = [(int(r), int(c)) for r, c in self._trace[n - 1::-1]]
+        path = [tuple(rc) for rc in self._trace[n - 1::-1].tolist()]
         return PlanResult(path, total, True, "ok", int(exp))
 
 

@@ -17,8 +17,8 @@ import numpy as np
 from numba import njit
 
 from runtime.planning import heap as hq
-from runtime.planning.graph_rules import (move_cost, move_cost_into, octile, offsets,
-                                          padded, validate_cell, validate_cost_grid)
+from runtime.planning.graph_rules import (diag_ok, octile, offsets, orth_mask, padded,
+                                          row_of, validate_cell, validate_cost_grid)
 from runtime.planning.result import Cell, PlanResult
 
 log = logging.getLogger(__name__)
@@ -33,13 +33,21 @@ def _is_border(p, wp, n):
 
 @njit(cache=True, _nrt=False)
 def _best_successor(cp, g, u, offs):
+    """min over successors v of c(u, v) + g[v]."""
     best = np.inf
+    mask = orth_mask(cp, u, offs)
     for k in range(8):
-        ec = move_cost(cp, u, k, offs)
-        if ec < np.inf:
-            val = ec + g[u + offs[k]]
-            if val < best:
-                best = val
+        v = u + offs[k]
+        cv = cp[v]
+        if cv == np.inf:
+            continue
+        if k >= 4:
+            if not diag_ok(mask, k):
+                continue
+            cv *= 1.4142135623730951
+        val = cv + g[v]
+        if val < best:
+            best = val
     return best
 
 
@@ -47,7 +55,7 @@ def _best_successor(cp, g, u, offs):
 def _update_vertex(g, rhs, heap, pos, k1, k2, size, u, wp, sr, sc, km):
     if g[u] != rhs[u]:
         m = min(g[u], rhs[u])
-        ur = u // wp
+        ur = row_of(u, wp, 1.0 / wp)
         hq.push(heap, pos, k1, k2, size, u, m + octile(sr, sc, ur, u - ur * wp) + km, m)
     else:
         hq.remove(heap, pos, k1, k2, size, u)
@@ -78,22 +86,38 @@ def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km, ties):
             else:
                 go = ko1 < ks1 - tol or (ko1 <= ks1 + tol and ko2 < ms)
             if not (go or rhs[s] > g[s] or (u == s and g[s] != rhs[s])):
+                # a stale key (computed before the start moved) that merely ties with the
+                # start's is no reason to stop: refresh it and look again
+                if km > 0.0 and u != s:
+                    ur = row_of(u, wp, 1.0 / wp)
+                    mu = min(g[u], rhs[u])
+                    kn1 = mu + octile(sr, sc, ur, u - ur * wp) + km
+                    if kn1 > ko1 + tol:
+                        hq.push(heap, pos, k1, k2, size, u, kn1, mu)
+                        continue
                 break
-        ur = u // wp
-        mu = min(g[u], rhs[u])
-        kn1 = mu + octile(sr, sc, ur, u - ur * wp) + km
-        if ko1 < kn1 or (ko1 == kn1 and ko2 < mu):
-            hq.push(heap, pos, k1, k2, size, u, kn1, mu)
-            continue
+        if km > 0.0:  # the start moved since some keys were computed: they may be stale
+            ur = row_of(u, wp, 1.0 / wp)
+            mu = min(g[u], rhs[u])
+            kn1 = mu + octile(sr, sc, ur, u - ur * wp) + km
+            if ko1 < kn1 or (ko1 == kn1 and ko2 < mu):
+                hq.push(heap, pos, k1, k2, size, u, kn1, mu)
+                continue
         expansions += 1
+        cu = cp[u]
+        mask = orth_mask(cp, u, offs) if cu < np.inf else 0
         if g[u] > rhs[u]:
             g[u] = rhs[u]
             hq.remove(heap, pos, k1, k2, size, u)
             gu = g[u]
             for k in range(8):
-                c = move_cost_into(cp, u, k, offs)
-                if c == np.inf:
-                    continue
+                if cu == np.inf:
+                    break  # nothing enters an impassable cell
+                c = cu
+                if k >= 4:
+                    if not diag_ok(mask, k):
+                        continue
+                    c = 1.4142135623730951 * cu
                 p = u + offs[k]
                 if cp[p] == np.inf and _is_border(p, wp, cp.size):
                     continue
@@ -106,15 +130,21 @@ def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km, ties):
             gold = g[u]
             g[u] = np.inf
             for k in range(8):
-                c = move_cost_into(cp, u, k, offs)
-                if c == np.inf:
-                    continue
+                if cu == np.inf:
+                    break
+                c = cu
+                if k >= 4:
+                    if not diag_ok(mask, k):
+                        continue
+                    c = 1.4142135623730951 * cu
                 p = u + offs[k]
                 if cp[p] == np.inf and _is_border(p, wp, cp.size):
                     continue
+                # p's rhs can only have rested on u if it equals c + g_old; otherwise
+                # neither its rhs nor its g changed and its queue state stays valid
                 if p != goal and rhs[p] >= (c + gold) * (1.0 - 1e-12):
                     rhs[p] = _best_successor(cp, g, p, offs)
-                _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
+                    _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
             if u != goal:
                 rhs[u] = _best_successor(cp, g, u, offs)
             _update_vertex(g, rhs, heap, pos, k1, k2, size, u, wp, sr, sc, km)
@@ -123,13 +153,15 @@ def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km, ties):
 
 @njit(cache=True, _nrt=False)
 def _apply_changes(cp, cells, values, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal,
-                   km, active):
-    """Write new costs of unpadded `cells` into the flat padded grid cp; if a search is active,
-    repair rhs of every vertex whose outgoing edges changed (the 8 neighbours of a changed
-    cell: edges into it, and diagonals passing its corner). Returns the cells changed."""
+                   km, active, stamp, tag, todo):
+    """Write new costs of unpadded `cells` into the flat padded grid cp; if a search is
+    active, repair rhs of every vertex whose outgoing edges changed: the 8 neighbours of a
+    changed cell (edges into it, and diagonals passing its corner), each once (stamp[v]
+    == tag marks it queued in todo). Returns the number of cells whose cost changed."""
     sr = s // wp
     sc = s - sr * wp
     changed = 0
+    n = 0
     for i in range(cells.shape[0]):
         x = (cells[i, 0] + 1) * wp + cells[i, 1] + 1
         new = values[i]
@@ -141,11 +173,18 @@ def _apply_changes(cp, cells, values, wp, offs, g, rhs, heap, pos, k1, k2, size,
             continue
         for k in range(8):
             p = x + offs[k]
+            if stamp[p] == tag:
+                continue
             if cp[p] == np.inf and _is_border(p, wp, cp.size):
                 continue
-            if p != goal:
-                rhs[p] = _best_successor(cp, g, p, offs)
-            _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
+            stamp[p] = tag
+            todo[n] = p
+            n += 1
+    for i in range(n):
+        p = todo[i]
+        if p != goal:
+            rhs[p] = _best_successor(cp, g, p, offs)
+        _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
     return changed
 
 
@@ -166,14 +205,20 @@ def _extract(cp, wp, offs, g, s, goal, out):
         best = np.inf
         bk = -1
         bec = 0.0
+        mask = orth_mask(cp, u, offs)
         for k in range(8):
-            ec = move_cost(cp, u, k, offs)
-            if ec < np.inf:
-                val = ec + g[u + offs[k]]
-                if val < best:
-                    best = val
-                    bk = k
-                    bec = ec
+            ec = cp[u + offs[k]]
+            if ec == np.inf:
+                continue
+            if k >= 4:
+                if not diag_ok(mask, k):
+                    continue
+                ec *= 1.4142135623730951
+            val = ec + g[u + offs[k]]
+            if val < best:
+                best = val
+                bk = k
+                bec = ec
         if bk < 0:
             return 0, np.inf
         total += bec
@@ -206,6 +251,8 @@ class DStarLite:
         self._rhs = np.full(n, np.inf)
         self._heap, self._pos, self._k1, self._k2, self._size = hq.allocate(n)
         self._out = np.empty((cost.size, 2), np.int64)
+        self._stamp = np.zeros(n, np.int32)
+        self._tag = 0
         self._goal: Optional[Cell] = None
         self._start: Optional[Cell] = None
         self._last: Optional[Cell] = None
@@ -262,32 +309,40 @@ class DStarLite:
 
         Returns how many cells actually changed. Costs follow graph_rules (>= 1 or inf).
         """
-        idx = np.asarray(cells, dtype=np.float64)
+        idx = np.asarray(cells)
         if idx.size == 0:
             return 0
         if idx.ndim != 2 or idx.shape[1] != 2:
             raise ValueError("cells must be a (K, 2) array of (row, col), got shape %s"
                              % (idx.shape,))
-        if not np.all(idx == np.floor(idx)):
-            raise ValueError("cells must be integer (row, col) indices")
-        idx = idx.astype(np.int64)
+        if not np.issubdtype(idx.dtype, np.integer):
+            f = idx.astype(np.float64)
+            if not np.all(f == np.floor(f)):
+                raise ValueError("cells must be integer (row, col) indices")
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
         h, w = self.shape
-        out = (idx[:, 0] < 0) | (idx[:, 0] >= h) | (idx[:, 1] < 0) | (idx[:, 1] >= w)
-        if out.any():
+        if (idx.min(axis=0) < 0).any() or idx[:, 0].max() >= h or idx[:, 1].max() >= w:
+            out = (idx[:, 0] < 0) | (idx[:, 0] >= h) | (idx[:, 1] < 0) | (idx[:, 1] >= w)
             raise ValueError("cell %r is outside the %d x %d grid"
                              % (tuple(idx[np.argmax(out)]), h, w))
-        vals = np.broadcast_to(np.asarray(new_costs, dtype=np.float64), (idx.shape[0],))
-        vals = np.ascontiguousarray(vals)
-        bad = np.isnan(vals) | (vals < 1.0)
-        if bad.any():
+        vals = np.ascontiguousarray(np.broadcast_to(np.asarray(new_costs, dtype=np.float64),
+                                                    (idx.shape[0],)))
+        if not vals.min() >= 1.0:  # also catches NaN
+            bad = ~(vals >= 1.0)
             raise ValueError("new cost %r for cell %r: expected a multiplier >= 1.0 or inf"
                              % (float(vals[np.argmax(bad)]), tuple(idx[np.argmax(bad)])))
         active = self._goal is not None
         si = self._index(self._start) if active else 0
         gi = self._index(self._goal) if active else -1
+        self._tag += 1
+        if self._tag >= 2 ** 31 - 1:
+            self._stamp.fill(0)
+            self._tag = 1
+        todo = np.empty(min(self._cp.size, 8 * idx.shape[0]), np.int64)
         return int(_apply_changes(self._cp, idx, vals, self._wp, self._offs, self._g,
                                   self._rhs, self._heap, self._pos, self._k1, self._k2,
-                                  self._size, si, gi, self._km, active))
+                                  self._size, si, gi, self._km, active, self._stamp,
+                                  self._tag, todo))
 
     def update_costs(self, cost_grid: np.ndarray) -> int:
         """Adopt a whole new cost grid: only the cells that differ are repaired.
@@ -340,7 +395,7 @@ class DStarLite:
         if n == 0:  # cannot happen after the tie pass; report rather than loop
             log.warning("D* Lite path extraction failed from %r to %r", s, t)
             return PlanResult([], math.inf, False, "path extraction failed", int(exp))
-        path = [(int(r), int(c)) for r, c in self._out[:n]]
+        path = [tuple(rc) for rc in self._out[:n].tolist()]
         return PlanResult(path, float(total), True, "ok", int(exp))
 
     def cost_to_goal(self, cell: Cell) -> float:

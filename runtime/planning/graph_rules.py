@@ -47,6 +47,36 @@ def octile(r0: int, c0: int, r1: int, c1: int) -> float:
     return (dc - dr) + 1.4142135623730951 * dr
 
 
+@njit(cache=True, _nrt=False)
+def orth_mask(cp: np.ndarray, u: int, offs: np.ndarray) -> int:
+    """Bit j set when u's orthogonal neighbour j (offs[0..3]) is passable: read once per
+    vertex, it answers the corner rule for all four diagonal moves out of or into u."""
+    m = 0
+    for j in range(4):
+        if cp[u + offs[j]] < np.inf:
+            m |= 1 << j
+    return m
+
+
+@njit(cache=True, _nrt=False)
+def diag_ok(mask: int, k: int) -> bool:
+    """Corner rule for diagonal move k (4..7) given orth_mask of its endpoint u."""
+    need = (1 << ((k - 4) >> 1)) | (1 << (2 + (k & 1)))
+    return (mask & need) == need
+
+
+@njit(cache=True, _nrt=False)
+def row_of(u: int, wp: int, inv_wp: float) -> int:
+    """u // wp for a flat index u >= 0, by multiplying with the precomputed 1 / wp: a
+    64-bit integer division costs ~40 cycles and the kernels need one per queue update."""
+    r = int(u * inv_wp)
+    if r * wp > u:
+        r -= 1
+    elif (r + 1) * wp <= u:
+        r += 1
+    return r
+
+
 def padded(cost: np.ndarray) -> np.ndarray:
     """(H+2, W+2) copy of a validated cost grid with an impassable border."""
     h, w = cost.shape
@@ -58,28 +88,6 @@ def padded(cost: np.ndarray) -> np.ndarray:
 def offsets(padded_width: int) -> np.ndarray:
     """Flat-index neighbour offsets in the DR/DC order for a padded row length."""
     return (DR * padded_width + DC).astype(np.int64)
-
-
-@njit(cache=True, _nrt=False)
-def move_cost(cp: np.ndarray, u: int, k: int, offs: np.ndarray) -> float:
-    """Cost of the move u -> u + offs[k] on the flat padded grid (inf if not allowed)."""
-    cv = cp[u + offs[k]]
-    if k >= 4:
-        if cp[u + offs[(k - 4) >> 1]] == np.inf or cp[u + offs[2 + (k & 1)]] == np.inf:
-            return np.inf
-        return 1.4142135623730951 * cv
-    return cv
-
-
-@njit(cache=True, _nrt=False)
-def move_cost_into(cp: np.ndarray, u: int, k: int, offs: np.ndarray) -> float:
-    """Cost of the move from p = u + offs[k] into u (the corner cells are the same)."""
-    cu = cp[u]
-    if k >= 4:
-        if cp[u + offs[(k - 4) >> 1]] == np.inf or cp[u + offs[2 + (k & 1)]] == np.inf:
-            return np.inf
-        return 1.4142135623730951 * cu
-    return cu
 
 
 def validate_cost_grid(cost: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ from numba import njit
 
 def allocate(n: int):
     """(items, pos, k1, k2, size) for up to n items; pos is all -1 (empty)."""
-    return (np.empty(n, np.int64), np.full(n, -1, np.int64), np.empty(n), np.empty(n),
+    return (np.empty(n, np.int32), np.full(n, -1, np.int32), np.empty(n), np.empty(n),
             np.zeros(1, np.int64))
 
 
