@@ -79,10 +79,11 @@ class SymbolicLayer:
     def warmup() -> None:
         """Load the numba kernels (relay search, relations) before the first query; call it
         at startup in an executor (the first load takes ~0.3-0.5 s on a desktop)."""
-        from runtime.memory import relations
+        from runtime.memory import matching, relations
         from runtime.planning import relay
         relay.warmup()
         relations.warmup()
+        matching.warmup()
 
     def set_grid(self, grid: Optional[Reachability]) -> None:
         self.validator.reach = grid

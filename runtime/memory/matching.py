@@ -43,3 +43,9 @@ def similarity(f_nodes: np.ndarray, p_nodes: np.ndarray, f_obs: np.ndarray,
                           np.ascontiguousarray(p_obs, np.float64), float(lam), float(eps),
                           out, dist)
     return out, dist
+
+
+def warmup() -> None:
+    """Compile (or load from the numba cache) the kernel; run at startup."""
+    f = np.eye(2)
+    similarity(f, np.zeros((2, 3)), f, np.zeros((2, 3)), 0.5, 0.5)
