@@ -1,0 +1,52 @@
+"""GridPlanner: config-selected planner over a live SemanticGrid."""
+import math
+
+import numpy as np
+import pytest
+
+from planning_reference import optimal_cost
+from runtime.config import MappingConfig, PlanningConfig
+from runtime.mapping.grid import SemanticGrid
+from runtime.planning.grid_planner import GridPlanner
+
+
+def open_grid():
+    g = SemanticGrid(MappingConfig(size=3.0, cost_scale=0.0))
+    g.logodds[:] = -2.0
+    return g
+
+
+@pytest.mark.parametrize("kind", ["dstar", "astar"])
+def test_plans_follow_the_map_as_it_changes(kind):
+    g = open_grid()
+    planner = GridPlanner(PlanningConfig(planner=kind))
+    a, b = (-1.0, 0.0), (1.0, 0.0)
+    first = planner.plan(g, a, b)
+    assert first.reachable and first.cost == pytest.approx(40.0)
+    g.logodds[10:50, 29:31] = 3.0  # a wall appears across the straight line
+    g.version += 1
+    second = planner.plan(g, a, b)
+    s, t = g.world_to_cell(*a), g.world_to_cell(*b)
+    assert second.cost == pytest.approx(optimal_cost(g.traversability(), s, t), rel=1e-9)
+    assert second.cost > first.cost
+
+
+def test_grid_growth_restarts_dstar_with_shifted_cells():
+    g = open_grid()
+    planner = GridPlanner(PlanningConfig(planner="dstar"))
+    planner.plan(g, (-1.0, 0.0), (1.0, 0.0))
+    g.ensure_contains(-3.0, -3.0, 3.0, 3.0)
+    g.logodds[g.free() | (g.logodds == 0)] = -2.0
+    g.version += 1
+    res = planner.plan(g, (-1.0, 0.0), (2.5, 2.5))
+    assert res.reachable
+    s, t = g.world_to_cell(-1.0, 0.0), g.world_to_cell(2.5, 2.5)
+    assert res.path[0] == s and res.path[-1] == t
+
+
+def test_points_outside_the_grid_and_bad_planner_names():
+    g = open_grid()
+    res = GridPlanner(PlanningConfig()).plan(g, (0.0, 0.0), (40.0, 0.0))
+    assert not res.reachable and "outside" in res.reason
+    with pytest.raises(ValueError, match="dstar"):
+        GridPlanner("dijkstra")
