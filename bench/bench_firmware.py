@@ -103,6 +103,44 @@ def _raw_roundtrip(path: str, n: int):
     return lat
 
 
+_MP_RX = r"""
+import time, protocol
+from dispatcher import Dispatcher
+import fwconfig
+import sys
+sys.path.insert(0, "tests")
+from vhal import VirtualHal
+cfg = fwconfig.make()
+hal = VirtualHal(cfg)
+sent = []
+d = Dispatcher(cfg, hal, sent.append)
+rx = protocol.Receiver(cfg["max_frame"])
+d.handle("HELLO,1,1", 0)
+data = b"".join(protocol.frame("HB,%%d" %% (i + 2)) for i in range(%(n)d))
+t = time.ticks_us()
+for i in range(0, len(data), 256):      # as the main loop reads: 256 bytes at a time
+    for b in rx.feed(data[i:i + 256]):
+        d.handle(b, 0)
+    del sent[:]
+dt = time.ticks_diff(time.ticks_us(), t) / 1e6
+print("%%d %%d %%.6f" %% (len(data), rx.frames, dt))
+"""
+
+
+def bench_firmware_rx(n: int) -> None:
+    import subprocess
+    from drivers.sim.firmware_sim import find_micropython
+    from runtime.paths import FIRMWARE_DIR
+    r = subprocess.run([find_micropython(), "-X", "heapsize=32M", "-c", _MP_RX % {"n": n}],
+                       capture_output=True, text=True, cwd=FIRMWARE_DIR, timeout=120)
+    nbytes, frames, dt = r.stdout.split()
+    nbytes, frames, dt = int(nbytes), int(frames), float(dt)
+    print("== firmware receive path in MicroPython (unix port, this CPU)")
+    print("  %d HB frames (%d bytes) framed, checked, dispatched and ACKed in %.3f s: "
+          "%.0f frames/s, %.0f kB/s (a 115200-baud UART carries 11.5 kB/s)"
+          % (frames, nbytes, dt, frames / dt, nbytes / dt / 1000))
+
+
 def bench_link(n: int) -> None:
     print("== link over a pty to the firmware in micropython (%d round trips)" % n)
     sim = FirmwareSim(time_scale=1.0)
@@ -177,6 +215,7 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="fewer iterations")
     args = ap.parse_args()
     bench_codec(5000 if args.quick else 50000)
+    bench_firmware_rx(5000 if args.quick else 20000)
     bench_link(200 if args.quick else 1000)
     print("== primitives in real time (firmware control loop + plant link)")
     for name, outcome, ticks, fw_s, wall in asyncio.run(_primitives()):
