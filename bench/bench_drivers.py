@@ -276,14 +276,22 @@ def main() -> None:
     rt = lidar_realtime(work, sec)
     print("revolutions %.2f Hz  samples %.0f /s  line %.0f B/s = %.0f %% of 115200 8N1"
           % (rt["rev_hz"], rt["samples_s"], rt["bytes_s"], 100 * rt["line_use"]))
-    scale = 40.0
-    print("== LiDAR decode capacity (fake offers %.0f nodes/s) ==" % (5.5 * 360 * scale))
-    cap = {w: lidar_capacity(work, w, sec, scale) for w in ("roboticia", "driver", "pyrplidar")}
+    scale = 120.0
+    rounds = 3
+    print("== LiDAR decode capacity (fake offers %.0f nodes/s; median of %d interleaved "
+          "rounds) ==" % (5.5 * 360 * scale, rounds))
+    runs: dict = {w: [] for w in ("roboticia", "driver", "pyrplidar")}
+    for _ in range(rounds):  # interleaved: a busy neighbour hurts every contender alike
+        for w in runs:
+            runs[w].append(lidar_capacity(work, w, sec / 2, scale))
+    cap = {w: float(np.median(v)) for w, v in runs.items()}
     for w, v in cap.items():
         print("%-10s %8.0f nodes/s  %5.2fx rplidar-roboticia  %5.1fx the A1's 1980/s"
               % (w, v, v / cap["roboticia"], v / 1980.0))
-    print("== IMU (register fake, time-scaled so data is always ready) ==")
-    im = imu_bench(sec)
+    print("== IMU (register fake, time-scaled so data is always ready; median of %d) =="
+          % rounds)
+    ims = [imu_bench(sec / 2) for _ in range(rounds)]
+    im = {k: float(np.median([r[k] for r in ims])) for k in ims[0]}
     for who in ("driver", "peer"):
         bt = bus_time_s(im[who + "_tx"], im[who + "_bytes"])
         print("%-6s %8.0f samples/s in Python  %4.1f transactions, %4.1f bytes per sample  "
@@ -294,8 +302,9 @@ def main() -> None:
           % (im["driver_hz"] / im["peer_hz"],
              bus_time_s(im["peer_tx"], im["peer_bytes"])
              / bus_time_s(im["driver_tx"], im["driver_bytes"])))
-    print("== camera pipe, 640x480 BGR, fake uncapped ==")
-    cm = camera_bench(sec)
+    print("== camera pipe, 640x480 BGR, fake uncapped; median of %d ==" % rounds)
+    cms = [camera_bench(sec / 2) for _ in range(rounds)]
+    cm = {k: float(np.median([r[k] for r in cms])) for k in cms[0]}
     print("PipeReader %.0f fps (%.0f MB/s)  bare read %.0f fps  ratio %.2fx"
           % (cm["driver_fps"], cm["mb_s"], cm["peer_fps"], cm["driver_fps"] / cm["peer_fps"]))
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import errno
 import logging
 import math
+import struct
 import threading
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
@@ -58,9 +59,8 @@ class ImuError(RuntimeError):
     """The IMU is absent, is another chip, or its I2C transactions keep failing."""
 
 
-def _s16(hi: int, lo: int) -> int:
-    v = (hi << 8) | lo
-    return v - 65536 if v & 0x8000 else v
+_BE7 = struct.Struct(">7h")  # accel x y z, temperature, gyro x y z (big-endian)
+_LE3 = struct.Struct("<3h")  # AK8963 HX HY HZ (little-endian)
 
 
 class Mpu9250:
@@ -101,7 +101,8 @@ class Mpu9250:
 
     # --- I2C with retry ----------------------------------------------------------------
 
-    def _xfer(self, what: str, fn: Callable[..., Any], *args: Any) -> Any:
+    def _xfer(self, what: str, reg: int, fn: Callable[..., Any], *args: Any) -> Any:
+        """fn(*args) with retries; `what` % reg names it in errors (formatted only then)."""
         last: Optional[OSError] = None
         for attempt in range(self.retries + 1):
             try:
@@ -119,8 +120,8 @@ class Mpu9250:
                 self._recheck()
             return out
         self.failed_reads += 1
-        msg = "I2C %s at 0x%02x failed %d times: %s" % (what, args[0], self.retries + 1,
-                                                         _describe(last))
+        msg = "I2C %s at 0x%02x failed %d times: %s" % (what % reg, args[0],
+                                                         self.retries + 1, _describe(last))
         if not self.degraded:
             log.warning("IMU degraded: %s", msg)
         self.degraded = True
@@ -129,16 +130,15 @@ class Mpu9250:
 
     def read_reg(self, reg: int, addr: Optional[int] = None) -> int:
         a = self.address if addr is None else addr
-        return self._xfer("read of 0x%02x" % reg, self.bus.read_byte_data, a, reg)
+        return self._xfer("read of 0x%02x", reg, self.bus.read_byte_data, a, reg)
 
     def write_reg(self, reg: int, value: int, addr: Optional[int] = None) -> None:
         a = self.address if addr is None else addr
-        self._xfer("write of 0x%02x" % reg, self.bus.write_byte_data, a, reg, value)
+        self._xfer("write of 0x%02x", reg, self.bus.write_byte_data, a, reg, value)
 
     def read_block(self, reg: int, n: int, addr: Optional[int] = None) -> List[int]:
         a = self.address if addr is None else addr
-        out = self._xfer("burst read of %d from 0x%02x" % (n, reg),
-                         self.bus.read_i2c_block_data, a, reg, n)
+        out = self._xfer("burst read from 0x%02x", reg, self.bus.read_i2c_block_data, a, reg, n)
         if len(out) != n:
             raise ImuError("I2C burst read from 0x%02x returned %d bytes, expected %d"
                            % (reg, len(out), n))
@@ -234,8 +234,7 @@ class Mpu9250:
 
     def read_raw(self) -> Tuple[int, ...]:
         """(ax, ay, az, temp, gx, gy, gz) counts from one 14-byte burst."""
-        b = self.read_block(ACCEL_XOUT_H, 14)
-        return tuple(_s16(b[i], b[i + 1]) for i in range(0, 14, 2))
+        return _BE7.unpack(bytes(self.read_block(ACCEL_XOUT_H, 14)))
 
     def convert(self, raw: Sequence[int]) -> Tuple[Vec, Vec, float]:
         """Counts to SI: accel m/s^2, gyro rad/s (bias removed), temperature C."""
@@ -255,9 +254,10 @@ class Mpu9250:
             return None
         if b[7] & 0x08:  # HOFL: magnetic overflow, the sample is invalid
             return None
-        h = [_s16(b[2 * i + 2], b[2 * i + 1]) * AK_UT_PER_LSB_16 * self.mag_adjust[i]
-             for i in range(3)]
-        return (h[1], h[0], -h[2])  # AK8963 axes into the MPU frame
+        hx, hy, hz = _LE3.unpack(bytes(b[1:7]))
+        ax, ay, az = self.mag_adjust
+        k = AK_UT_PER_LSB_16
+        return (hy * k * ay, hx * k * ax, -hz * k * az)  # AK8963 axes into the MPU frame
 
     def sample(self, stamp: float, with_mag: bool = True) -> ImuSample:
         a, g, t = self.convert(self.read_raw())

@@ -240,7 +240,8 @@ class RplidarA1:
                 # TypeError/ValueError: the port was closed under the library by the
                 # watchdog or an unplug; IndexError: a truncated reply.
                 self.state = "disconnected"
-                self._note_error("RPLIDAR link lost: %s: %s" % (type(exc).__name__, exc))
+                if not self._stop.is_set():  # closing pulls the port from under the library
+                    self._note_error("RPLIDAR link lost: %s: %s" % (type(exc).__name__, exc))
             finally:
                 self._release()
             if not self._stop.is_set():

@@ -390,7 +390,8 @@ class RplidarFake:
             return
         node_period = 1.0 / (self.rate_hz * self.nodes_per_rev * self.time_scale)
         due = int((now - self._node_t0) / node_period) - self._nodes_sent
-        if due > 4 * self.nodes_per_rev:  # the thread was starved: do not burst a backlog
+        if due > max(4 * self.nodes_per_rev, 0.25 / node_period):
+            # The thread was starved (> 0.25 s behind): do not burst a backlog.
             self._node_t0, self._nodes_sent, due = now, 0, 1
         chunks = []
         while due > 0:
