@@ -8,6 +8,8 @@ count = 0
 for pkg_name in ("runtime", "drivers"):
     pkg = importlib.import_module(pkg_name)
     for info in pkgutil.walk_packages(pkg.__path__, pkg_name + "."):
+        if info.name.endswith(".__main__"):  # running it is the CLI, not an import
+            continue
         count += 1
         try:
             importlib.import_module(info.name)
