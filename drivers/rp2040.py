@@ -272,8 +272,13 @@ class Rp2040Link:
         """Ask the firmware for STAT; returns it parsed (also kept in last_status)."""
         if not self.connected:
             raise LinkError("status: link %s" % self.state)
-        _, p, _ = await self._command("STATUS,%d")
-        r = await self._wait(p.reply, self.config.ack_timeout_s * (1 + self.config.retries))
+        seq, p, _ = await self._command("STATUS,%d")
+        try:
+            r = await self._wait(p.reply, self.config.ack_timeout_s * (1 + self.config.retries))
+        except _LinkLost as exc:
+            raise LinkError("link lost waiting for STAT: %s" % exc)
+        finally:
+            self._pending.pop(seq, None)
         if r is _TIMEOUT:
             raise LinkError("no STAT reply from the firmware")
         return dict(self.last_status)
@@ -341,6 +346,7 @@ class Rp2040Link:
         line = frame(body)
         p = _Pending(self._loop, body.split(",")[0], line)
         self._pending[seq] = p
+        keep = False        # FWD/ROT/STATUS/HELLO stay registered for their DONE / reply
         try:
             for attempt in range(1 + self.config.retries):
                 if attempt:
@@ -353,12 +359,14 @@ class Rp2040Link:
                 except _LinkLost as exc:
                     raise LinkError("link lost waiting for the ACK of %s: %s" % (body, exc))
                 if r is not _TIMEOUT:
+                    keep = p.kind == "HELLO" or (p.kind in ("FWD", "ROT", "STATUS")
+                                                 and r[0] == "ACK")
                     return seq, p, r
             self.counters["ack_timeouts"] += 1
             raise LinkError("no ACK for %s after %d tries of %.2f s" % (
                 body, 1 + self.config.retries, self.config.ack_timeout_s))
         finally:
-            if p.kind not in ("FWD", "ROT", "STATUS", "HELLO"):
+            if not keep:
                 self._pending.pop(seq, None)
 
     async def _await_done(self, primitive: Primitive, seq: int, p: _Pending,

@@ -335,3 +335,12 @@ async def test_rejected_primitive_is_an_error_result(link, plant):
     r = await link.execute(Primitive.rotate(float("nan")))
     assert r.outcome is Outcome.ERROR and "finite" in r.detail
     assert _driven_ticks(plant) == 0
+
+
+async def test_no_pending_entries_leak(link):
+    for _ in range(5):
+        await link.query_status()
+        await link.stop()
+    await link.execute(Primitive.forward(5.0))            # NAK E_RANGE
+    await link.execute(Primitive.forward(0.02))
+    assert link._pending == {}
