@@ -85,8 +85,11 @@ class _RPLidar(RPLidar):
         if self._serial is not None:
             self.disconnect()
         try:
+            # exclusive: a second opener (grip doctor while the service runs) must not
+            # send STOP into a running scan; it gets "could not exclusively lock" instead.
             self._serial = LidarSerial(self.port, self.baudrate, parity=serial.PARITY_NONE,
-                                       stopbits=serial.STOPBITS_ONE, timeout=self.timeout)
+                                       stopbits=serial.STOPBITS_ONE, timeout=self.timeout,
+                                       exclusive=True)
         except serial.SerialException as err:
             raise RPLidarException("Failed to connect to the sensor due to: %s" % err)
 

@@ -247,3 +247,13 @@ def test_an_independent_decoder_reads_the_fake_too(fake, room):
     mm = np.array([m.distance for m in rev])
     err = np.abs(mm / 1000.0 - room.lidar_ranges(-np.radians(cw)))
     assert np.median(err) < 0.01
+
+
+def test_a_second_opener_cannot_disturb_a_running_driver(fake):
+    lidar = open_lidar(fake.device_path)
+    try:
+        with pytest.raises(LidarError, match="exclusively lock"):
+            probe(fake.device_path)
+    finally:
+        lidar.disconnect()
+    assert probe(fake.device_path)["health"] == "Good"  # free again
