@@ -257,3 +257,27 @@ def test_a_second_opener_cannot_disturb_a_running_driver(fake):
     finally:
         lidar.disconnect()
     assert probe(fake.device_path)["health"] == "Good"  # free again
+
+
+def test_raw_protocol_samplerate_checksum_and_reset_banner(fake):
+    import serial
+    import struct
+    from drivers.sim.lidar_fake import BOOT_BANNER
+    ser = serial.Serial(fake.device_path, 115200, timeout=1.0)
+    try:
+        ser.write(b"\xA5\x59")  # GET_SAMPLERATE
+        desc = ser.read(7)
+        assert desc == bytes([0xA5, 0x5A, 4, 0, 0, 0, 0x15])
+        t_std, t_exp = struct.unpack("<HH", ser.read(4))
+        assert t_std == round(1e6 / (5.5 * 360))  # ~505 us per sample
+        bad = fake.stats["bad_requests"]
+        ser.write(b"\xA5\xF0\x02\x94\x02\x00")  # MOTOR_PWM 660 with a wrong checksum
+        time.sleep(0.1)
+        assert fake.stats["bad_requests"] == bad + 1 and fake.pwm == 0
+        ser.write(b"\xA5\xF0\x02\x94\x02" + bytes([0xA5 ^ 0xF0 ^ 0x02 ^ 0x94 ^ 0x02]))
+        assert wait_for(lambda: fake.pwm == 660)
+        assert not fake.motor_running  # an A1 ignores PWM: its motor follows DTR
+        ser.write(b"\xA5\x40")  # RESET: the core reboots and prints its banner
+        assert ser.read(len(BOOT_BANNER)) == BOOT_BANNER
+    finally:
+        ser.close()
