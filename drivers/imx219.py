@@ -201,6 +201,7 @@ class Camera:
         self.restarts = 0
         self.state = "stopped"
         self.last_error = ""
+        self._kill_reason = ""
         self.transport = self._transport()
 
     def _transport(self) -> str:
@@ -292,7 +293,8 @@ class Camera:
                     self.frames.publish(Frame(self.clock.now(), img, self.seq))
                 if not self._stop.is_set():
                     err = getattr(reader, "last_stderr", "")
-                    self._note("camera source ended%s" % (": " + err if err else ""))
+                    why, self._kill_reason = self._kill_reason, ""
+                    self._note(why or "camera source ended%s" % (": " + err if err else ""))
             except Exception as exc:  # a failed start is retried, never fatal
                 self._note("camera source failed to start: %s" % exc)
             finally:
@@ -317,7 +319,7 @@ class Camera:
         while not self._stop.wait(0.25):
             if self.state in ("streaming", "starting") and \
                     time.monotonic() - self._last_frame_mono > self.stall_timeout_s:
-                self._note("camera silent for %.1f s" % self.stall_timeout_s)
+                self._kill_reason = "camera silent for %.1f s: killed" % self.stall_timeout_s
                 self._last_frame_mono = time.monotonic()
                 self._kill_reader()
 

@@ -122,3 +122,14 @@ async def test_video_file_source_loops(tmp_path):
     await asyncio.sleep(0.2)
     missing.close()
     assert "not found" in missing.last_error
+
+
+async def test_a_silent_pipeline_is_killed_and_restarted():
+    cam = Camera(cam_cfg(), RealClock(), stall_timeout_s=0.5,
+                 argv=[sys.executable, "-c", "import time; time.sleep(60)"])
+    cam.start(asyncio.get_running_loop())
+    try:
+        await asyncio.sleep(1.6)
+        assert cam.restarts >= 1 and "silent" in cam.status()["last_error"]
+    finally:
+        cam.close()

@@ -281,3 +281,16 @@ def test_raw_protocol_samplerate_checksum_and_reset_banner(fake):
         assert ser.read(len(BOOT_BANNER)) == BOOT_BANNER
     finally:
         ser.close()
+
+
+async def test_driver_recovers_from_a_garbled_scan_descriptor(fake):
+    fake.garble_descriptors(2)
+    drv = RplidarA1(LidarConfig(port=fake.device_path), RealClock(), reconnect_s=0.1)
+    drv.start(asyncio.get_running_loop())
+    try:
+        s = await drv.next_scan(timeout=8.0)
+        assert len(s.angles) > 300
+        assert drv.counters["resyncs"] >= 2
+        assert "descriptor" in drv.last_error
+    finally:
+        drv.close()

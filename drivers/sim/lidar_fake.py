@@ -153,6 +153,7 @@ class RplidarFake:
         self.health = health
         self.clears_on_reset = clears_on_reset
         self.lossless = lossless
+        self._garble = 0
         self._rng = np.random.default_rng(seed)
         self._master = -1
         self._slave = -1
@@ -253,6 +254,10 @@ class RplidarFake:
         with self._lock:
             self._write(data)
 
+    def garble_descriptors(self, n: int = 1) -> None:
+        """The next n response descriptors go out with a corrupted sync byte."""
+        self._garble += n
+
     def set_health(self, status: int, error_code: int = 0) -> None:
         """0 Good, 1 Warning, 2 Error (protection stop); cleared by RESET if clears_on_reset."""
         if status not in (0, 1, 2) or not 0 <= error_code <= 0xFFFF:
@@ -348,7 +353,11 @@ class RplidarFake:
                 self.health = (0, 0)
             self._banner_at = time.monotonic() + 0.05 / self.time_scale
         elif cmd in (CMD_SCAN, CMD_FORCE_SCAN):
-            self._write(descriptor(5, MODE_MULTI, TYPE_SCAN))
+            d = descriptor(5, MODE_MULTI, TYPE_SCAN)
+            if self._garble > 0:
+                self._garble -= 1
+                d = b"\x5A" + d[1:]
+            self._write(d)
             self.scanning = True
             self._rev, self._rev_pos = b"", 0
         elif cmd == CMD_GET_INFO and not self.scanning:
