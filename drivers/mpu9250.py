@@ -98,6 +98,7 @@ class Mpu9250:
         self.failed_reads = 0
         self.last_error = ""
         self._expected: Dict[int, int] = {}
+        self._configuring = False
 
     # --- I2C with retry ----------------------------------------------------------------
 
@@ -157,12 +158,20 @@ class Mpu9250:
 
     def configure(self) -> None:
         """Reset and configure the MPU-9250 and the AK8963. Raises ImuError."""
+        self._configuring = True
+        try:
+            self._configure()
+        finally:
+            self._configuring = False
+
+    def _configure(self) -> None:
         self.probe()
         try:
-            self.write_reg(PWR_MGMT_1, 0x80)  # H_RESET
-        except ImuError:
-            pass  # some boards NACK the reset write itself as the chip goes down
-        self._sleep(0.1)
+            with self._lock:
+                self.bus.write_byte_data(self.address, PWR_MGMT_1, 0x80)  # H_RESET
+        except OSError:
+            pass  # the chip may NACK the reset write itself as it goes down
+        self._sleep(0.1)  # boot time after H_RESET
         dlpf_cfg, a_dlpf = DLPF[self.config.dlpf_hz]
         settings = [
             (PWR_MGMT_1, 0x01),  # awake, PLL with the gyro clock
@@ -212,6 +221,8 @@ class Mpu9250:
 
     def _recheck(self) -> None:
         """After an outage: a brown-out resets the chip; configure it again if so."""
+        if self._configuring:
+            return
         try:
             with self._lock:
                 pwr = self.bus.read_byte_data(self.address, PWR_MGMT_1)

@@ -24,7 +24,7 @@ import logging
 import math
 from typing import Any, Dict, List, Optional
 
-from runtime.clock import Clock
+from runtime.clock import Clock, VirtualClock
 from runtime.config import Settings
 from runtime.robot import Robot, RobotError
 from runtime.types import Frame, ImuSample, Outcome, Primitive, PrimitiveKind, \
@@ -60,6 +60,10 @@ class HardwareRobot(Robot):
             return
         if self.closed:
             raise RobotError("this HardwareRobot was closed; make a new one")
+        if isinstance(self.clock, VirtualClock):
+            raise RobotError("HardwareRobot runs on real devices (or their real-time fakes): "
+                             "give it a RealClock (time_scale > 1 for faster HIL runs), "
+                             "not a VirtualClock")
         loop = asyncio.get_running_loop()
         hw = self.settings.hardware
         try:

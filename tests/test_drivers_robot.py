@@ -45,3 +45,10 @@ async def test_sensor_calls_before_start_are_named_errors(tmp_path):
         await robot.next_frame(timeout=0.1)
     assert robot.imu_since(0.0) == []
     assert robot.health()["imu"]["state"] == "absent"
+
+
+async def test_a_virtual_clock_is_refused(tmp_path):
+    from runtime.clock import VirtualClock
+    robot = HardwareRobot(missing_devices(tmp_path), VirtualClock())
+    with pytest.raises(RobotError, match="RealClock"):
+        await robot.start()
