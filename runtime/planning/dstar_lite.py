@@ -32,8 +32,8 @@ def _is_border(p, wp, n):
 
 
 @njit(cache=True, _nrt=False)
-def _best_successor(cp, g, u, offs):
-    """min over successors v of c(u, v) + g[v]."""
+def _best_successor(cp, gr, u, offs):
+    """min over successors v of c(u, v) + gr[2 * (v)]."""
     best = np.inf
     mask = orth_mask(cp, u, offs)
     for k in range(8):
@@ -45,30 +45,31 @@ def _best_successor(cp, g, u, offs):
             if not diag_ok(mask, k):
                 continue
             cv *= 1.4142135623730951
-        val = cv + g[v]
+        val = cv + gr[2 * (v)]
         if val < best:
             best = val
     return best
 
 
 @njit(cache=True, _nrt=False)
-def _update_vertex(g, rhs, heap, pos, k1, k2, size, u, wp, sr, sc, km):
-    if g[u] != rhs[u]:
-        m = min(g[u], rhs[u])
-        ur = row_of(u, wp, 1.0 / wp)
+def _update_vertex(gr, heap, pos, k1, k2, size, u, wp, inv, sr, sc, km):
+    if gr[2 * (u)] != gr[2 * (u) + 1]:
+        m = min(gr[2 * (u)], gr[2 * (u) + 1])
+        ur = row_of(u, wp, inv)
         hq.push(heap, pos, k1, k2, size, u, m + octile(sr, sc, ur, u - ur * wp) + km, m)
     else:
         hq.remove(heap, pos, k1, k2, size, u)
 
 
 @njit(cache=True, _nrt=False)
-def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km, ties):
+def _compute(cp, wp, offs, gr, heap, pos, k1, k2, size, s, goal, km, ties):
     """ComputeShortestPath() on the flat padded grid; returns the number of expansions."""
+    inv = 1.0 / wp
     sr = s // wp
     sc = s - sr * wp
     expansions = 0
     while size[0] > 0:
-        ms = min(g[s], rhs[s])
+        ms = min(gr[2 * (s)], gr[2 * (s) + 1])
         ks1 = ms + km
         ko1 = k1[0]
         ko2 = k2[0]
@@ -85,20 +86,20 @@ def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km, ties):
                 go = ko1 <= ks1 + tol
             else:
                 go = ko1 < ks1 - tol or (ko1 <= ks1 + tol and ko2 < ms)
-            if not (go or rhs[s] > g[s] or (u == s and g[s] != rhs[s])):
+            if not (go or gr[2 * (s) + 1] > gr[2 * (s)] or (u == s and gr[2 * (s)] != gr[2 * (s) + 1])):
                 # a stale key (computed before the start moved) that merely ties with the
                 # start's is no reason to stop: refresh it and look again
                 if km > 0.0 and u != s:
-                    ur = row_of(u, wp, 1.0 / wp)
-                    mu = min(g[u], rhs[u])
+                    ur = row_of(u, wp, inv)
+                    mu = min(gr[2 * (u)], gr[2 * (u) + 1])
                     kn1 = mu + octile(sr, sc, ur, u - ur * wp) + km
                     if kn1 > ko1 + tol:
                         hq.push(heap, pos, k1, k2, size, u, kn1, mu)
                         continue
                 break
         if km > 0.0:  # the start moved since some keys were computed: they may be stale
-            ur = row_of(u, wp, 1.0 / wp)
-            mu = min(g[u], rhs[u])
+            ur = row_of(u, wp, inv)
+            mu = min(gr[2 * (u)], gr[2 * (u) + 1])
             kn1 = mu + octile(sr, sc, ur, u - ur * wp) + km
             if ko1 < kn1 or (ko1 == kn1 and ko2 < mu):
                 hq.push(heap, pos, k1, k2, size, u, kn1, mu)
@@ -106,10 +107,10 @@ def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km, ties):
         expansions += 1
         cu = cp[u]
         mask = orth_mask(cp, u, offs) if cu < np.inf else 0
-        if g[u] > rhs[u]:
-            g[u] = rhs[u]
+        if gr[2 * (u)] > gr[2 * (u) + 1]:
+            gr[2 * (u)] = gr[2 * (u) + 1]
             hq.remove(heap, pos, k1, k2, size, u)
-            gu = g[u]
+            gu = gr[2 * (u)]
             for k in range(8):
                 if cu == np.inf:
                     break  # nothing enters an impassable cell
@@ -123,12 +124,12 @@ def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km, ties):
                     continue
                 val = c + gu
                 # only a lowered rhs changes p's queue state (its key is min(g, rhs))
-                if p != goal and val < rhs[p]:
-                    rhs[p] = val
-                    _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
+                if p != goal and val < gr[2 * (p) + 1]:
+                    gr[2 * (p) + 1] = val
+                    _update_vertex(gr, heap, pos, k1, k2, size, p, wp, inv, sr, sc, km)
         else:
-            gold = g[u]
-            g[u] = np.inf
+            gold = gr[2 * (u)]
+            gr[2 * (u)] = np.inf
             for k in range(8):
                 if cu == np.inf:
                     break
@@ -142,22 +143,35 @@ def _compute(cp, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal, km, ties):
                     continue
                 # p's rhs can only have rested on u if it equals c + g_old; otherwise
                 # neither its rhs nor its g changed and its queue state stays valid
-                if p != goal and rhs[p] >= (c + gold) * (1.0 - 1e-12):
-                    rhs[p] = _best_successor(cp, g, p, offs)
-                    _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
+                if p != goal and gr[2 * (p) + 1] >= (c + gold) * (1.0 - 1e-12):
+                    gr[2 * (p) + 1] = _best_successor(cp, gr, p, offs)
+                    _update_vertex(gr, heap, pos, k1, k2, size, p, wp, inv, sr, sc, km)
             if u != goal:
-                rhs[u] = _best_successor(cp, g, u, offs)
-            _update_vertex(g, rhs, heap, pos, k1, k2, size, u, wp, sr, sc, km)
+                gr[2 * (u) + 1] = _best_successor(cp, gr, u, offs)
+            _update_vertex(gr, heap, pos, k1, k2, size, u, wp, inv, sr, sc, km)
     return expansions
 
 
 @njit(cache=True, _nrt=False)
-def _apply_changes(cp, cells, values, wp, offs, g, rhs, heap, pos, k1, k2, size, s, goal,
+def _check_changes(cells, values, h, w):
+    """(0, -1) if every cell is inside and every value >= 1 (inf allowed), else (1, i)
+    for cell i outside or (2, i) for a bad value (NaN fails the test too)."""
+    for i in range(cells.shape[0]):
+        if not (0 <= cells[i, 0] < h and 0 <= cells[i, 1] < w):
+            return 1, i
+        if not values[i] >= 1.0:
+            return 2, i
+    return 0, -1
+
+
+@njit(cache=True, _nrt=False)
+def _apply_changes(cp, cells, values, wp, offs, gr, heap, pos, k1, k2, size, s, goal,
                    km, active, stamp, tag, todo):
     """Write new costs of unpadded `cells` into the flat padded grid cp; if a search is
     active, repair rhs of every vertex whose outgoing edges changed: the 8 neighbours of a
     changed cell (edges into it, and diagonals passing its corner), each once (stamp[v]
     == tag marks it queued in todo). Returns the number of cells whose cost changed."""
+    inv = 1.0 / wp
     sr = s // wp
     sc = s - sr * wp
     changed = 0
@@ -183,13 +197,13 @@ def _apply_changes(cp, cells, values, wp, offs, g, rhs, heap, pos, k1, k2, size,
     for i in range(n):
         p = todo[i]
         if p != goal:
-            rhs[p] = _best_successor(cp, g, p, offs)
-        _update_vertex(g, rhs, heap, pos, k1, k2, size, p, wp, sr, sc, km)
+            gr[2 * (p) + 1] = _best_successor(cp, gr, p, offs)
+        _update_vertex(gr, heap, pos, k1, k2, size, p, wp, inv, sr, sc, km)
     return changed
 
 
 @njit(cache=True, _nrt=False)
-def _extract(cp, wp, offs, g, s, goal, out):
+def _extract(cp, wp, offs, gr, s, goal, out):
     """Greedy descent on c + g from start, as unpadded (row, col) rows; returns
     (n cells, total cost) or (0, inf)."""
     u = s
@@ -214,7 +228,7 @@ def _extract(cp, wp, offs, g, s, goal, out):
                 if not diag_ok(mask, k):
                     continue
                 ec *= 1.4142135623730951
-            val = ec + g[u + offs[k]]
+            val = ec + gr[2 * (u + offs[k])]
             if val < best:
                 best = val
                 bk = k
@@ -247,11 +261,15 @@ class DStarLite:
         self._cp = self._cp2.ravel()
         self._offs = offsets(self._wp)
         n = self._cp.size
-        self._g = np.full(n, np.inf)
-        self._rhs = np.full(n, np.inf)
+        # g and rhs interleaved: the kernels read both for every neighbour they touch, so
+        # one cache line serves both (g = _gr[0::2], rhs = _gr[1::2])
+        self._gr = np.full(2 * n, np.inf)
+        self._g = self._gr[0::2]
+        self._rhs = self._gr[1::2]
         self._heap, self._pos, self._k1, self._k2, self._size = hq.allocate(n)
         self._out = np.empty((cost.size, 2), np.int64)
         self._stamp = np.zeros(n, np.int32)
+        self._todo = np.empty(n, np.int64)  # each vertex queued at most once per update
         self._tag = 0
         self._goal: Optional[Cell] = None
         self._start: Optional[Cell] = None
@@ -282,8 +300,7 @@ class DStarLite:
         return self._start
 
     def _reset(self, goal: Cell, start: Cell) -> None:
-        self._g.fill(np.inf)
-        self._rhs.fill(np.inf)
+        self._gr.fill(np.inf)
         hq.clear(self._heap, self._pos, self._size)
         self._km = 0.0
         self._goal = goal
@@ -321,16 +338,16 @@ class DStarLite:
                 raise ValueError("cells must be integer (row, col) indices")
         idx = np.ascontiguousarray(idx, dtype=np.int64)
         h, w = self.shape
-        if (idx.min(axis=0) < 0).any() or idx[:, 0].max() >= h or idx[:, 1].max() >= w:
-            out = (idx[:, 0] < 0) | (idx[:, 0] >= h) | (idx[:, 1] < 0) | (idx[:, 1] >= w)
-            raise ValueError("cell %r is outside the %d x %d grid"
-                             % (tuple(idx[np.argmax(out)]), h, w))
-        vals = np.ascontiguousarray(np.broadcast_to(np.asarray(new_costs, dtype=np.float64),
-                                                    (idx.shape[0],)))
-        if not vals.min() >= 1.0:  # also catches NaN
-            bad = ~(vals >= 1.0)
+        vals = np.asarray(new_costs, dtype=np.float64)
+        if vals.ndim == 0 or vals.shape != (idx.shape[0],):
+            vals = np.broadcast_to(vals, (idx.shape[0],))
+        vals = np.ascontiguousarray(vals)
+        code, i = _check_changes(idx, vals, h, w)
+        if code == 1:
+            raise ValueError("cell %r is outside the %d x %d grid" % (tuple(idx[i]), h, w))
+        if code == 2:
             raise ValueError("new cost %r for cell %r: expected a multiplier >= 1.0 or inf"
-                             % (float(vals[np.argmax(bad)]), tuple(idx[np.argmax(bad)])))
+                             % (float(vals[i]), tuple(idx[i])))
         active = self._goal is not None
         si = self._index(self._start) if active else 0
         gi = self._index(self._goal) if active else -1
@@ -338,11 +355,10 @@ class DStarLite:
         if self._tag >= 2 ** 31 - 1:
             self._stamp.fill(0)
             self._tag = 1
-        todo = np.empty(min(self._cp.size, 8 * idx.shape[0]), np.int64)
-        return int(_apply_changes(self._cp, idx, vals, self._wp, self._offs, self._g,
-                                  self._rhs, self._heap, self._pos, self._k1, self._k2,
+        return int(_apply_changes(self._cp, idx, vals, self._wp, self._offs, self._gr,
+                                  self._heap, self._pos, self._k1, self._k2,
                                   self._size, si, gi, self._km, active, self._stamp,
-                                  self._tag, todo))
+                                  self._tag, self._todo))
 
     def update_costs(self, cost_grid: np.ndarray) -> int:
         """Adopt a whole new cost grid: only the cells that differ are repaired.
@@ -371,7 +387,7 @@ class DStarLite:
             self.move_start(s)
         gi = self._index(t)
         si = self._index(s)
-        exp = _compute(self._cp, self._wp, self._offs, self._g, self._rhs, self._heap,
+        exp = _compute(self._cp, self._wp, self._offs, self._gr, self._heap,
                        self._pos, self._k1, self._k2, self._size, si, gi, self._km, False)
         self.last_expansions = int(exp)
         if s == t:
@@ -385,12 +401,12 @@ class DStarLite:
                               "goal %r is not connected to start %r through passable cells"
                               % (t, s), int(exp))
         best = float(self._rhs[si])
-        n, total = _extract(self._cp, self._wp, self._offs, self._g, si, gi, self._out)
+        n, total = _extract(self._cp, self._wp, self._offs, self._gr, si, gi, self._out)
         if n == 0 or not math.isclose(total, best, rel_tol=1e-9, abs_tol=1e-9):
-            exp += _compute(self._cp, self._wp, self._offs, self._g, self._rhs, self._heap,
+            exp += _compute(self._cp, self._wp, self._offs, self._gr, self._heap,
                             self._pos, self._k1, self._k2, self._size, si, gi, self._km,
                             True)
-            n, total = _extract(self._cp, self._wp, self._offs, self._g, si, gi, self._out)
+            n, total = _extract(self._cp, self._wp, self._offs, self._gr, si, gi, self._out)
         self.last_expansions = int(exp)
         if n == 0:  # cannot happen after the tie pass; report rather than loop
             log.warning("D* Lite path extraction failed from %r to %r", s, t)
