@@ -21,6 +21,7 @@ any object with the SimWorld methods used here (drivers/sim/box_room.BoxRoom in 
 from __future__ import annotations
 
 import collections
+import inspect
 import logging
 import math
 import os
@@ -84,6 +85,7 @@ class HilRig:
         self._hist: Deque[Tuple[float, float, float]] = collections.deque(maxlen=64)
         self._last_theta = 0.0
         self._last_xy = (0.0, 0.0)
+        self._wheels_take_dt = False
         self.started = False
 
     # --- world access (all under the lock) ---------------------------------------------
@@ -133,7 +135,7 @@ class HilRig:
     def _record(self, now: float) -> None:
         p = self.world.pose
         if self._hist:
-            t_last, th_last, s_last = self._hist[-1]
+            _, th_last, s_last = self._hist[-1]
             dth = wrap_angle(p.theta - self._last_theta)
             ds = math.hypot(p.x - self._last_xy[0], p.y - self._last_xy[1])
             fwd = math.cos(math.atan2(p.y - self._last_xy[1], p.x - self._last_xy[0])
@@ -156,9 +158,9 @@ class HilRig:
             self._moving = d_left != 0.0 or d_right != 0.0
             if not self._hist:
                 self._record(now - dt / self.time_scale)
-            try:
+            if self._wheels_take_dt:
                 _, _, blocked = self.world.move_wheels(d_left, d_right, dt)
-            except TypeError:  # a world without the dt argument (BoxRoom)
+            else:  # a world without the dt argument (BoxRoom)
                 _, _, blocked = self.world.move_wheels(d_left, d_right)
             self._record(now)
         return bool(blocked), bool(blocked)
@@ -182,6 +184,7 @@ class HilRig:
             return self
         if self.world is None:
             self.world = build_world(self.settings)
+        self._wheels_take_dt = "dt" in inspect.signature(self.world.move_wheels).parameters
         sim = self.settings.sim
         try:
             self.lidar = RplidarFake(self._lidar_source, self.lidar_port,
