@@ -207,6 +207,7 @@ def main():
     print("\nrepair after an obstacle appears on the path (median over pairs):")
     rep = {"near": [], "mid": []}
     scratch = {"near": [], "mid": []}
+    scratch_alloc = {"near": [], "mid": []}
     scratch_astar = {"near": [], "mid": []}
     expand = {"near": [], "mid": []}
     py_rep = None
@@ -233,7 +234,10 @@ def main():
                 times.append(time.perf_counter() - t0)
             rep[where].append(min(times))
             expand[where].append(res.expansions)
-            fresh_t, fresh = best_of(lambda: DStarLite(new_cost).plan(robot, t), repeat)
+            fresh_alloc_t, fresh = best_of(lambda: DStarLite(new_cost).plan(robot, t), repeat)
+            scratch_alloc[where].append(fresh_alloc_t)
+            fresh_planners = iter([DStarLite(new_cost) for _ in range(repeat)])
+            fresh_t, _ = best_of(lambda: next(fresh_planners).plan(robot, t), repeat)
             scratch[where].append(fresh_t)
             a_t, _ = best_of(lambda: astar.plan(new_cost, robot, t), repeat)
             scratch_astar[where].append(a_t)
@@ -252,10 +256,14 @@ def main():
         m = statistics.median(rep[where])
         f = statistics.median(scratch[where])
         a = statistics.median(scratch_astar[where])
+        fa = statistics.median(scratch_alloc[where])
         print("  %-28s repair %7.3f ms (%5d expansions)  vs D* Lite from scratch %7.2f ms "
-              "(x%.1f faster, target >= 10x)  vs A* from scratch %6.2f ms (x%.1f)"
-              % (label, m * 1e3, statistics.median(expand[where]), f * 1e3, f / m, a * 1e3,
-                 a / m))
+              "(x%.1f faster, target >= 10x; %.2f ms / x%.1f counting the planner's "
+              "allocation)  vs A* from scratch %6.2f ms (x%.1f)"
+              % (label, m * 1e3, statistics.median(expand[where]), f * 1e3, f / m, fa * 1e3,
+                 fa / m, a * 1e3, a / m))
+        print("  %-28s per pair: repair x%s faster than D* Lite from scratch"
+              % ("", ", x".join("%.1f" % (b / r) for r, b in zip(rep[where], scratch[where]))))
     if py_rep is not None:
         print("  plain Python D* Lite repair (box 1 m ahead, first pair): %.1f ms" % (py_rep * 1e3))
 
