@@ -66,7 +66,7 @@ _LE3 = struct.Struct("<3h")  # AK8963 HX HY HZ (little-endian)
 class Mpu9250:
     """One MPU-9250 on an smbus2-compatible bus."""
 
-    def __init__(self, bus: Any, config: ImuConfig, *, retries: int = 2,
+    def __init__(self, bus: Any, config: ImuConfig, *, retries: Optional[int] = None,
                  sleep: Callable[[float], None] = time.sleep) -> None:
         for key, table in (("gyro_range_dps", GYRO_FS), ("accel_range_g", ACCEL_FS),
                            ("dlpf_hz", DLPF)):
@@ -83,7 +83,7 @@ class Mpu9250:
         self.bus = bus
         self.config = config
         self.address = config.address
-        self.retries = retries
+        self.retries = config.i2c_retries if retries is None else retries
         self._sleep = sleep
         self._lock = threading.Lock()
         self.smplrt_div = div

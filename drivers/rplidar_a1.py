@@ -169,13 +169,15 @@ class RplidarA1:
     """Streams Scans from an RPLIDAR A1 (or the pty fake) and survives losing it."""
 
     def __init__(self, config: LidarConfig, clock: Clock, *, port: Optional[str] = None,
-                 reconnect_s: float = 0.5, stall_timeout_s: float = 3.0,
+                 reconnect_s: Optional[float] = None, stall_timeout_s: Optional[float] = None,
                  max_buf_bytes: int = 3000) -> None:
         self.config = config
         self.clock = clock
         self.port = port or config.port
-        self.reconnect_s = reconnect_s
-        self.stall_timeout_s = stall_timeout_s
+        self.reconnect_s = config.reconnect_s if reconnect_s is None else reconnect_s
+        # Clock seconds (a time-scaled clock runs faster than the device's real-time steps).
+        self.stall_timeout_s = (config.stall_timeout_s if stall_timeout_s is None
+                                else stall_timeout_s)
         self.max_buf_bytes = max_buf_bytes
         self.scans: LatestBridge[Scan] = LatestBridge(clock, "LiDAR scan")
         self._stop = threading.Event()

@@ -45,6 +45,10 @@ class LidarConfig:
                               lo=-180.0, hi=360.0, unit="deg")
     range_min: float = _f(0.15, "shortest range trusted", lo=0.0, hi=1.0, unit="m")
     range_max: float = _f(12.0, "longest range trusted", lo=1.0, hi=40.0, unit="m")
+    reconnect_s: float = _f(0.5, "wait between attempts to reopen a lost LiDAR port",
+                            lo=0.05, hi=30.0, unit="s")
+    stall_timeout_s: float = _f(3.0, "a LiDAR silent this long is treated as unplugged",
+                                lo=0.5, hi=60.0, unit="s")
 
 
 @dataclass
@@ -76,6 +80,8 @@ class ImuConfig:
                       choices=(5, 10, 20, 41, 92, 184, 250), unit="Hz")
     calibration_s: float = _f(2.0, "still time for gyro bias calibration at start",
                               lo=0.0, hi=30.0, unit="s")
+    i2c_retries: int = _f(2, "resends of a failed I2C transaction before the IMU is degraded",
+                          lo=0, hi=10)
 
 
 @dataclass

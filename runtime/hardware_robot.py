@@ -89,7 +89,7 @@ class HardwareRobot(Robot):
         cfg = self.settings.hardware.lidar
         port = self.rig.lidar_port if self.rig is not None else cfg.port
         self.lidar = RplidarA1(cfg, self.clock, port=port,
-                               stall_timeout_s=3.0 * max(1.0, self.time_scale))
+                               stall_timeout_s=cfg.stall_timeout_s * max(1.0, self.time_scale))
         self.lidar.start(loop)
 
     async def _start_imu(self, loop: asyncio.AbstractEventLoop) -> None:
