@@ -57,25 +57,29 @@ def cast_raster(occ, x, y, theta, n=1440, range_max=12.0, noise=0.01, seed=0):
 
 
 def numpy_integrate(logodds, scan, pose, ox, oy, cfg, clear_range):
-    """Vectorised reference of the same update: every cell a beam crosses is found by
-    sampling at res / 8, each cell updated once per scan, hits win over clearing."""
+    """Vectorised reference of the same update: the cells a beam crosses are found by
+    sampling it every res / 8 (flat arrays, no padding to the longest beam), each cell is
+    updated once per scan and hits win over clearing."""
     h, w = logodds.shape
     ranges = np.asarray(scan.ranges)
+    angles = np.asarray(scan.angles)
     ok_hit = np.isfinite(ranges) & (ranges >= scan.range_min) & (ranges <= scan.range_max)
     use = ranges >= scan.range_min
     length = np.where(ok_hit, ranges, clear_range)[use]
-    a = pose.theta + np.asarray(scan.angles)[use]
+    a = pose.theta + angles[use]
     step = RES / 8
-    t = np.arange(0.0, length.max() + step, step)
-    xs = pose.x + np.outer(np.cos(a), t)
-    ys = pose.y + np.outer(np.sin(a), t)
-    inside = t[None, :] < length[:, None]
+    counts = np.ceil(length / step).astype(np.int64)
+    beam = np.repeat(np.arange(len(length)), counts)
+    first = np.cumsum(counts) - counts
+    t = (np.arange(counts.sum()) - np.repeat(first, counts)) * step
+    xs = pose.x + t * np.cos(a)[beam]
+    ys = pose.y + t * np.sin(a)[beam]
     cols = np.floor((xs - ox) / RES).astype(np.int64)
     rows = np.floor((ys - oy) / RES).astype(np.int64)
-    inb = inside & (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    inb = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
     free = np.unique(rows[inb] * w + cols[inb])
-    ex = pose.x + ranges[ok_hit] * np.cos(pose.theta + np.asarray(scan.angles)[ok_hit])
-    ey = pose.y + ranges[ok_hit] * np.sin(pose.theta + np.asarray(scan.angles)[ok_hit])
+    ex = pose.x + ranges[ok_hit] * np.cos(pose.theta + angles[ok_hit])
+    ey = pose.y + ranges[ok_hit] * np.sin(pose.theta + angles[ok_hit])
     hr = np.floor((ey - oy) / RES).astype(np.int64)
     hc = np.floor((ex - ox) / RES).astype(np.int64)
     hin = (hr >= 0) & (hr < h) & (hc >= 0) & (hc < w)
@@ -113,27 +117,7 @@ def compile_times():
                 for _ in range(2)]
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    args = ap.parse_args()
-    repeat = 5 if args.quick else 20
-    occ = apartment(400)
-    free = np.argwhere(~occ)
-    rng = np.random.default_rng(1)
-    cfg = MappingConfig(size=20.0, decay_half_life_s=120.0)
-    poses = []
-    from scipy import ndimage
-    clearance = ndimage.distance_transform_edt(~occ) * RES
-    while len(poses) < 5:
-        r, c = free[rng.integers(len(free))]
-        if clearance[r, c] > 0.3:
-            poses.append(Pose((c + 0.5) * RES, (r + 0.5) * RES, float(rng.uniform(-3, 3))))
-    scans = [cast_raster(occ, p.x, p.y, p.theta, seed=i) for i, p in enumerate(poses)]
-    print("%d poses, 1,440 beams per scan, %.0f%% with a return, mean range %.2f m"
-          % (len(poses), 100 * np.mean([np.isfinite(s.ranges).mean() for s in scans]),
-             np.mean([s.ranges[np.isfinite(s.ranges)].mean() for s in scans])))
-
+def integration(scene, scans, poses, cfg, repeat):
     grid = SemanticGrid(cfg, origin=(0.0, 0.0))
     clear = min(cfg.max_clear_range, 12.0)
     for s, p in zip(scans, poses):  # warm
@@ -162,7 +146,7 @@ def main():
         ref.append(tr)
         upd_r.append(n2)
     mk, mc, mr = (statistics.median(x) for x in (kern, call, ref))
-    print("\nscan integration (median over poses, best of %d):" % repeat)
+    print("\nscan integration, %s (median over poses, best of %d):" % (scene, repeat))
     print("  numba kernel            %7.3f ms  (%d cell updates)" % (mk * 1e3,
                                                                      statistics.median(upd_k)))
     print("  SemanticGrid.integrate_scan (validation, growth check, kernel) %7.3f ms"
@@ -171,6 +155,41 @@ def main():
                                                                      statistics.median(upd_r)))
     print("  speed-up: kernel x%.0f, full call x%.0f (target: < 2 ms and >= 20x)"
           % (mr / mk, mr / mc))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    repeat = 5 if args.quick else 20
+    occ = apartment(400)
+    free = np.argwhere(~occ)
+    rng = np.random.default_rng(1)
+    cfg = MappingConfig(size=20.0, decay_half_life_s=120.0)
+    poses = []
+    from scipy import ndimage
+    clearance = ndimage.distance_transform_edt(~occ) * RES
+    while len(poses) < 5:
+        r, c = free[rng.integers(len(free))]
+        if clearance[r, c] > 0.3:
+            poses.append(Pose((c + 0.5) * RES, (r + 0.5) * RES, float(rng.uniform(-3, 3))))
+    scans = [cast_raster(occ, p.x, p.y, p.theta, seed=i) for i, p in enumerate(poses)]
+    print("%d poses, 1,440 beams per scan, %.0f%% with a return, mean range %.2f m"
+          % (len(poses), 100 * np.mean([np.isfinite(s.ranges).mean() for s in scans]),
+             np.mean([s.ranges[np.isfinite(s.ranges)].mean() for s in scans])))
+
+    # a second scene with long beams: the empty 20 x 20 m shell with a few pillars
+    hall = np.zeros_like(occ)
+    hall[:2, :] = hall[-2:, :] = hall[:, :2] = hall[:, -2:] = True
+    for r, c in [(100, 100), (100, 300), (300, 100), (300, 300), (200, 200)]:
+        hall[r:r + 6, c:c + 6] = True
+    hall_poses = [Pose(6.0 + 2 * i, 7.0 + i, 0.3 * i) for i in range(5)]
+    hall_scans = [cast_raster(hall, p.x, p.y, p.theta, seed=10 + i)
+                  for i, p in enumerate(hall_poses)]
+    print("hall scene: mean range %.2f m"
+          % np.mean([s.ranges[np.isfinite(s.ranges)].mean() for s in hall_scans]))
+    for scene, sc, ps in (("apartment", scans, poses), ("hall", hall_scans, hall_poses)):
+        integration(scene, sc, ps, cfg, repeat)
 
     # the rest of the per-cycle work on a mapped apartment
     g = SemanticGrid(cfg, origin=(0.0, 0.0))
