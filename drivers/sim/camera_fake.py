@@ -104,11 +104,11 @@ class FrameServer:
                 except Exception:
                     log.exception("frame server: render failed; sending grey")
                     img = np.full((h, w, 3), 128, dtype=np.uint8)
-                try:
+                self.served += 1  # counted first: the client may show the frame before
+                try:                # sendall returns here
                     conn.sendall(img.tobytes())
                 except OSError:
                     return
-                self.served += 1
 
 
 def pattern(width: int, height: int, seq: int) -> np.ndarray:
