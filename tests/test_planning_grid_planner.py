@@ -50,3 +50,32 @@ def test_points_outside_the_grid_and_bad_planner_names():
     assert not res.reachable and "outside" in res.reason
     with pytest.raises(ValueError, match="dstar"):
         GridPlanner("dijkstra")
+
+
+def test_exploration_step_from_scans_to_primitives():
+    """Scans -> grid -> frontier -> reachable -> plan -> primitives, in a furnished room."""
+    from mapping_scenes import cast, room_with_furniture
+    from runtime.planning.primitives import execute, path_to_primitives
+    from runtime.types import Pose
+
+    g = SemanticGrid(MappingConfig(size=8.0, decay_half_life_s=0.0))
+    segs = room_with_furniture()
+    robot = Pose(-0.4, 0.3, 0.0)
+    for k in range(3):
+        g.integrate_scan(cast(segs, robot.x, robot.y, robot.theta, stamp=k), robot)
+    regions = g.frontiers()
+    assert regions, "the furniture casts shadows: there must be frontiers"
+    planner = GridPlanner(PlanningConfig(planner="dstar"))
+    start = g.world_to_cell(robot.x, robot.y)
+    reachable = [r for r in regions
+                 if g.reachable_cell(g.cell_to_world(*r.centroid_cell), 0.3,
+                                     (robot.x, robot.y)) is not None]
+    assert reachable
+    target = g.reachable_cell(g.cell_to_world(*reachable[0].centroid_cell), 0.3,
+                              (robot.x, robot.y))
+    res = planner.plan_cells(g, start, target)
+    assert res.reachable, res.reason
+    prims = path_to_primitives(res.path, robot, g)
+    end = execute(robot, prims)[-1]
+    tx, ty = g.cell_to_world(*target)
+    assert math.hypot(end.x - tx, end.y - ty) <= 0.075

@@ -24,6 +24,9 @@ inflation_radius of an occupied cell's centre (robot radius plus margin); then a
 of width cost_falloff whose multiplier falls linearly from 1 + cost_scale to 1, so paths
 keep clear of walls when they can; 1 elsewhere in free space; unknown cells are inf, or
 unknown_cost when plan_through_unknown.
+
+Not thread-safe: the navigation loop owns the grid; hand planners a traversability()
+array (read-only, cached per version) when planning in an executor.
 """
 from __future__ import annotations
 
