@@ -1,14 +1,13 @@
 """Correlative scan matcher: recovers a known offset, falls back to the prior when poor."""
 import math
 
-import numpy as np
 import pytest
 
 from mapping_scenes import box, cast, room_with_furniture
 from runtime.config import MappingConfig
 from runtime.mapping.grid import SemanticGrid
 from runtime.mapping.scan_match import match_scan
-from runtime.types import Pose, Scan
+from runtime.types import Pose
 
 
 @pytest.fixture(scope="module")

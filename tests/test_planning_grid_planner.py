@@ -1,7 +1,6 @@
 """GridPlanner: config-selected planner over a live SemanticGrid."""
 import math
 
-import numpy as np
 import pytest
 
 from planning_reference import optimal_cost
