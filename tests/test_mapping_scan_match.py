@@ -67,3 +67,13 @@ def test_rejects_bad_arguments(mapped_room):
         match_scan(g, cast(segs, 0, 0, 0), Pose(math.nan, 0, 0))
     with pytest.raises(ValueError, match="sigma"):
         match_scan(g, cast(segs, 0, 0, 0), Pose(0, 0, 0), sigma=0.0)
+
+
+def test_a_featureless_corridor_is_reported_ambiguous():
+    walls = [((-30.0, -0.42), (30.0, -0.42)), ((-30.0, 0.43), (30.0, 0.43))]
+    g = SemanticGrid(MappingConfig(size=30.0, decay_half_life_s=0.0))
+    for k in range(3):
+        g.integrate_scan(cast(walls, 0.0, 0.0, 0.0, stamp=k), Pose(0.0, 0.0, 0.0))
+    prior = Pose(0.4, 0.05, 0.03)
+    res = match_scan(g, cast(walls, 0.3, 0.0, 0.0), prior)
+    assert not res.ok and res.pose == prior and "ambiguous" in res.reason

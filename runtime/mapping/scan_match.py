@@ -6,8 +6,9 @@ scan's end points placed from that pose (0..1; 1 = every return on a wall). The 
 exhaustive: a coarse pass on the cell lattice over the whole window (every 1 deg in
 heading), then a fine pass around the best coarse pose at a quarter cell and 0.25 deg
 with bilinear interpolation. When the best score is below match_min_score, too few beams
-returned, or the map has too little structure, the prior is returned with ok=False: a
-wrong correction is worse than drift the next scans can still fix.
+returned, the map has too little structure, or the match is ambiguous (poses far apart
+score nearly as well: a long corridor, a single wall), the prior is returned with
+ok=False: a wrong correction is worse than drift the next scans can still fix.
 """
 from __future__ import annotations
 
@@ -26,6 +27,10 @@ log = logging.getLogger(__name__)
 
 MAX_POINTS = 360
 MIN_POINTS = 20
+# Degeneracy test: if lattice poses this far (m) from the best still score within
+# AMBIGUITY_MARGIN of it, the scan does not pin the pose down (long corridor, one wall)
+AMBIGUITY_MARGIN = 0.03
+AMBIGUOUS_SPREAD = 0.15
 
 
 @dataclass(frozen=True)
@@ -43,8 +48,9 @@ class MatchResult:
 
 
 @njit(cache=True, _nrt=False)
-def _coarse(field, xs, ys, ox, oy, res, px, py, pth, thetas, nxy, best):
-    """Exhaustive lattice search. best = [score, dx_cells, dy_cells, theta]."""
+def _coarse(field, xs, ys, ox, oy, res, px, py, pth, thetas, nxy, best, scores):
+    """Exhaustive lattice search. best = [score, dx_cells, dy_cells, theta];
+    scores[ti, dy + nxy, dx + nxy] keeps every candidate's score."""
     h, w = field.shape
     n = xs.shape[0]
     best[0] = -1.0
@@ -65,6 +71,7 @@ def _coarse(field, xs, ys, ox, oy, res, px, py, pth, thetas, nxy, best):
                     if 0 <= ri < h and 0 <= ci < w:
                         acc += field[ri, ci]
                 sc = acc / n
+                scores[ti, dyi + nxy, dxi + nxy] = sc
                 if sc > best[0]:
                     best[0] = sc
                     best[1] = dxi
@@ -108,6 +115,18 @@ def _fine(field, xs, ys, ox, oy, res, px, py, pth, dxy, nxy, dth, nth, best):
                     best[1] = px + dxi * dxy
                     best[2] = py + dyi * dxy
                     best[3] = th
+
+
+def _ambiguity(scores: np.ndarray, thetas: np.ndarray, best: np.ndarray, nxy: int) -> float:
+    """Largest lattice distance (cells) from the best pose to a pose, at the best heading
+    or its neighbours, scoring within AMBIGUITY_MARGIN of the best."""
+    ti = int(np.argmin(np.abs(thetas - best[3])))
+    band = scores[max(0, ti - 1):ti + 2]
+    near = np.argwhere(band >= best[0] - AMBIGUITY_MARGIN)
+    if near.size == 0:
+        return 0.0
+    d = np.hypot(near[:, 2] - nxy - best[1], near[:, 1] - nxy - best[2])
+    return float(d.max())
 
 
 def likelihood_field(occupied: np.ndarray, resolution: float, sigma: float) -> np.ndarray:
@@ -163,8 +182,10 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
     nth = int(math.ceil(math.degrees(wth)))
     thetas = np.linspace(-wth, wth, 2 * nth + 1) if nth > 0 else np.zeros(1)
     best = np.empty(4)
+    scores = np.empty((thetas.size, 2 * nxy + 1, 2 * nxy + 1))
     _coarse(field, xs, ys, ox, oy, res, prior_pose.x, prior_pose.y, prior_pose.theta,
-            thetas, nxy, best)
+            thetas, nxy, best, scores)
+    spread = _ambiguity(scores, thetas, best, nxy) * res
     cx = prior_pose.x + best[1] * res
     cy = prior_pose.y + best[2] * res
     cth = prior_pose.theta + best[3]
@@ -175,6 +196,10 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
     if score < smin:
         return MatchResult(prior_pose, score, False, prior_score, int(r.size),
                            "best score %.2f below match_min_score %.2f" % (score, smin))
+    if spread > AMBIGUOUS_SPREAD:
+        return MatchResult(prior_pose, score, False, prior_score, int(r.size),
+                           "ambiguous: poses %.2f m apart score within %.2f of the best "
+                           "(a corridor or a bare wall)" % (spread, AMBIGUITY_MARGIN))
     if score < prior_score:  # the search includes the prior's neighbourhood; keep the prior
         pose, score = prior_pose, prior_score
     return MatchResult(pose, score, True, prior_score, int(r.size), "")
