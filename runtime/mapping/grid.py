@@ -63,7 +63,8 @@ def _decay_kernel(logodds, tref, stamp, half_life):
         for c in range(w):
             dt = stamp - tref[r, c]
             if dt > 0.0:
-                logodds[r, c] = logodds[r, c] * math.exp(k * dt)
+                if logodds[r, c] != 0.0:  # unknown cells have nothing to fade
+                    logodds[r, c] = logodds[r, c] * math.exp(k * dt)
                 tref[r, c] = stamp
 
 
@@ -94,6 +95,8 @@ class SemanticGrid:
         self.version = 0            # bumps on every change of content
         self.geometry_version = 0   # bumps when origin or shape change (indices shift)
         self._cost_cache: Optional[Tuple[int, np.ndarray]] = None
+        self._reach_cache = None   # ((version, start cell), reachable mask)
+        self._match_field = None   # scan_match's likelihood field, keyed by version
         self._warned_cap = False
         self.last_stamp = 0.0
         for label in labels or ():
@@ -403,7 +406,7 @@ class SemanticGrid:
             return None
         cost = self.traversability()
         key = (self.version, start)
-        cache = getattr(self, "_reach_cache", None)
+        cache = self._reach_cache
         if cache is None or cache[0] != key:
             cache = (key, reachable_mask(cost, start))
             self._reach_cache = cache

@@ -169,7 +169,7 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
         return MatchResult(prior_pose, 0.0, False, 0.0, int(r.size),
                            "map has too little structure to match against")
     key = (grid.version, grid.geometry_version, sig)
-    cache = getattr(grid, "_match_field", None)
+    cache = grid._match_field
     if cache is None or cache[0] != key:
         cache = (key, likelihood_field(occ, grid.resolution, sig))
         grid._match_field = cache
