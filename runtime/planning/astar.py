@@ -88,10 +88,10 @@ class AStar:
         self._offs = offsets(shape[1] + 2)
         n = self._cp.size
         self._g = np.full(n, np.inf)
-        self._parent = np.full(n, -1, np.int64)
+        self._parent = np.full(n, -1, np.int32)
         self._closed = np.zeros(n, np.uint8)
         self._heap, self._pos, self._k1, self._k2, self._size = hq.allocate(n)
-        self._trace = np.empty((shape[0] * shape[1], 2), np.int64)
+        self._trace = np.empty((shape[0] * shape[1], 2), np.int32)
         self._shape = shape
 
     def plan(self, cost_grid: np.ndarray, start: Cell, goal: Cell) -> PlanResult:

@@ -267,9 +267,9 @@ class DStarLite:
         self._g = self._gr[0::2]
         self._rhs = self._gr[1::2]
         self._heap, self._pos, self._k1, self._k2, self._size = hq.allocate(n)
-        self._out = np.empty((cost.size, 2), np.int64)
+        self._out = np.empty((cost.size, 2), np.int32)
         self._stamp = np.zeros(n, np.int32)
-        self._todo = np.empty(n, np.int64)  # each vertex queued at most once per update
+        self._todo = np.empty(n, np.int32)  # each vertex queued at most once per update
         self._tag = 0
         self._goal: Optional[Cell] = None
         self._start: Optional[Cell] = None
