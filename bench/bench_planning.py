@@ -163,6 +163,9 @@ def main():
               % (label, med[k] * 1e3, c, med[k] / fastest_peer))
     print("  D* Lite vs fastest compiled A* peer: %.2fx (target <= 2x)"
           % (med["dstar"] / fastest_peer))
+    print("  per pair, D* Lite / pyastar2d: %s; D* Lite / libtcod: %s"
+          % (", ".join("%.2f" % (d / p) for d, p in zip(rows["dstar"], rows["pyastar2d"])),
+             ", ".join("%.2f" % (d / p) for d, p in zip(rows["dstar"], rows["tcod"]))))
 
     # networkx and the Python D* Lite on one pair (they take seconds)
     s, t = pairs[0]
