@@ -24,14 +24,14 @@ from runtime.planning.result import Cell, PlanResult
 log = logging.getLogger(__name__)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def _is_border(p, wp, n):
     """True for the padding ring around the grid (never a vertex)."""
     c = p % wp
     return p < wp or p >= n - wp or c == 0 or c == wp - 1
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def _best_successor(cp, gr, u, offs):
     """min over successors v of c(u, v) + gr[2 * (v)]."""
     best = np.inf
@@ -51,7 +51,7 @@ def _best_successor(cp, gr, u, offs):
     return best
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def _update_vertex(gr, heap, pos, k1, k2, size, u, wp, inv, sr, sc, km):
     if gr[2 * (u)] != gr[2 * (u) + 1]:
         m = min(gr[2 * (u)], gr[2 * (u) + 1])

@@ -38,7 +38,7 @@ DC = np.array([0, 0, -1, 1, -1, 1, -1, 1], dtype=np.int64)
 STEP = np.array([1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2], dtype=np.float64)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def octile(r0: int, c0: int, r1: int, c1: int) -> float:
     dr = abs(r0 - r1)
     dc = abs(c0 - c1)
@@ -47,7 +47,7 @@ def octile(r0: int, c0: int, r1: int, c1: int) -> float:
     return (dc - dr) + 1.4142135623730951 * dr
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def orth_mask(cp: np.ndarray, u: int, offs: np.ndarray) -> int:
     """Bit j set when u's orthogonal neighbour j (offs[0..3]) is passable: read once per
     vertex, it answers the corner rule for all four diagonal moves out of or into u."""
@@ -58,14 +58,14 @@ def orth_mask(cp: np.ndarray, u: int, offs: np.ndarray) -> int:
     return m
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def diag_ok(mask: int, k: int) -> bool:
     """Corner rule for diagonal move k (4..7) given orth_mask of its endpoint u."""
     need = (1 << ((k - 4) >> 1)) | (1 << (2 + (k & 1)))
     return (mask & need) == need
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, inline="always")
 def row_of(u: int, wp: int, inv_wp: float) -> int:
     """u // wp for a flat index u >= 0, by multiplying with the precomputed 1 / wp: a
     64-bit integer division costs ~40 cycles and the kernels need one per queue update."""
