@@ -118,7 +118,8 @@ class AStar:
                               "goal %r is not connected to start %r through passable cells"
                               % (t, s), int(exp))
         n = _trace(self._parent, gi, wp, self._trace)
-        path = [tuple(rc) for rc in self._trace[n - 1::-1].tolist()]
+        out = self._trace[n - 1::-1]
+        path = list(zip(out[:, 0].tolist(), out[:, 1].tolist()))
         return PlanResult(path, total, True, "ok", int(exp))
 
 

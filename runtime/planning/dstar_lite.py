@@ -411,7 +411,8 @@ class DStarLite:
         if n == 0:  # cannot happen after the tie pass; report rather than loop
             log.warning("D* Lite path extraction failed from %r to %r", s, t)
             return PlanResult([], math.inf, False, "path extraction failed", int(exp))
-        path = [tuple(rc) for rc in self._out[:n].tolist()]
+        out = self._out[:n]
+        path = list(zip(out[:, 0].tolist(), out[:, 1].tolist()))
         return PlanResult(path, float(total), True, "ok", int(exp))
 
     def cost_to_goal(self, cell: Cell) -> float:
