@@ -211,6 +211,7 @@ def main():
     rep = {"near": [], "mid": []}
     scratch = {"near": [], "mid": []}
     scratch_alloc = {"near": [], "mid": []}
+    fresh_exp = {"near": [], "mid": []}
     scratch_astar = {"near": [], "mid": []}
     expand = {"near": [], "mid": []}
     py_rep = None
@@ -238,6 +239,7 @@ def main():
             rep[where].append(min(times))
             expand[where].append(res.expansions)
             fresh_alloc_t, fresh = best_of(lambda: DStarLite(new_cost).plan(robot, t), repeat)
+            fresh_exp[where].append(fresh.expansions)
             scratch_alloc[where].append(fresh_alloc_t)
             fresh_planners = iter([DStarLite(new_cost) for _ in range(repeat)])
             fresh_t, _ = best_of(lambda: next(fresh_planners).plan(robot, t), repeat)
@@ -267,6 +269,8 @@ def main():
                  fa / m, a * 1e3, a / m))
         print("  %-28s per pair: repair x%s faster than D* Lite from scratch"
               % ("", ", x".join("%.1f" % (b / r) for r, b in zip(rep[where], scratch[where]))))
+        print("  %-28s expansions per pair, repair / fresh plan: %s"
+              % ("", ", ".join("%d / %d" % ab for ab in zip(expand[where], fresh_exp[where]))))
     if py_rep is not None:
         print("  plain Python D* Lite repair (box 1 m ahead, first pair): %.1f ms" % (py_rep * 1e3))
 
