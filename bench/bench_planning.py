@@ -267,8 +267,11 @@ def main():
               "allocation)  vs A* from scratch %6.2f ms (x%.1f)"
               % (label, m * 1e3, statistics.median(expand[where]), f * 1e3, f / m, fa * 1e3,
                  fa / m, a * 1e3, a / m))
-        print("  %-28s per pair: repair x%s faster than D* Lite from scratch"
-              % ("", ", x".join("%.1f" % (b / r) for r, b in zip(rep[where], scratch[where]))))
+        ratios = [b / r for r, b in zip(rep[where], scratch[where])]
+        print("  %-28s per pair: repair x%s faster than D* Lite from scratch (median of "
+              "per-pair ratios x%.1f, %d of %d pairs >= 10x)"
+              % ("", ", x".join("%.1f" % x for x in ratios), statistics.median(ratios),
+                 sum(x >= 10 for x in ratios), len(ratios)))
         print("  %-28s expansions per pair, repair / fresh plan: %s"
               % ("", ", ".join("%d / %d" % ab for ab in zip(expand[where], fresh_exp[where]))))
     if py_rep is not None:
