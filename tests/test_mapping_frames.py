@@ -18,3 +18,8 @@ def test_mount_offset_and_yaw_are_applied_and_inverted():
     back = robot_pose_from_lidar(lp, cfg)
     assert (back.x, back.y) == pytest.approx((1.0, 2.0))
     assert math.remainder(back.theta - robot.theta, 2 * math.pi) == pytest.approx(0, abs=1e-12)
+
+
+def test_warm_up_runs_every_kernel():
+    from runtime.mapping.warmup import warm_up
+    assert warm_up() > 0.0
