@@ -116,3 +116,57 @@ def test_bad_inputs_are_rejected(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         path_to_primitives(**args)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_executed_route_never_enters_an_impassable_cell(seed):
+    """Snapping a path to the 10 cm lattice could cut 7 cm into the inflated zone; the
+    lattice search must not (random furniture, random start heading)."""
+    rng = np.random.default_rng(seed)
+    g = SemanticGrid(MappingConfig(size=4.0, inflation_radius=0.12, cost_scale=0.0))
+    g.logodds[:] = -2.0
+    for _ in range(6):
+        r, c = rng.integers(5, 70, 2)
+        h, w = rng.integers(2, 15, 2)
+        g.logodds[r:r + h, c:c + w] = 3.0
+    cost = g.traversability()
+    free = np.argwhere(np.isfinite(cost))
+    s = tuple(int(v) for v in free[rng.integers(len(free))])
+    t = tuple(int(v) for v in free[rng.integers(len(free))])
+    plan = astar(cost, s, t)
+    if not plan.reachable:
+        pytest.skip("random scene has no path")
+    start = Pose(*g.cell_to_world(*s), float(rng.choice([0.0, math.pi / 2, -2.0, 0.3])))
+    poses = execute(start, path_to_primitives(plan.path, start, g))
+    for a, b in zip(poses, poses[1:]):
+        for f in np.linspace(0, 1, 9):
+            cell = g.world_to_cell(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y))
+            assert g.in_bounds(cell) and math.isfinite(cost[cell])
+
+
+def test_a_gap_the_lattice_cannot_follow_still_makes_safe_progress(caplog):
+    g = SemanticGrid(MappingConfig(size=4.0, inflation_radius=0.0, cost_scale=0.0))
+    g.logodds[:] = 3.0
+    g.logodds[35:45, 10:20] = -2.0      # the room the robot is in
+    g.logodds[20:30, 60:70] = -2.0      # the goal room
+    r, c = 40, 20                       # joined by a one-cell staircase crack
+    while c < 60:
+        g.logodds[r, c] = -2.0
+        c += 1
+        g.logodds[r, c] = -2.0
+        if r > 25:
+            r -= 1
+            g.logodds[r, c] = -2.0
+    cost = g.traversability()
+    s, t = (40, 12), (25, 65)
+    plan = astar(cost, s, t)
+    assert plan.reachable
+    start = Pose(*g.cell_to_world(*s), 0.0)
+    poses = execute(start, path_to_primitives(plan.path, start, g))
+    assert "no lattice route" in caplog.text
+    assert len(poses) > 1  # it moves
+    for p in poses[1:]:
+        assert math.isfinite(cost[g.world_to_cell(p.x, p.y)])
+    gx, gy = g.cell_to_world(*t)
+    assert math.hypot(poses[-1].x - gx, poses[-1].y - gy) < math.hypot(start.x - gx,
+                                                                        start.y - gy)
