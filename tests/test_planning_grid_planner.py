@@ -77,4 +77,5 @@ def test_exploration_step_from_scans_to_primitives():
     prims = path_to_primitives(res.path, robot, g)
     end = execute(robot, prims)[-1]
     tx, ty = g.cell_to_world(*target)
-    assert math.hypot(end.x - tx, end.y - ty) <= 0.075
+    # the nearest usable lattice node: within 7.1 cm in the open, a step near obstacles
+    assert math.hypot(end.x - tx, end.y - ty) <= 0.10
