@@ -107,6 +107,12 @@ def test_update_costs_diffs_a_whole_grid_and_restarts_on_a_new_shape():
     bigger = np.ones((40, 35))
     assert p.update_costs(bigger) == -1 and p.shape == (40, 35)
     assert_optimal(bigger, (1, 1), (39, 34), p.plan((1, 1), (39, 34)))
+    # most of the map changed (relocalisation): a new search rather than a repair
+    moved = bigger.copy()
+    moved[::2, :] = 3.0
+    moved[10:30, 20] = np.inf
+    assert p.update_costs(moved) == -1
+    assert_optimal(moved, (1, 1), (39, 34), p.plan((1, 1), (39, 34)))
 
 
 def test_unreachable_goals_are_reported_with_the_reason():

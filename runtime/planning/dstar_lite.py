@@ -360,11 +360,13 @@ class DStarLite:
                                   self._size, si, gi, self._km, active, self._stamp,
                                   self._tag, self._todo))
 
-    def update_costs(self, cost_grid: np.ndarray) -> int:
+    def update_costs(self, cost_grid: np.ndarray, rebuild_fraction: float = 0.05) -> int:
         """Adopt a whole new cost grid: only the cells that differ are repaired.
 
-        A different shape (the map grew) restarts the search on the next plan().
-        Returns the number of changed cells (-1 after a shape change).
+        A different shape (the map grew), or more than rebuild_fraction of the cells
+        changed (a relocalised map: repairing would cost more than a new search), restarts
+        the search on the next plan(). Returns the number of changed cells, -1 after a
+        restart.
         """
         new = validate_cost_grid(cost_grid)
         if new.shape != self.shape:
@@ -375,6 +377,10 @@ class DStarLite:
         diff = np.argwhere(new != self._cp2[1:-1, 1:-1])
         if diff.shape[0] == 0:
             return 0
+        if diff.shape[0] > rebuild_fraction * new.size:
+            log.debug("%d of %d cells changed cost: planning afresh", diff.shape[0], new.size)
+            self._alloc(new)
+            return -1
         return self.update_cells(diff, new[diff[:, 0], diff[:, 1]])
 
     def plan(self, start_cell: Cell, goal_cell: Cell) -> PlanResult:
