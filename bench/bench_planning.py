@@ -183,7 +183,8 @@ def main():
                     continue
                 if dr and dc and not (math.isfinite(cost[r, pc]) and math.isfinite(cost[pr, c])):
                     continue
-                G.add_edge((pr, pc), (r, c), weight=(math.sqrt(2) if dr and dc else 1.0) * cost[r, c])
+                step = math.sqrt(2) if dr and dc else 1.0
+                G.add_edge((pr, pc), (r, c), weight=step * cost[r, c])
     build = time.perf_counter() - t0
 
     def octile(a, b):
@@ -275,7 +276,8 @@ def main():
         print("  %-28s expansions per pair, repair / fresh plan: %s"
               % ("", ", ".join("%d / %d" % ab for ab in zip(expand[where], fresh_exp[where]))))
     if py_rep is not None:
-        print("  plain Python D* Lite repair (box 1 m ahead, first pair): %.1f ms" % (py_rep * 1e3))
+        print("  plain Python D* Lite repair (box 1 m ahead, first pair): %.1f ms"
+              % (py_rep * 1e3))
 
     first, cached = compile_times()
     print("\nnumba: import + first plan in a fresh process: %.2f s with an empty cache "

@@ -1,5 +1,6 @@
 """A* and D* Lite against an independent scipy.sparse.csgraph Dijkstra on the same graph."""
 import math
+import os
 
 import numpy as np
 import pytest
@@ -10,7 +11,9 @@ from planning_reference import optimal_cost, path_cost
 from runtime.planning.astar import AStar, astar
 from runtime.planning.dstar_lite import DStarLite
 
-SETTINGS = settings(max_examples=int(__import__("os").environ.get("GRIP_HYPOTHESIS_EXAMPLES", "60")), deadline=None,
+# GRIP_HYPOTHESIS_EXAMPLES=2000 for a longer soak than the default CI run
+SETTINGS = settings(max_examples=int(os.environ.get("GRIP_HYPOTHESIS_EXAMPLES", "60")),
+                    deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
 
 

@@ -23,6 +23,9 @@ from runtime.planning.result import Cell, PlanResult
 
 log = logging.getLogger(__name__)
 
+# Kernel state: gr[2u] = g(u) and gr[2u + 1] = rhs(u) (interleaved: every visit reads
+# both), u a flat index into the padded grid cp (graph_rules.padded / offsets).
+
 
 @njit(cache=True, _nrt=False, inline="always")
 def _is_border(p, wp, n):
@@ -33,7 +36,7 @@ def _is_border(p, wp, n):
 
 @njit(cache=True, _nrt=False, inline="always")
 def _best_successor(cp, gr, u, offs):
-    """min over successors v of c(u, v) + gr[2 * (v)]."""
+    """rhs(u) = min over successors v of c(u, v) + g(v)."""
     best = np.inf
     mask = orth_mask(cp, u, offs)
     for k in range(8):
@@ -45,7 +48,7 @@ def _best_successor(cp, gr, u, offs):
             if not diag_ok(mask, k):
                 continue
             cv *= 1.4142135623730951
-        val = cv + gr[2 * (v)]
+        val = cv + gr[2 * v]
         if val < best:
             best = val
     return best
@@ -53,8 +56,8 @@ def _best_successor(cp, gr, u, offs):
 
 @njit(cache=True, _nrt=False, inline="always")
 def _update_vertex(gr, heap, pos, k1, k2, size, u, wp, inv, sr, sc, km):
-    if gr[2 * (u)] != gr[2 * (u) + 1]:
-        m = min(gr[2 * (u)], gr[2 * (u) + 1])
+    if gr[2 * u] != gr[2 * u + 1]:
+        m = min(gr[2 * u], gr[2 * u + 1])
         ur = row_of(u, wp, inv)
         hq.push(heap, pos, k1, k2, size, u, m + octile(sr, sc, ur, u - ur * wp) + km, m)
     else:
@@ -69,7 +72,7 @@ def _compute(cp, wp, offs, gr, heap, pos, k1, k2, size, s, goal, km, ties):
     sc = s - sr * wp
     expansions = 0
     while size[0] > 0:
-        ms = min(gr[2 * (s)], gr[2 * (s) + 1])
+        ms = min(gr[2 * s], gr[2 * s + 1])
         ks1 = ms + km
         ko1 = k1[0]
         ko2 = k2[0]
@@ -86,12 +89,13 @@ def _compute(cp, wp, offs, gr, heap, pos, k1, k2, size, s, goal, km, ties):
                 go = ko1 <= ks1 + tol
             else:
                 go = ko1 < ks1 - tol or (ko1 <= ks1 + tol and ko2 < ms)
-            if not (go or gr[2 * (s) + 1] > gr[2 * (s)] or (u == s and gr[2 * (s)] != gr[2 * (s) + 1])):
+            gs, rs = gr[2 * s], gr[2 * s + 1]
+            if not (go or rs > gs or (u == s and gs != rs)):
                 # a stale key (computed before the start moved) that merely ties with the
                 # start's is no reason to stop: refresh it and look again
                 if km > 0.0 and u != s:
                     ur = row_of(u, wp, inv)
-                    mu = min(gr[2 * (u)], gr[2 * (u) + 1])
+                    mu = min(gr[2 * u], gr[2 * u + 1])
                     kn1 = mu + octile(sr, sc, ur, u - ur * wp) + km
                     if kn1 > ko1 + tol:
                         hq.push(heap, pos, k1, k2, size, u, kn1, mu)
@@ -99,7 +103,7 @@ def _compute(cp, wp, offs, gr, heap, pos, k1, k2, size, s, goal, km, ties):
                 break
         if km > 0.0:  # the start moved since some keys were computed: they may be stale
             ur = row_of(u, wp, inv)
-            mu = min(gr[2 * (u)], gr[2 * (u) + 1])
+            mu = min(gr[2 * u], gr[2 * u + 1])
             kn1 = mu + octile(sr, sc, ur, u - ur * wp) + km
             if ko1 < kn1 or (ko1 == kn1 and ko2 < mu):
                 hq.push(heap, pos, k1, k2, size, u, kn1, mu)
@@ -107,10 +111,10 @@ def _compute(cp, wp, offs, gr, heap, pos, k1, k2, size, s, goal, km, ties):
         expansions += 1
         cu = cp[u]
         mask = orth_mask(cp, u, offs) if cu < np.inf else 0
-        if gr[2 * (u)] > gr[2 * (u) + 1]:
-            gr[2 * (u)] = gr[2 * (u) + 1]
+        if gr[2 * u] > gr[2 * u + 1]:
+            gr[2 * u] = gr[2 * u + 1]
             hq.remove(heap, pos, k1, k2, size, u)
-            gu = gr[2 * (u)]
+            gu = gr[2 * u]
             for k in range(8):
                 if cu == np.inf:
                     break  # nothing enters an impassable cell
@@ -124,12 +128,12 @@ def _compute(cp, wp, offs, gr, heap, pos, k1, k2, size, s, goal, km, ties):
                     continue
                 val = c + gu
                 # only a lowered rhs changes p's queue state (its key is min(g, rhs))
-                if p != goal and val < gr[2 * (p) + 1]:
-                    gr[2 * (p) + 1] = val
+                if p != goal and val < gr[2 * p + 1]:
+                    gr[2 * p + 1] = val
                     _update_vertex(gr, heap, pos, k1, k2, size, p, wp, inv, sr, sc, km)
         else:
-            gold = gr[2 * (u)]
-            gr[2 * (u)] = np.inf
+            gold = gr[2 * u]
+            gr[2 * u] = np.inf
             for k in range(8):
                 if cu == np.inf:
                     break
@@ -143,11 +147,11 @@ def _compute(cp, wp, offs, gr, heap, pos, k1, k2, size, s, goal, km, ties):
                     continue
                 # p's rhs can only have rested on u if it equals c + g_old; otherwise
                 # neither its rhs nor its g changed and its queue state stays valid
-                if p != goal and gr[2 * (p) + 1] >= (c + gold) * (1.0 - 1e-12):
-                    gr[2 * (p) + 1] = _best_successor(cp, gr, p, offs)
+                if p != goal and gr[2 * p + 1] >= (c + gold) * (1.0 - 1e-12):
+                    gr[2 * p + 1] = _best_successor(cp, gr, p, offs)
                     _update_vertex(gr, heap, pos, k1, k2, size, p, wp, inv, sr, sc, km)
             if u != goal:
-                gr[2 * (u) + 1] = _best_successor(cp, gr, u, offs)
+                gr[2 * u + 1] = _best_successor(cp, gr, u, offs)
             _update_vertex(gr, heap, pos, k1, k2, size, u, wp, inv, sr, sc, km)
     return expansions
 
@@ -197,7 +201,7 @@ def _apply_changes(cp, cells, values, wp, offs, gr, heap, pos, k1, k2, size, s, 
     for i in range(n):
         p = todo[i]
         if p != goal:
-            gr[2 * (p) + 1] = _best_successor(cp, gr, p, offs)
+            gr[2 * p + 1] = _best_successor(cp, gr, p, offs)
         _update_vertex(gr, heap, pos, k1, k2, size, p, wp, inv, sr, sc, km)
     return changed
 

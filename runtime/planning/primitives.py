@@ -90,11 +90,13 @@ class _Lattice:
 
     def world(self, i, j):
         s = self.step
-        return (self.x0 + s * (i * self.ux - j * self.uy), self.y0 + s * (i * self.uy + j * self.ux))
+        return (self.x0 + s * (i * self.ux - j * self.uy),
+                self.y0 + s * (i * self.uy + j * self.ux))
 
     def coords(self, x: float, y: float) -> Tuple[float, float]:
         dx, dy = x - self.x0, y - self.y0
-        return ((dx * self.ux + dy * self.uy) / self.step, (-dx * self.uy + dy * self.ux) / self.step)
+        return ((dx * self.ux + dy * self.uy) / self.step,
+                (-dx * self.uy + dy * self.ux) / self.step)
 
 
 def _corridor(points: List[Tuple[float, float]], radius: int) -> Set[Node]:
