@@ -84,16 +84,20 @@ def frame(body: str) -> bytes:
     return b"$%s*%02X\r\n" % (raw, checksum(raw))
 
 
+_HEX_DIGITS = frozenset(b"0123456789abcdefABCDEF")
+
+
 def parse_frame(line: bytes) -> Optional[str]:
     """The body of one received line if it is a valid frame, else None."""
     line = line.strip()
     if len(line) < 5 or line[:1] != b"$" or line[-3:-2] != b"*":
         return None
     body = line[1:-3]
-    try:
-        cs = int(line[-2:].decode("ascii"), 16)
-    except ValueError:
+    digits = line[-2:]
+    # exactly two hex digits: int(..., 16) alone would accept " 5" or "\t5"
+    if any(c not in _HEX_DIGITS for c in digits):
         return None
+    cs = int(digits.decode("ascii"), 16)
     if checksum(body) != cs or any(c < 32 or c > 126 for c in body):
         return None
     return body.decode("ascii")
