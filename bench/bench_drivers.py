@@ -22,7 +22,6 @@ import os
 import socket
 import sys
 import tempfile
-import threading
 import time
 
 import numpy as np

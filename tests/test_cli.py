@@ -2,7 +2,6 @@ import json
 import subprocess
 import sys
 
-import pytest
 
 from runtime import __version__
 from runtime.cli import COMMANDS, EXIT_UNFINISHED, build_parser, main

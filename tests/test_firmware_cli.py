@@ -1,7 +1,6 @@
 """`grip firmware ...`: frame, sim (a real firmware on a pty), flash (against a stand-in
 for mpremote that keeps the board's filesystem in a directory and follows mpremote's
 command line: connect PORT fs rm|cp|sha256sum ..., reset)."""
-import hashlib
 import os
 import signal
 import subprocess

@@ -1,5 +1,4 @@
 """grip kg build / explain / show, end to end through the CLI entry point."""
-import json
 
 import pytest
 

@@ -81,7 +81,6 @@ def test_modularity_matches_paper_formula_and_separates_rooms():
     assert "modularity Q" in c.explain()
     # another partition gives the paper's value as well (not just Louvain's own)
     alt = np.arange(len(g.labels)) % 2
-    import networkx as nx
     from networkx.algorithms.community import modularity
     parts = [{l for l, m in zip(g.labels, alt) if m == k} for k in (0, 1)]
     assert modularity(g.to_networkx(), parts, weight="weight") == pytest.approx(

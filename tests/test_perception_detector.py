@@ -1,7 +1,6 @@
 """The detector on the shipped YOLOv8-format test model, through real onnxruntime."""
 from __future__ import annotations
 
-import asyncio
 import importlib.util
 import logging
 import os

@@ -8,7 +8,7 @@ from runtime.config import MappingConfig
 from runtime.mapping.grid import SemanticGrid
 from runtime.planning.astar import astar
 from runtime.planning.primitives import execute, path_to_primitives
-from runtime.types import Pose, Primitive, PrimitiveKind
+from runtime.types import Pose, PrimitiveKind
 
 
 def kinds(prims):

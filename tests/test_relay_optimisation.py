@@ -2,7 +2,6 @@
 import itertools
 import random
 
-import numpy as np
 import pytest
 
 from runtime.planning.cooccurrence import CooccurrenceGraph, KnowledgeGraphError

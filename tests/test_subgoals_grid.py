@@ -1,5 +1,4 @@
 """Subgoal validation and grounding with the real SemanticGrid and the shipped vocabulary."""
-import numpy as np
 import pytest
 
 from runtime.config import MappingConfig

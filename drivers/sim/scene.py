@@ -37,13 +37,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from drivers.sim.coco import COCO_ID
+from runtime.atomicio import atomic_write_text
 
 _NUM_LIST = re.compile(r"\[\s*((?:-?[0-9.eE+-]+,?\s*)+)\]")
 
@@ -260,21 +259,7 @@ def load_scene(path: str) -> Scene:
 
 def save_scene(scene: Scene, path: str) -> None:
     """Write the scene as JSON atomically (temp file, fsync, rename)."""
-    text = scene.to_json()
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".scene-", suffix=".json", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    atomic_write_text(path, scene.to_json())
 
 
 # --- geometry helpers (shared by the generator, ground truth and rendering) -----------

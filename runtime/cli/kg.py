@@ -14,6 +14,8 @@ import argparse
 import sys
 from typing import Any, List, Optional, Tuple
 
+from runtime.labels import coco_names
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     from runtime.cli.common import add_config_arg
@@ -82,21 +84,11 @@ def _parse_seeds(text: str) -> List[int]:
                          "integers" % text) from None
 
 
-def _coco_labels() -> Optional[List[str]]:
-    import os
-    from runtime.paths import MODELS_DIR
-    path = os.path.join(MODELS_DIR, "coco.names")
-    if not os.path.exists(path):
-        return None
-    with open(path, encoding="utf-8") as fh:
-        return [ln.strip() for ln in fh if ln.strip()]
-
-
 def _typed_sets_from_seeds(seeds: List[int], unit: str) -> List[Tuple[Optional[str], List[str]]]:
     from drivers.sim.generator import generate_scene
     from runtime.planning.cooccurrence import typed_label_sets
     out: List[Tuple[Optional[str], List[str]]] = []
-    vocab = _coco_labels()
+    vocab = list(coco_names())
     for s in seeds:
         out += typed_label_sets(generate_scene(s), unit, vocab)
     return out
@@ -128,7 +120,7 @@ def _build(args: argparse.Namespace) -> int:
         elif args.scenes:
             from drivers.sim.scene import SceneError, load_scene
             typed = []
-            vocab = _coco_labels()
+            vocab = list(coco_names())
             for path in args.scenes:
                 try:
                     sc = load_scene(path)

@@ -32,14 +32,13 @@ from __future__ import annotations
 
 import logging
 import math
-import os
-import tempfile
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from numba import njit
 
 from runtime.config import MappingConfig
+from runtime.atomicio import atomic_open
 from runtime.mapping.distance import distance_to_occupied
 from runtime.mapping.frontiers import FREE, OCCUPIED, UNKNOWN, FrontierRegion, extract_frontiers
 from runtime.mapping.raycast import integrate_scan_kernel
@@ -423,23 +422,13 @@ class SemanticGrid:
 
     def save(self, path: str) -> None:
         """Write the grid atomically (temp file, fsync, rename) as .npz."""
-        d = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(dir=d, prefix=".grid-", suffix=".npz")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, logodds=self.logodds, tref=self._tref,
-                                    semantic=self._semantic,
-                                    sem_tref=np.asarray(self._sem_tref, np.float64),
-                                    labels=np.asarray(self.labels, dtype=str),
-                                    origin=np.asarray(self._origin),
-                                    resolution=self.resolution, last_stamp=self.last_stamp)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_open(path, "wb") as fh:
+            np.savez_compressed(fh, logodds=self.logodds, tref=self._tref,
+                                semantic=self._semantic,
+                                sem_tref=np.asarray(self._sem_tref, np.float64),
+                                labels=np.asarray(self.labels, dtype=str),
+                                origin=np.asarray(self._origin),
+                                resolution=self.resolution, last_stamp=self.last_stamp)
 
     @classmethod
     def load(cls, path: str, settings: MappingConfig) -> "SemanticGrid":

@@ -3,7 +3,7 @@
 A file that cannot be used (corrupt, truncated, wrong format, written by a newer version)
 raises SceneGraphFileError naming the file and the problem, and is never overwritten: after
 a failed load the store refuses to save over it until the operator moves it away, so a bad
-upgrade or a disk error loses nothing. Writes go through runtime.memory.atomic.
+upgrade or a disk error loses nothing. Writes go through runtime.atomicio.
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import logging
 import os
 from typing import Any, Optional, Tuple
 
-from runtime.memory.atomic import atomic_write_json
+from runtime.atomicio import atomic_write_json
 from runtime.memory.dovsg import FORMAT, VERSION, SceneGraph, SceneGraphParams
 
 log = logging.getLogger(__name__)

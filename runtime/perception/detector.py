@@ -21,6 +21,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
+from runtime.labels import LabelFileError, read_label_file
 from runtime.paths import resolve
 from runtime.perception.letterbox import LetterboxInfo, letterbox, unletterbox_boxes
 from runtime.perception.postprocess import decode, nms
@@ -45,20 +46,13 @@ def expected_anchors(width: int, height: int) -> int:
 
 
 def read_labels(path: str) -> List[str]:
-    """Class names, one per line (blank lines and '#' comments ignored)."""
+    """Class names of perception.labels_path (see runtime.labels for the format)."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            lines = fh.read().splitlines()
-    except FileNotFoundError:
-        raise ModelError("perception.labels_path: label file %s does not exist (set it to "
-                         "\"\" to use the names stored in the model)" % path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelError("perception.labels_path: cannot read label file %s: %s"
-                         % (path, exc)) from None
-    names = [ln.strip() for ln in lines if ln.strip() and not ln.strip().startswith("#")]
-    if not names:
-        raise ModelError("perception.labels_path: label file %s lists no class names" % path)
-    return names
+        return read_label_file(path)
+    except LabelFileError as exc:
+        hint = (" (set it to \"\" to use the names stored in the model)"
+                if not os.path.exists(path) else "")
+        raise ModelError("perception.labels_path: %s%s" % (exc, hint)) from None
 
 
 def metadata_labels(meta: Dict[str, str]) -> Optional[List[str]]:

@@ -10,7 +10,7 @@ import asyncio
 import logging
 from concurrent.futures import Executor
 from dataclasses import dataclass
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 from runtime.perception.localise import Localiser
 from runtime.types import Detection, Frame, ObjectObservation, Pose, Scan

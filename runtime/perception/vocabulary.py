@@ -24,11 +24,11 @@ from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from runtime.labels import LabelFileError, coco_names, read_label_file
 from runtime.paths import MODELS_DIR, resolve as resolve_path
 
 log = logging.getLogger(__name__)
 
-DEFAULT_LABELS_PATH = os.path.join(MODELS_DIR, "coco.names")
 DEFAULT_EMBEDDINGS_PATH = os.path.join(MODELS_DIR, "label_embeddings.npz")
 
 # Everyday words for the COCO classes. "bag" means the backpack (the GRIP-R target; a
@@ -186,8 +186,7 @@ class Vocabulary:
         Raises ValueError naming the file when the embeddings file is missing or malformed.
         """
         if labels is None:
-            with open(DEFAULT_LABELS_PATH, encoding="utf-8") as fh:
-                labels = [ln.strip() for ln in fh if ln.strip()]
+            labels = coco_names()
         vectors: Dict[str, np.ndarray] = {}
         if embeddings_path:
             vectors = read_embeddings(resolve_path(embeddings_path))
@@ -206,12 +205,10 @@ class Vocabulary:
         if labels is None and getattr(perception, "labels_path", ""):
             path = resolve_path(getattr(perception, "labels_path"))
             try:
-                with open(path, encoding="utf-8") as fh:
-                    labels = [ln.strip() for ln in fh
-                              if ln.strip() and not ln.strip().startswith("#")]
-            except OSError as exc:
-                raise ValueError("perception.labels_path: cannot read %s (%s)"
-                                 % (path, exc.strerror)) from None
+                labels = read_label_file(path)
+            except LabelFileError as exc:
+                raise ValueError("perception.labels_path: cannot read labels (%s)"
+                                 % exc) from None
         return cls.load(labels, getattr(perception, "embeddings_path", "") or None)
 
     # --- lookup -------------------------------------------------------------------------

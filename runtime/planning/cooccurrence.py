@@ -25,7 +25,7 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from runtime.memory.atomic import atomic_write_json
+from runtime.atomicio import atomic_write_json
 
 log = logging.getLogger(__name__)
 
