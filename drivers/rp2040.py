@@ -245,17 +245,46 @@ class Rp2040Link:
                                        detail="link %s: %s" % (self.state, self.last_error))
             t0 = self.clock.now()
             try:
-                seq, p, ack = await self._command(body)
-            except LinkError as exc:
-                return PrimitiveResult(primitive, Outcome.ERROR, duration=self.clock.now() - t0,
-                                       detail=str(exc))
-            if ack[0] == "NAK":
-                if ack[1] == "E_NOSESSION":
-                    # The firmware forgot us (reset, session timeout): open a new session.
-                    self._lost("firmware has no session for us")
-                return PrimitiveResult(primitive, Outcome.ERROR, duration=self.clock.now() - t0,
-                                       detail="firmware refused %s: %s" % (primitive, ack[1]))
-            return await self._await_done(primitive, seq, p, t0)
+                return await self._run(primitive, body, t0)
+            except asyncio.CancelledError:
+                # The caller gave up on the primitive: the wheels must not keep going.
+                await self._stop_after_cancel(primitive)
+                raise
+
+    async def _run(self, primitive: Primitive, body: str, t0: float) -> PrimitiveResult:
+        try:
+            seq, p, ack = await self._command(body)
+        except LinkError as exc:
+            return PrimitiveResult(primitive, Outcome.ERROR, duration=self.clock.now() - t0,
+                                   detail=str(exc))
+        if ack[0] == "NAK":
+            if ack[1] == "E_NOSESSION":
+                # The firmware forgot us (reset, session timeout): open a new session.
+                self._lost("firmware has no session for us")
+            return PrimitiveResult(primitive, Outcome.ERROR, duration=self.clock.now() - t0,
+                                   detail="firmware refused %s: %s" % (primitive, ack[1]))
+        return await self._await_done(primitive, seq, p, t0)
+
+    async def _stop_after_cancel(self, primitive: Primitive) -> None:
+        """STOP on cancellation: shielded, bounded by the command's retries, never raises.
+
+        A second cancellation while waiting only ends the wait; the STOP task runs on.
+        """
+        log.warning("%s cancelled: stopping the motors", primitive)
+        if not self.connected:
+            return        # nothing to talk to: the firmware watchdog stops the motors
+        task = asyncio.ensure_future(self.stop())
+        bound = self.config.ack_timeout_s * (2 + self.config.retries)
+        try:
+            r = await self._wait(asyncio.shield(task), bound)
+        except asyncio.CancelledError:
+            return
+        except Exception as exc:
+            log.error("STOP after cancelling %s failed: %s", primitive, exc)
+            return
+        if r is not True:
+            log.error("STOP after cancelling %s not acknowledged (%r); the firmware "
+                      "watchdog stops the motors if the link is gone", primitive, r)
 
     async def stop(self) -> bool:
         """Stop the motors now (aborts a running primitive). True when acknowledged.

@@ -178,6 +178,8 @@ class HardwareRobot(Robot):
                                    detail="robot not started (or closed): no motor link")
         t0 = self.clock.now()
         try:
+            # A cancellation propagates: Rp2040Link.execute sends STOP (shielded, bounded)
+            # before re-raising, so a cancelled primitive never leaves the wheels driving.
             result = await self.link.execute(primitive)
         except Exception as exc:  # a link failure is an outcome, never an exception
             log.warning("executing %s failed: %s", primitive, exc)

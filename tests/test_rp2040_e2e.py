@@ -344,3 +344,27 @@ async def test_no_pending_entries_leak(link):
     await link.execute(Primitive.forward(5.0))            # NAK E_RANGE
     await link.execute(Primitive.forward(0.02))
     assert link._pending == {}
+
+
+async def test_cancelled_primitive_stops_the_wheels(link, plant):
+    # The navigation core cancels a running forward (timeout, new goal): the link must
+    # STOP the firmware, not leave it driving on our heartbeats.
+    task = asyncio.ensure_future(link.execute(Primitive.forward(0.50)))
+    assert await asyncio.get_running_loop().run_in_executor(
+        None, plant.wait_for, lambda p: p.travel[0] > 0.05, 5.0)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
+    assert await _settled(plant, timeout=1.0), "still driving after the cancel"
+    st = await link.query_status()
+    assert st["st"] == "idle" and st["last"] == "aborted:stop", st
+    # Far short of the 0.5 m that was asked for, and no longer advancing.
+    before = tuple(plant.travel)
+    assert before[0] < 0.30
+    await asyncio.sleep(0.3)
+    mid = tuple(plant.travel)
+    await asyncio.sleep(0.3)
+    assert tuple(plant.travel) == mid and mid[0] - before[0] < 0.03
+    # The link is still usable.
+    r = await link.execute(Primitive.forward(0.05))
+    assert r.outcome is Outcome.DONE, r
