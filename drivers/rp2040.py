@@ -20,6 +20,7 @@ keeps trying to reopen the port and HELLO again until it is back or closed.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import math
 import queue
@@ -53,6 +54,15 @@ class VersionMismatch(LinkError):
 
 class _LinkLost(Exception):
     pass
+
+
+class _NoAck(LinkError):
+    """A motion command went unacknowledged after every retry; it may be running."""
+
+    def __init__(self, msg: str, seq: int, pending: "_Pending") -> None:
+        super().__init__(msg)
+        self.seq = seq
+        self.pending = pending
 
 
 # --- framing (PROTOCOL.md "Framing"): "$BODY*CS\r\n", CS = CRC-8/SMBUS of BODY ------------
@@ -254,6 +264,8 @@ class Rp2040Link:
     async def _run(self, primitive: Primitive, body: str, t0: float) -> PrimitiveResult:
         try:
             seq, p, ack = await self._command(body)
+        except _NoAck as exc:
+            return await self._after_lost_ack(primitive, exc, t0)
         except LinkError as exc:
             return PrimitiveResult(primitive, Outcome.ERROR, duration=self.clock.now() - t0,
                                    detail=str(exc))
@@ -264,6 +276,56 @@ class Rp2040Link:
             return PrimitiveResult(primitive, Outcome.ERROR, duration=self.clock.now() - t0,
                                    detail="firmware refused %s: %s" % (primitive, ack[1]))
         return await self._await_done(primitive, seq, p, t0)
+
+    async def _after_lost_ack(self, primitive: Primitive, exc: _NoAck,
+                              t0: float) -> PrimitiveResult:
+        """A FWD/ROT never acknowledged may still be running: STOP, then find out.
+
+        STOP aborts it if it runs (its DONE follows). Otherwise STAT's `lm` (the newest
+        motion the firmware started) says whether it ever started; if it did, resending the
+        same seq makes the firmware repeat its DONE (never a second execution).
+        """
+        seq, p, cfg = exc.seq, exc.pending, self.config
+        wait = cfg.ack_timeout_s * 2
+        log.error("%s: %s; stopping the motors", primitive, exc)
+        try:
+            stopped = await self.stop()
+            r: Any = _TIMEOUT
+            started: Optional[bool] = None
+            if stopped:
+                r = await self._wait(p.done, wait)
+            if r is _TIMEOUT and self.connected:
+                try:
+                    st = await self.query_status()
+                except LinkError:
+                    st = {}
+                if isinstance(st.get("lm"), int):
+                    started = st["lm"] == seq
+                if started:
+                    self._write(p.line)
+                    r = await self._wait(p.done, wait)
+        except _LinkLost as lost:
+            r, started, stopped = _TIMEOUT, None, False
+            log.error("link lost after the unacknowledged %s: %s", primitive, lost)
+        finally:
+            self._pending.pop(seq, None)
+        dt = self.clock.now() - t0
+        if r is not _TIMEOUT:
+            res = self._result(primitive, r)
+            return dataclasses.replace(res, detail="%s; motors stopped; firmware: %s" % (
+                exc, res.detail))
+        if started:
+            return PrimitiveResult(primitive, Outcome.ABORTED, duration=dt,
+                                   detail="%s; the firmware had started it; motors stopped "
+                                   "(ticks unknown)" % exc)
+        if started is False:
+            return PrimitiveResult(primitive, Outcome.ERROR, duration=dt,
+                                   detail="%s; the firmware never started it; motors "
+                                   "stopped" % exc)
+        return PrimitiveResult(primitive, Outcome.ERROR, duration=dt,
+                               detail="%s; STOP %s; whether it moved is unknown; motors "
+                               "stopped by STOP or by the firmware watchdog when the link is "
+                               "gone" % (exc, "acknowledged" if stopped else "unacknowledged"))
 
     async def _stop_after_cancel(self, primitive: Primitive) -> None:
         """STOP on cancellation: shielded, bounded by the command's retries, never raises.
@@ -396,8 +458,12 @@ class Rp2040Link:
                                                  and r[0] == "ACK")
                     return seq, p, r
             self.counters["ack_timeouts"] += 1
-            raise LinkError("no ACK for %s after %d tries of %.2f s" % (
-                body, 1 + self.config.retries, self.config.ack_timeout_s))
+            msg = "no ACK for %s after %d tries of %.2f s" % (
+                body, 1 + self.config.retries, self.config.ack_timeout_s)
+            if p.kind in ("FWD", "ROT"):
+                keep = True     # its DONE may still come: _after_lost_ack waits for it
+                raise _NoAck(msg, seq, p)
+            raise LinkError(msg)
         finally:
             if not keep:
                 self._pending.pop(seq, None)

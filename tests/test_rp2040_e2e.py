@@ -368,3 +368,88 @@ async def test_cancelled_primitive_stops_the_wheels(link, plant):
     # The link is still usable.
     r = await link.execute(Primitive.forward(0.05))
     assert r.outcome is Outcome.DONE, r
+
+
+class _LossyMotion:
+    """A serial port that loses, for the first FWD/ROT seq, every ACK (acks=True) or every
+    write of the command itself (writes=True): the host never hears back about it."""
+
+    def __init__(self, port, acks=False, writes=False):
+        self.ser = serial.Serial(port, timeout=0.05, exclusive=True)
+        self.acks, self.writes = acks, writes
+        self.seq = None
+        self.dropped = 0
+        self._buf = b""
+
+    @property
+    def in_waiting(self):
+        return self.ser.in_waiting
+
+    def reset_input_buffer(self):
+        self.ser.reset_input_buffer()
+
+    def write(self, data):
+        if data.startswith(b"$FWD,") or data.startswith(b"$ROT,"):
+            seq = data.split(b",")[1]
+            if self.seq is None:
+                self.seq = seq
+            if self.writes and seq == self.seq:
+                self.dropped += 1
+                return len(data)
+        return self.ser.write(data)
+
+    def read(self, n):
+        self._buf += self.ser.read(n)
+        out = b""
+        while b"\n" in self._buf:
+            line, self._buf = self._buf.split(b"\n", 1)
+            if self.acks and self.seq is not None and (
+                    line.startswith(b"$ACK," + self.seq + b"*")
+                    or line.startswith(b"$ACK," + self.seq + b",")):
+                self.dropped += 1
+                continue
+            out += line + b"\n"
+        return out
+
+    def close(self):
+        self.ser.close()
+
+
+async def _lossy_link(sim, **kw):
+    port = {}
+
+    def factory(path):
+        port["p"] = _LossyMotion(path, **kw)
+        return port["p"]
+
+    return await _link(sim.path, serial_factory=factory), port
+
+
+async def test_lost_acks_of_a_running_motion_stop_it_and_report_aborted(sim, plant):
+    link, port = await _lossy_link(sim, acks=True)
+    try:
+        r = await link.execute(Primitive.forward(0.50))
+        assert port["p"].dropped >= 1 + link.config.retries
+        # It ran (only its ACKs were lost): STOP aborted it, and the result says so.
+        assert r.outcome is Outcome.ABORTED, r
+        assert "no ACK" in r.detail and "motors stopped" in r.detail, r.detail
+        assert r.ticks[0] > 0 and r.ticks[0] * M_PER_TICK < 0.45, r.ticks
+        assert await _settled(plant)
+        st = await link.query_status()
+        assert st["st"] == "idle" and st["last"] == "aborted:stop" and st["motions"] == 1
+    finally:
+        await link.close()
+
+
+async def test_motion_frame_never_arriving_is_an_error_with_motors_stopped(sim, plant):
+    link, port = await _lossy_link(sim, writes=True)
+    try:
+        r = await link.execute(Primitive.forward(0.10))
+        assert port["p"].dropped == 1 + link.config.retries
+        assert r.outcome is Outcome.ERROR, r
+        assert "never started" in r.detail and "motors stopped" in r.detail, r.detail
+        st = await link.query_status()
+        assert st["motions"] == 0 and st["st"] == "idle"
+        assert _driven_ticks(plant) == 0
+    finally:
+        await link.close()

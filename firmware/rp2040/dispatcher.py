@@ -38,6 +38,7 @@ class Dispatcher:
         self.c = {"rx": 0, "nak": 0, "dup": 0, "stale": 0, "motions": 0, "done": 0,
                   "wd": 0, "faults": 0, "sessions": 0}
         self.last_stop = ""         # why the motors last stopped (STATUS, plant link)
+        self.last_motion = 0        # seq of the newest motion started this session (STAT lm)
 
     # -- helpers -------------------------------------------------------------------------
 
@@ -172,6 +173,7 @@ class Dispatcher:
         self.session = True
         self.c["sessions"] += 1
         self.history = []
+        self.last_motion = 0
         self._remember(seq, "HELLO")
         self.last_seq = seq
         self.send("ACK,%d" % seq)
@@ -202,6 +204,7 @@ class Dispatcher:
         self._remember(seq, kind)
         self.c["motions"] += 1
         self.send("ACK,%d" % seq)
+        self.last_motion = seq
         self.ctrl.start(seq, kind, amount, speed, now_ms)
 
     # -- time --------------------------------------------------------------------------
@@ -250,7 +253,8 @@ class Dispatcher:
         m = self.ctrl.active
         state = "moving" if m is not None else "idle"
         parts = ["STAT", str(seq), "st=" + state, "ses=%d" % (1 if self.session else 0),
-                 "act=%d" % (m.seq if m is not None else 0), "tl=%d" % tl, "tr=%d" % tr,
+                 "act=%d" % (m.seq if m is not None else 0), "lm=%d" % self.last_motion,
+                 "tl=%d" % tl, "tr=%d" % tr,
                  "up=%d" % now_ms, "last=" + (self.last_stop or "none")]
         for k in ("rx", "nak", "dup", "stale", "wd", "faults", "motions", "done"):
             parts.append("%s=%d" % (k, self.c[k]))
