@@ -241,27 +241,32 @@ class PlanningConfig:
                               lo=0, hi=2**31 - 1)
     kg_cluster_resolution: float = _f(1.0, "Louvain resolution (higher: smaller clusters)",
                                       lo=0.01, hi=10.0)
-    # scene graph (DovSG, runtime/memory); kept here until a [memory] section exists
-    sg_path: str = _f("", "file the scene graph is saved to and restored from ('' = memory only)")
-    sg_match_lambda: float = _f(0.5, "lambda of sim(): embedding weight against proximity",
+
+
+@dataclass
+class MemoryConfig:
+    """The DovSG scene graph (runtime/memory)."""
+
+    path: str = _f("", "file the scene graph is saved to and restored from ('' = memory only)")
+    match_lambda: float = _f(0.5, "lambda of sim(): embedding weight against proximity",
+                             lo=0.0, hi=1.0)
+    match_epsilon: float = _f(0.5, "epsilon of sim(): distance counted as the same place",
+                              lo=0.01, hi=5.0, unit="m")
+    match_threshold: float = _f(0.9, "sim() at or above which a detection matches a node",
                                 lo=0.0, hi=1.0)
-    sg_match_epsilon: float = _f(0.5, "epsilon of sim(): distance counted as the same place",
-                                 lo=0.01, hi=5.0, unit="m")
-    sg_match_threshold: float = _f(0.9, "sim() at or above which a detection matches a node",
-                                   lo=0.0, hi=1.0)
-    sg_sigma: float = _f(1.0, "sigma of the spatial affinity rho", lo=0.01, hi=20.0, unit="m")
-    sg_ground_alpha: float = _f(0.6, "alpha of the grounding Score: label similarity weight",
-                                lo=0.0, hi=1.0)
-    sg_on_top_radius: float = _f(0.45, "horizontal reach of an on-top-of relation",
-                                 lo=0.01, hi=5.0, unit="m")
-    sg_next_to_radius: float = _f(1.0, "distance within which objects are next-to",
-                                  lo=0.01, hi=10.0, unit="m")
-    sg_half_life_s: float = _f(600.0, "half-life of an unseen node's confidence (0 = never)",
-                               lo=0.0, hi=1e7, unit="s")
-    sg_miss_factor: float = _f(0.6, "confidence kept when a node in view is not detected",
-                               lo=0.0, hi=1.0)
-    sg_prune_confidence: float = _f(0.05, "nodes below this confidence are pruned",
-                                    lo=0.0, hi=1.0)
+    sigma: float = _f(1.0, "sigma of the spatial affinity rho", lo=0.01, hi=20.0, unit="m")
+    ground_alpha: float = _f(0.6, "alpha of the grounding Score: label similarity weight",
+                             lo=0.0, hi=1.0)
+    on_top_radius: float = _f(0.45, "horizontal reach of an on-top-of relation",
+                              lo=0.01, hi=5.0, unit="m")
+    next_to_radius: float = _f(1.0, "distance within which objects are next-to",
+                               lo=0.01, hi=10.0, unit="m")
+    half_life_s: float = _f(600.0, "half-life of an unseen node's confidence (0 = never)",
+                            lo=0.0, hi=1e7, unit="s")
+    miss_factor: float = _f(0.6, "confidence kept when a node in view is not detected",
+                            lo=0.0, hi=1.0)
+    prune_confidence: float = _f(0.05, "nodes below this confidence are pruned",
+                                 lo=0.0, hi=1.0)
 
 
 @dataclass
@@ -367,6 +372,7 @@ class Settings:
     mapping: MappingConfig = _section(MappingConfig, "semantic occupancy grid")
     perception: PerceptionConfig = _section(PerceptionConfig, "detector")
     planning: PlanningConfig = _section(PlanningConfig, "planners and relay chains")
+    memory: MemoryConfig = _section(MemoryConfig, "scene graph (DovSG)")
     nav: NavConfig = _section(NavConfig, "navigation loop and budgets")
     introspection: IntrospectionConfig = _section(IntrospectionConfig, "plan repair")
     shell: ShellConfig = _section(ShellConfig, "debug shell")

@@ -6,9 +6,12 @@ from runtime.memory.layer import SymbolicLayer
 from runtime.types import ObjectObservation
 
 
-def _settings(**planning):
+def _settings(sg_path=None, **planning):
     s = Settings()
-    return dataclasses.replace(s, planning=dataclasses.replace(s.planning, **planning))
+    s = dataclasses.replace(s, planning=dataclasses.replace(s.planning, **planning))
+    if sg_path is not None:
+        s = dataclasses.replace(s, memory=dataclasses.replace(s.memory, path=sg_path))
+    return s
 
 
 def test_defaults_load_the_shipped_graph_and_vocabulary():
@@ -18,7 +21,7 @@ def test_defaults_load_the_shipped_graph_and_vocabulary():
     chains = layer.chains("backpack", "bed")
     assert chains and chains[0].goal == "backpack" and len(chains) == layer.planner.top_k
     assert layer.vocab.similarity("couch", "couch") > 0.99
-    assert layer.save() is False                     # no sg_path: memory only
+    assert layer.save() is False                     # no memory.path: memory only
 
 
 def test_missing_kg_and_bad_scene_graph_do_not_stop_startup(tmp_path):

@@ -51,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=_explain)
 
     g = ksub.add_parser("scene", help="print a saved scene graph (DovSG) and ground queries")
-    g.add_argument("file", nargs="?", help="scene-graph file (default: planning.sg_path)")
+    g.add_argument("file", nargs="?", help="scene-graph file (default: memory.path)")
     g.add_argument("--ground", action="append", default=[], metavar="QUERY",
                    help="a description to ground, e.g. 'the cup on the table' (repeatable)")
     g.add_argument("--min-confidence", type=float, default=None, metavar="C",
@@ -231,9 +231,10 @@ def _scene(args: argparse.Namespace) -> int:
     from runtime.paths import resolve
     settings = settings_from_args(args)
     p = settings.planning
-    path = args.file or (resolve(p.sg_path) if p.sg_path else "")
+    mem_path = settings.memory.path
+    path = args.file or (resolve(mem_path) if mem_path else "")
     if not path:
-        return _err("no scene-graph file given and planning.sg_path is empty")
+        return _err("no scene-graph file given and memory.path is empty")
     try:
         vocab = load_vocabulary(settings)
         graph = SceneGraphStore(path).load(vocab)

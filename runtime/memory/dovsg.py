@@ -63,13 +63,14 @@ class SceneGraphParams:
     evidence_cell: float = 0.25
 
     @classmethod
-    def from_config(cls, planning: Any) -> "SceneGraphParams":
-        return cls(match_lambda=planning.sg_match_lambda, match_epsilon=planning.sg_match_epsilon,
-                   match_threshold=planning.sg_match_threshold, sigma=planning.sg_sigma,
-                   ground_alpha=planning.sg_ground_alpha, on_top_radius=planning.sg_on_top_radius,
-                   next_to_radius=planning.sg_next_to_radius,
-                   half_life_s=planning.sg_half_life_s, miss_factor=planning.sg_miss_factor,
-                   prune_confidence=planning.sg_prune_confidence)
+    def from_config(cls, memory: Any) -> "SceneGraphParams":
+        """From settings.memory (runtime.config.MemoryConfig)."""
+        return cls(match_lambda=memory.match_lambda, match_epsilon=memory.match_epsilon,
+                   match_threshold=memory.match_threshold, sigma=memory.sigma,
+                   ground_alpha=memory.ground_alpha, on_top_radius=memory.on_top_radius,
+                   next_to_radius=memory.next_to_radius,
+                   half_life_s=memory.half_life_s, miss_factor=memory.miss_factor,
+                   prune_confidence=memory.prune_confidence)
 
 
 @dataclass

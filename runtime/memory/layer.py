@@ -65,10 +65,10 @@ class SymbolicLayer:
             log.error("%s; relay planning is off until a graph is available", exc)
             kg = CooccurrenceGraph(getattr(vocab, "labels", ()),
                                    provenance={"source": "empty (no usable file)"})
-        params = SceneGraphParams.from_config(p)
+        params = SceneGraphParams.from_config(settings.memory)
         store = None
-        if p.sg_path:
-            store = SceneGraphStore(resolve(p.sg_path))
+        if settings.memory.path:
+            store = SceneGraphStore(resolve(settings.memory.path))
             graph, note = store.load_or_new(vocab, params)
             log.info("scene graph: %s", note)
         else:
