@@ -1,4 +1,4 @@
-"""The runtime's link to the RP2040 motor board (firmware/rp2040, PROTOCOL.md v1).
+"""The runtime's link to the RP2040 motor board (firmware/rp2040, PROTOCOL.md v1.1).
 
 asyncio on pyserial. A reader thread and a writer thread own the serial port, so the event
 loop never blocks on it; every wait is on the injected Clock. Used by HardwareRobot:
@@ -36,6 +36,10 @@ from runtime.types import Outcome, Pose, Primitive, PrimitiveKind, PrimitiveResu
 log = logging.getLogger(__name__)
 
 PROTOCOL_VERSION = 1
+# Revision of version 1 this driver relies on (HELLO `pm`, PROTOCOL.md "Versions"): 1 =
+# HB/STATUS do not make a resent command stale; STAT reports lm. Older firmware still
+# works, with those two weaknesses (a warning at connect says so).
+PROTOCOL_MINOR = 1
 MAX_LINE = 512           # longest line accepted from the firmware (STAT is the longest)
 _TIMEOUT = object()
 
@@ -123,6 +127,7 @@ class FirmwareInfo:
     wheel_radius: float
     wheel_base: float
     watchdog_s: float
+    minor: int = 0          # protocol revision (HELLO pm; absent = 0)
 
     @property
     def metres_per_tick(self) -> float:
@@ -574,13 +579,18 @@ class Rp2040Link:
         try:
             info = FirmwareInfo(int(kv["proto"]), str(kv["fw"]), int(kv["tpr"]),
                                 float(kv["wr"]) / 1000.0, float(kv["wb"]) / 1000.0,
-                                float(kv["wd"]) / 1000.0)
+                                float(kv["wd"]) / 1000.0, int(kv.get("pm", 0)))
         except (KeyError, ValueError) as exc:
             raise LinkError("malformed HELLO reply %r: %s" % (",".join(r), exc))
         if info.protocol != PROTOCOL_VERSION:
             raise VersionMismatch("firmware HELLO says protocol %d, expected %d"
                                   % (info.protocol, PROTOCOL_VERSION))
         self._check_geometry(info)
+        if info.minor < PROTOCOL_MINOR:
+            log.warning("firmware %s speaks protocol 1.%d, this driver 1.%d: a resent command "
+                        "whose first frame was lost may be refused E_STALE; flash a matching "
+                        "firmware (grip firmware flash)", info.firmware, info.minor,
+                        PROTOCOL_MINOR)
         self.info = info
         self.state = "connected"
         self.last_error = ""

@@ -371,10 +371,10 @@ async def test_cancelled_primitive_stops_the_wheels(link, plant):
 
 
 class _LossyMotion:
-    """A serial port that loses, for the first FWD/ROT seq, every ACK (acks=True) or every
-    write of the command itself (writes=True): the host never hears back about it."""
+    """A serial port that loses, for the first FWD/ROT seq, every ACK (acks=True) or the
+    first `writes` writes of the command frame itself (line noise on the way out)."""
 
-    def __init__(self, port, acks=False, writes=False):
+    def __init__(self, port, acks=False, writes=0):
         self.ser = serial.Serial(port, timeout=0.05, exclusive=True)
         self.acks, self.writes = acks, writes
         self.seq = None
@@ -393,7 +393,7 @@ class _LossyMotion:
             seq = data.split(b",")[1]
             if self.seq is None:
                 self.seq = seq
-            if self.writes and seq == self.seq:
+            if seq == self.seq and self.dropped < self.writes:
                 self.dropped += 1
                 return len(data)
         return self.ser.write(data)
@@ -442,7 +442,7 @@ async def test_lost_acks_of_a_running_motion_stop_it_and_report_aborted(sim, pla
 
 
 async def test_motion_frame_never_arriving_is_an_error_with_motors_stopped(sim, plant):
-    link, port = await _lossy_link(sim, writes=True)
+    link, port = await _lossy_link(sim, writes=99)
     try:
         r = await link.execute(Primitive.forward(0.10))
         assert port["p"].dropped == 1 + link.config.retries
@@ -451,5 +451,24 @@ async def test_motion_frame_never_arriving_is_an_error_with_motors_stopped(sim, 
         st = await link.query_status()
         assert st["motions"] == 0 and st["st"] == "idle"
         assert _driven_ticks(plant) == 0
+    finally:
+        await link.close()
+
+
+async def test_lost_command_frame_is_resent_and_runs_once(sim, plant):
+    # Heartbeats go on while the driver waits for the ACK; the resend (same, older seq)
+    # must still run (protocol 1.1: HB/STATUS do not advance the staleness seq).
+    link, port = await _lossy_link(sim, writes=1)
+    try:
+        assert link.info.minor >= 1
+        r = await link.execute(Primitive.forward(0.10))
+        assert port["p"].dropped == 1
+        assert r.outcome is Outcome.DONE, r
+        assert link.counters["resent"] >= 1 and link.counters["naks"] == 0
+        st = await link.query_status()
+        assert st["motions"] == 1 and st["stale"] == 0 and st["lm"] == int(port["p"].seq)
+        want = 0.10 / M_PER_TICK
+        assert abs(st["tl"] - want) <= 0.02 * want        # one 10 cm, not two
+        assert plant.travel[0] == pytest.approx(0.10, abs=0.004)
     finally:
         await link.close()

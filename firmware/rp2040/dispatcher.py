@@ -32,7 +32,7 @@ class Dispatcher:
         self.ctrl = Controller(cfg, hal)
         self.wd = Watchdog(cfg["watchdog_ms"])
         self.session = False
-        self.last_seq = 0
+        self.last_seq = 0           # newest seq of a command with side effects (not HB/STATUS)
         self.history = []           # [seq, kind, done_body or None], newest last
         self.request_repl = False
         self.c = {"rx": 0, "nak": 0, "dup": 0, "stale": 0, "motions": 0, "done": 0,
@@ -89,9 +89,9 @@ class Dispatcher:
         if kind == "HELLO":
             self._hello(seq, args, now_ms)
             return
-        if self.session and protocol.seq_newer(seq, self.last_seq):
-            if kind in ("HB", "STATUS"):
-                self.last_seq = seq     # side-effect free: not kept in the history
+        # HB and STATUS have no side effects and do not touch last_seq: only commands that
+        # act (HELLO, FWD, ROT, STOP, BYE, REPL) do. Otherwise the heartbeats sent while a
+        # lost FWD awaits its resend would make that resend stale (protocol 1.1).
         if kind == "HB":
             self.send("ACK,%d" % seq)
             return
@@ -244,9 +244,10 @@ class Dispatcher:
 
     def hello_body(self, seq):
         cfg = self.cfg
-        return ("HELLO,%d,proto=%d,fw=%s,tpr=%d,wr=%s,wb=%s,wd=%d" % (
+        return ("HELLO,%d,proto=%d,fw=%s,tpr=%d,wr=%s,wb=%s,wd=%d,pm=%d" % (
             seq, fwconfig.PROTOCOL_VERSION, fwconfig.FW_VERSION, cfg["ticks_per_rev"],
-            _num(cfg["wheel_radius_mm"]), _num(cfg["wheel_base_mm"]), cfg["watchdog_ms"]))
+            _num(cfg["wheel_radius_mm"]), _num(cfg["wheel_base_mm"]), cfg["watchdog_ms"],
+            fwconfig.PROTOCOL_MINOR))
 
     def status_body(self, seq, now_ms, rx=None):
         tl, tr = self.hal.read_ticks()

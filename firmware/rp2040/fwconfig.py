@@ -6,6 +6,9 @@
 
 FW_VERSION = "0.1.0"
 PROTOCOL_VERSION = 1
+# Compatible revisions of version 1 (PROTOCOL.md "Versions"): 1 = HB/STATUS do not advance
+# the sequence number that staleness is judged against; STAT reports lm.
+PROTOCOL_MINOR = 1
 
 DEFAULTS = {
     # --- H-bridge (two channels). mode "dir_pwm": one PWM pin (speed) + one direction pin

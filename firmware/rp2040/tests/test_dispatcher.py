@@ -44,11 +44,32 @@ def test_duplicate_seq_never_executes_twice():
 def test_stale_seq_refused():
     rig = Rig()
     rig.hello(10)
-    rig.cmd("HB,20")
+    rig.cmd("STOP,20")           # side-effecting: later ones must be newer
     rig.cmd("FWD,15,50")
     assert rig.sent[-1] == "NAK,15,E_STALE"
     rig.step(300)
     assert rig.hal.nonzero_duty == 0
+
+
+def test_heartbeats_and_status_do_not_make_a_resend_stale():
+    # The host sent FWD 11, the frame was lost, heartbeats 12..14 and a STATUS went on:
+    # the resend of FWD 11 is still new and runs, once.
+    rig = Rig()
+    rig.hello(10)
+    for s in (12, 13):
+        rig.cmd("HB,%d" % s)
+    rig.cmd("STATUS,14")
+    rig.cmd("FWD,11,50")
+    assert rig.sent[-1] == "ACK,11", rig.sent[-3:]
+    rig.cmd("HB,15")
+    rig.cmd("FWD,11,50")         # its ACK was lost too: a DUP, not a second motion
+    assert rig.sent[-1] == "ACK,11,DUP"
+    rig.run_until_done(11)
+    assert rig.disp.c["motions"] == 1 and rig.disp.c["stale"] == 0, rig.disp.c
+    # An older unseen motion after that one is still refused.
+    rig.cmd("FWD,9,50")
+    assert rig.sent[-1] == "NAK,9,E_STALE"
+    assert "lm=11" in rig.disp.status_body(16, 0)
 
 
 def test_busy_and_bad_args():
