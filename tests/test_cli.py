@@ -80,7 +80,7 @@ def test_doctor_json_lists_checks_without_traceback():
     assert "Traceback" not in res.stderr
     report = json.loads(res.stdout)
     names = [c["name"] for c in report["checks"]]
-    for needed in ("lidar port", "rp2040 port", "i2c bus", "imu who_am_i", "camera", "model",
+    for needed in ("lidar port", "rp2040 port", "rp2040 firmware", "i2c bus", "imu who_am_i", "camera", "model",
                    "numba cache", "onnxruntime"):
         assert needed in names
     for c in report["checks"]:
@@ -94,3 +94,15 @@ def test_doctor_reports_bad_config(tmp_path):
     p.write_text("[hardware]\nbackend = 3\n")
     res = run_grip("doctor", "--config", str(p))
     assert res.returncode == 1 and "hardware.backend" in res.stderr
+
+
+def test_doctor_on_the_desktop_twin_is_all_ok():
+    """backend = "sim": every check goes through the real drivers to the HIL fakes."""
+    res = run_grip("doctor", "--json", "--config", "examples/sim.toml")
+    report = json.loads(res.stdout)
+    bad = [c for c in report["checks"] if c["status"] != "ok"]
+    assert res.returncode == 0 and report["ok"] and not bad, bad
+    names = {c["name"]: c["detail"] for c in report["checks"]}
+    assert "health Good" in names["lidar"]
+    assert "protocol" in names["rp2040 firmware"]
+    assert "0x71" in names["imu who_am_i"]

@@ -54,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.set_defaults(func=_test)
 
     fr = fsub.add_parser("frame", help="print the protocol frame for BODY, e.g. 'FWD,1,100'")
-    fr.add_argument("body")
+    fr.add_argument("body", help="message body without $ and checksum, e.g. FWD,1,100")
     fr.set_defaults(func=_frame)
     p.set_defaults(func=lambda args: (p.print_help(sys.stderr), 2)[1])
 
