@@ -106,3 +106,16 @@ def test_doctor_on_the_desktop_twin_is_all_ok():
     assert "health Good" in names["lidar"]
     assert "protocol" in names["rp2040 firmware"]
     assert "0x71" in names["imu who_am_i"]
+
+
+def test_bench_lists_every_script_and_rejects_unknown(capsys):
+    import glob
+    import os
+    assert main(["bench", "--list"]) == 0
+    out = capsys.readouterr().out
+    scripts = glob.glob(os.path.join(PROJECT_DIR, "bench", "bench_*.py"))
+    assert len(scripts) >= 7
+    for path in scripts:
+        assert "bench/" + os.path.basename(path) in out
+    assert main(["bench", "nope", "--", "--quick"]) == 2
+    assert "unknown benchmark 'nope'" in capsys.readouterr().err

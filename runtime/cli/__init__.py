@@ -65,7 +65,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    passthrough: List[str] = []
+    if "--" in argv:  # everything after -- belongs to the subcommand's child (grip bench)
+        i = argv.index("--")
+        argv, passthrough = argv[:i], argv[i + 1:]
     args = parser.parse_args(argv)
+    args.bench_args = passthrough
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return EXIT_UNFINISHED
