@@ -40,11 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _bench(args: argparse.Namespace) -> int:
     scripts = available()
     names: List[str] = list(args.names)
-    extra: List[str] = []
-    if "--" in names:  # argparse keeps a literal -- inside nargs="*" on some versions
-        i = names.index("--")
-        names, extra = names[:i], names[i + 1:]
-    extra += getattr(args, "bench_args", [])
+    extra: List[str] = list(getattr(args, "bench_args", []))  # after -- (runtime.cli.main)
     if args.list:
         for name, path in scripts.items():
             sys.stdout.write("%-10s %s\n" % (name, os.path.relpath(path, PROJECT_DIR)))
