@@ -3,7 +3,8 @@
 asyncio on pyserial. A reader thread and a writer thread own the serial port, so the event
 loop never blocks on it; every wait is on the injected Clock. Used by HardwareRobot:
 
-    link = Rp2040Link(port, settings.hardware.rp2040, clock, geometry=settings.robot)
+    link = Rp2040Link(port, settings.hardware.rp2040, clock, geometry=settings.robot,
+                      limits=PrimitiveLimits.from_nav(settings.nav))
     info = await link.connect()            # HELLO + protocol check; RobotError if not
     result = await link.execute(Primitive.forward(0.10))   # -> PrimitiveResult, never raises
     await link.stop()                      # STOP now; True when the firmware acknowledged
@@ -30,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Tuple
 
 from runtime.clock import Clock
+from runtime.primitive_limits import PrimitiveLimits, rejected
 from runtime.robot import RobotError
 from runtime.types import Outcome, Pose, Primitive, PrimitiveKind, PrimitiveResult
 
@@ -181,8 +183,10 @@ class Rp2040Link:
     """Async link to the firmware. See the module docstring for the API."""
 
     def __init__(self, port: str, config: Any, clock: Clock, *, geometry: Any = None,
-                 reconnect_s: Optional[float] = None, serial_factory: Any = None) -> None:
+                 reconnect_s: Optional[float] = None, serial_factory: Any = None,
+                 limits: Optional[PrimitiveLimits] = None) -> None:
         self.port = port
+        self.limits = limits if limits is not None else PrimitiveLimits()
         self.config = config
         self.clock = clock
         self.geometry = geometry            # RobotConfig (wheel_radius, wheel_base) to check
@@ -243,10 +247,10 @@ class Rp2040Link:
 
     async def execute(self, primitive: Primitive) -> PrimitiveResult:
         """Run one primitive to its DONE; every failure is a PrimitiveResult, not a raise."""
-        if not isinstance(primitive, Primitive) or not math.isfinite(primitive.amount):
-            return PrimitiveResult(primitive, Outcome.ERROR,
-                                   detail="rejected: expected a Primitive with a finite "
-                                   "amount, got %r" % (primitive,))
+        refused = rejected(primitive, self.limits)     # same check and detail as SimRobot
+        if refused is not None:
+            log.warning("%s", refused.detail)
+            return refused
         if primitive.kind is PrimitiveKind.FORWARD:
             body = "FWD,%%d,%.1f" % (primitive.amount * 1000.0)
         else:

@@ -161,8 +161,19 @@ class MappingConfig:
     scan_matching: bool = _f(True, "correct odometry drift by matching scans to the map")
     max_size: float = _f(60.0, "largest side the grid may grow to (beams beyond are clipped)",
                          lo=1.0, hi=500.0, unit="m")
-    max_clear_range: float = _f(6.0, "how far a beam with no return clears free space",
+    max_clear_range: float = _f(6.0, "how far a beam whose return lies beyond the LiDAR's "
+                                "range_max clears free space", lo=0.0, hi=40.0, unit="m")
+    no_return_clear: float = _f(0.0, "how far a beam with no return at all clears free space "
+                                "(the RPLIDAR's distance 0 is open space, but also a dropout, "
+                                "a dark or grazing surface, or a wall closer than range_min); "
+                                "0 clears nothing. Only when no_return_window_deg on both "
+                                "sides is return-free too, never within range_min of the "
+                                "LiDAR, never through a cell with occupied evidence",
                                 lo=0.0, hi=40.0, unit="m")
+    no_return_window_deg: float = _f(5.0, "a no-return beam clears only if every beam within "
+                                     "this angle on both sides has no return within range_max "
+                                     "either (open space, not a dropout inside a wall)",
+                                     lo=0.5, hi=45.0, unit="deg")
     cost_falloff: float = _f(0.20, "width of the soft cost band outside the inflation radius",
                              lo=0.0, hi=2.0, unit="m")
     cost_scale: float = _f(3.0, "extra cost multiplier at the inner edge of the soft band",
@@ -279,6 +290,12 @@ class NavConfig:
     max_time_s: float = _f(900.0, "time budget per episode", lo=1.0, hi=86400.0, unit="s")
     imu_tolerance_deg: float = _f(20.0, "largest gyro/command heading disagreement accepted",
                                   lo=1.0, hi=90.0, unit="deg")
+    max_forward_m: float = _f(1.0, "longest forward primitive any robot accepts (sim and "
+                              "hardware alike; the firmware's own 2 m limit is a backstop)",
+                              lo=0.01, hi=2.0, unit="m")
+    max_rotation_deg: float = _f(180.0, "largest rotation primitive any robot accepts (the "
+                                 "firmware's own 360 deg limit is a backstop)",
+                                 lo=1.0, hi=360.0, unit="deg")
 
 
 @dataclass

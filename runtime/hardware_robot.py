@@ -26,6 +26,7 @@ from typing import Any, Dict, List, Optional
 
 from runtime.clock import Clock, VirtualClock
 from runtime.config import Settings
+from runtime.primitive_limits import PrimitiveLimits, rejected
 from runtime.robot import Robot, RobotError
 from runtime.types import Frame, ImuSample, Outcome, Primitive, PrimitiveKind, \
     PrimitiveResult, Scan
@@ -48,6 +49,7 @@ class HardwareRobot(Robot):
         self.started = False
         self.closed = False
         self.errors: Dict[str, str] = {}
+        self.limits = PrimitiveLimits.from_nav(settings.nav)   # the same as SimRobot's
 
     @property
     def time_scale(self) -> float:
@@ -134,7 +136,8 @@ class HardwareRobot(Robot):
             from drivers.rp2040 import Rp2040Link
         except ImportError as exc:
             raise RobotError("the RP2040 link driver (drivers/rp2040.py) is missing: %s" % exc)
-        link = Rp2040Link(port, cfg, self.clock, geometry=self.settings.robot)
+        link = Rp2040Link(port, cfg, self.clock, geometry=self.settings.robot,
+                          limits=self.limits)
         try:
             await link.connect()
         except Exception as exc:
@@ -176,6 +179,10 @@ class HardwareRobot(Robot):
         if self.link is None or self.closed:
             return PrimitiveResult(primitive, Outcome.ERROR,
                                    detail="robot not started (or closed): no motor link")
+        refused = rejected(primitive, self.limits)
+        if refused is not None:
+            log.warning("%s", refused.detail)
+            return refused
         t0 = self.clock.now()
         try:
             # A cancellation propagates: Rp2040Link.execute sends STOP (shielded, bounded)

@@ -2,6 +2,7 @@
 firmware running in MicroPython with its plant link to the simulated apartment."""
 from __future__ import annotations
 
+import asyncio
 import math
 
 import pytest
@@ -9,6 +10,7 @@ import pytest
 from runtime.clock import RealClock
 from runtime.config import Settings
 from runtime.hardware_robot import HardwareRobot
+from runtime.primitive_limits import PrimitiveLimits, check_primitive
 from runtime.types import Outcome, Primitive, wrap_angle
 
 pytestmark = [pytest.mark.hil, pytest.mark.firmware, pytest.mark.timeout(120)]
@@ -51,6 +53,29 @@ async def test_hardware_robot_moves_the_world_and_streams_sensors():
         samples = robot.imu_since(t_rot)
         assert len(samples) > 20
         assert max(s.gyro[2] for s in samples) > 0.5  # rad/s during the turn
+
+        # Refused exactly as SimRobot refuses it (one validator), and nothing moves.
+        limits = PrimitiveLimits.from_nav(s.nav)
+        for bad in (Primitive.forward(1.5), Primitive.rotate(4.0), Primitive.forward(0.0)):
+            res = await robot.execute(bad)
+            assert res.outcome is Outcome.ERROR, res
+            assert res.detail == "rejected: " + check_primitive(bad, limits), res.detail
+        assert world.pose == p2
+
+        # Cancelling a running primitive stops the wheels (the link sends STOP).
+        task = asyncio.ensure_future(robot.execute(Primitive.rotate(math.pi)))
+        for _ in range(200):
+            if abs(wrap_angle(world.pose.theta - p2.theta)) > 0.3:
+                break
+            await asyncio.sleep(0.02)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+        await asyncio.sleep(0.4)
+        p3 = world.pose
+        await asyncio.sleep(0.4)
+        assert world.pose == p3, "still turning after the cancel"
+        assert 0.3 < abs(wrap_angle(p3.theta - p2.theta)) < math.pi - 0.5
 
         after = await robot.next_scan(timeout=10.0)
         assert after.stamp > scan.stamp

@@ -329,11 +329,46 @@ async def test_motion_timeout_stops_and_reports(sim, plant):
         await link.close()
 
 
-async def test_rejected_primitive_is_an_error_result(link, plant):
+_BAD = [Primitive.forward(5.0), Primitive.forward(1.5), Primitive.forward(0.0),
+        Primitive.forward(-1.01), Primitive.rotate(2 * math.pi), Primitive.rotate(-3.2),
+        Primitive.rotate(0.0), Primitive.rotate(float("nan")), Primitive.forward(float("inf")),
+        "forward"]
+
+
+async def test_rejected_primitive_is_the_same_error_as_on_sim_robot(link, plant):
+    # One validator (runtime/primitive_limits.py): what SimRobot refuses, the hardware link
+    # refuses before sending anything, with the same outcome and detail.
+    from drivers.sim.sim_robot import SimRobot
+    from drivers.sim.simple_scenes import room_scene
+    from runtime.config import Settings
+    from runtime.primitive_limits import PrimitiveLimits
+    settings = Settings()
+    link.limits = PrimitiveLimits.from_nav(settings.nav)
+    robot = SimRobot(settings, scene=room_scene(depth=6.0, width=6.0), noise=False)
+    await robot.start()
+    sent = link.counters["sent"]
+    try:
+        for p in _BAD:
+            hw, sim = await link.execute(p), await robot.execute(p)
+            assert hw.outcome is sim.outcome is Outcome.ERROR, (p, hw, sim)
+            assert hw.detail == sim.detail and hw.detail.startswith("rejected: "), (hw, sim)
+        # Both accept the limits themselves.
+        for p in (Primitive.rotate(math.pi), Primitive.forward(-0.05)):
+            assert (await link.execute(p)).outcome is Outcome.DONE
+            assert (await robot.execute(p)).outcome is not Outcome.ERROR
+    finally:
+        await robot.close()
+    st = await link.query_status()
+    assert st["motions"] == 2 and st["nak"] == 0
+
+
+async def test_firmware_limits_stay_a_second_line_of_defence(link, plant):
+    from runtime.primitive_limits import PrimitiveLimits
+    link.limits = PrimitiveLimits(max_forward=10.0, max_rotation=10 * math.pi)
     r = await link.execute(Primitive.forward(5.0))          # beyond max_distance_mm
     assert r.outcome is Outcome.ERROR and "E_RANGE" in r.detail
-    r = await link.execute(Primitive.rotate(float("nan")))
-    assert r.outcome is Outcome.ERROR and "finite" in r.detail
+    r = await link.execute(Primitive.rotate(math.radians(400)))   # beyond max_angle_deg
+    assert r.outcome is Outcome.ERROR and "E_RANGE" in r.detail
     assert _driven_ticks(plant) == 0
 
 

@@ -27,6 +27,7 @@ from drivers.sim.scene import Scene
 from drivers.sim.world import SimWorld
 from runtime.clock import Clock, VirtualClock
 from runtime.config import Settings
+from runtime.primitive_limits import PrimitiveLimits, check_primitive
 from runtime.robot import Robot, RobotError
 from runtime.types import (Frame, ImuSample, Outcome, Pose, Primitive, PrimitiveKind,
                            PrimitiveResult, Scan, wrap_angle)
@@ -39,7 +40,6 @@ STALL_DETECT_S = 0.25    # firmware's stall detection after the wheels stop turn
 FORWARD_ACCEL = 0.6      # m/s^2 (firmware ramp)
 TURN_ACCEL = 6.0         # rad/s^2 of the body
 TICKS_PER_REV = 1400     # quadrature ticks per wheel revolution (firmware fwconfig)
-MAX_FORWARD = 1.0        # m; longer commands are rejected
 IMU_BUFFER = 4096
 
 
@@ -114,6 +114,7 @@ class SimRobot(Robot):
                  world: Optional[SimWorld] = None) -> None:
         self.settings = settings or Settings()
         s = self.settings
+        self.limits = PrimitiveLimits.from_nav(s.nav)
         if world is None:
             scene = scene if scene is not None else load_configured_scene(s)
             world = SimWorld(scene, rng_seed=seed, noise=s.sim.noise if noise is None
@@ -167,16 +168,8 @@ class SimRobot(Robot):
     # --- motion ----------------------------------------------------------------------
 
     def _validate(self, p: Primitive) -> str:
-        if not isinstance(p, Primitive) or not isinstance(p.kind, PrimitiveKind):
-            return "expected a Primitive, got %r" % (p,)
-        a = p.amount
-        if not isinstance(a, float) or not math.isfinite(a):
-            return "amount must be a finite number, got %r" % (a,)
-        if p.kind is PrimitiveKind.FORWARD and not (0.0 < abs(a) <= MAX_FORWARD):
-            return "forward amount must be 0 < |d| <= %g m, got %g" % (MAX_FORWARD, a)
-        if p.kind is PrimitiveKind.ROTATE and not (0.0 < abs(a) <= math.pi):
-            return "rotate amount must be 0 < |angle| <= pi rad, got %g" % a
-        return ""
+        # The same check (and message) as HardwareRobot: runtime/primitive_limits.py.
+        return check_primitive(p, self.limits) or ""
 
     def _profile(self, p: Primitive) -> _Trapezoid:
         sim = self.settings.sim

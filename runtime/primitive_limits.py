@@ -1,0 +1,48 @@
+"""What a motion primitive may ask for, checked the same way by every Robot.
+
+SimRobot and HardwareRobot / Rp2040Link call check_primitive() before anything moves (or is
+sent), so a primitive the simulator refuses is refused on the real robot too, with the same
+Outcome.ERROR and the same detail. The firmware keeps its own, wider limits (fwconfig
+max_distance_mm, max_angle_deg) as a second line of defence.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Optional
+
+from runtime.types import Outcome, Primitive, PrimitiveKind, PrimitiveResult
+
+
+@dataclass(frozen=True)
+class PrimitiveLimits:
+    max_forward: float = 1.0          # m, |distance|
+    max_rotation: float = math.pi     # rad, |angle|
+
+    @classmethod
+    def from_nav(cls, nav: Any) -> "PrimitiveLimits":
+        """From a NavConfig (max_forward_m, max_rotation_deg)."""
+        return cls(float(nav.max_forward_m), math.radians(float(nav.max_rotation_deg)))
+
+
+def check_primitive(p: Any, limits: PrimitiveLimits) -> Optional[str]:
+    """None when `p` may be executed, else what is wrong and what was expected."""
+    if not isinstance(p, Primitive) or not isinstance(p.kind, PrimitiveKind):
+        return "expected a Primitive, got %r" % (p,)
+    a = p.amount
+    if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a):
+        return "amount must be a finite number, got %r" % (a,)
+    if p.kind is PrimitiveKind.FORWARD and not 0.0 < abs(a) <= limits.max_forward:
+        return "forward amount must be 0 < |d| <= %g m, got %g" % (limits.max_forward, a)
+    if p.kind is PrimitiveKind.ROTATE and not 0.0 < abs(a) <= limits.max_rotation:
+        return "rotate amount must be 0 < |angle| <= %g deg, got %g deg" % (
+            math.degrees(limits.max_rotation), math.degrees(a))
+    return None
+
+
+def rejected(p: Any, limits: PrimitiveLimits) -> Optional[PrimitiveResult]:
+    """The ERROR result every Robot returns for a primitive check_primitive refuses."""
+    err = check_primitive(p, limits)
+    if err is None:
+        return None
+    return PrimitiveResult(p, Outcome.ERROR, detail="rejected: " + err)
