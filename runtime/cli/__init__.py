@@ -21,7 +21,7 @@ from runtime import __version__
 COMMANDS = {
     "run": ("run the navigation service on the robot", "the navigation loop and service"),
     "sim": ("simulated apartments: scenes, views, fast episodes", "the simulated apartment"),
-    "hil": ("hardware-in-the-loop run over the device fakes", "the HIL rig (device fakes)"),
+    "hil": ("drive the robot over the hardware-in-the-loop fakes", "the HIL rig"),
     "shell": ("connect to the debug shell of a running service", "the debug shell"),
     "bench": ("run the benchmarks in bench/", "the benchmark runner"),
     "eval": ("evaluation harness: episodes, SR / SPL / SAE", "the evaluation harness"),
