@@ -12,6 +12,7 @@ time is measured in fresh subprocesses, empty cache vs filled cache.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import statistics
@@ -63,8 +64,11 @@ def numpy_integrate(logodds, scan, pose, ox, oy, cfg, clear_range):
     h, w = logodds.shape
     ranges = np.asarray(scan.ranges)
     angles = np.asarray(scan.angles)
-    ok_hit = np.isfinite(ranges) & (ranges >= scan.range_min) & (ranges <= scan.range_max)
-    use = ranges >= scan.range_min
+    quality = np.asarray(scan.quality)
+    returned = np.isfinite(ranges) & (quality > 0)
+    ok_hit = returned & (ranges >= scan.range_min) & (ranges <= scan.range_max)
+    # no-return beams clear nothing (mapping.no_return_clear = 0, the default)
+    use = returned & (ranges >= scan.range_min)
     length = np.where(ok_hit, ranges, clear_range)[use]
     a = pose.theta + angles[use]
     step = RES / 8
@@ -122,24 +126,32 @@ def integration(scene, scans, poses, cfg, repeat):
     clear = min(cfg.max_clear_range, 12.0)
     for s, p in zip(scans, poses):  # warm
         grid.integrate_scan(s, p)
-    kern, call, ref = [], [], []
+    # the same with no-return beams clearing 3 m (neighbour check, guarded walk)
+    grid_nr = SemanticGrid(dataclasses.replace(cfg, no_return_clear=3.0), origin=(0.0, 0.0))
+    for s, p in zip(scans, poses):
+        grid_nr.integrate_scan(s, p)
+    kern, call, ref, call_nr = [], [], [], []
     upd_k, upd_r = [], []
     for s, p in zip(scans, poses):
         ang = np.ascontiguousarray(s.angles)
         rg = np.ascontiguousarray(s.ranges)
         q = np.ascontiguousarray(s.quality, dtype=np.int64)
+        no_open = np.zeros(len(rg), np.uint8)
 
         def k():
             grid._scan_tag += 2
             return integrate_scan_kernel(grid.logodds, grid._tref, grid._mark, grid._scan_tag,
                                          0.0, 0.0, RES, p.x, p.y, p.theta, ang, rg, q, 0.15,
                                          12.0, clear, cfg.l_occ, cfg.l_free, cfg.l_min,
-                                         cfg.l_max, 1.0, cfg.decay_half_life_s, 2.0)
+                                         cfg.l_max, 1.0, cfg.decay_half_life_s, 2.0,
+                                         no_open, 0.0)
         tk, _, n = best_of(k, repeat)
         kern.append(tk)
         upd_k.append(n)
         tc, _, _ = best_of(lambda: grid.integrate_scan(s, p), repeat)
         call.append(tc)
+        tn, _, _ = best_of(lambda: grid_nr.integrate_scan(s, p), repeat)
+        call_nr.append(tn)
         lo = np.zeros_like(grid.logodds)
         tr, _, n2 = best_of(lambda: numpy_integrate(lo, s, p, 0.0, 0.0, cfg, clear),
                             max(3, repeat // 4))
@@ -151,6 +163,9 @@ def integration(scene, scans, poses, cfg, repeat):
                                                                      statistics.median(upd_k)))
     print("  SemanticGrid.integrate_scan (validation, growth check, kernel) %7.3f ms"
           % (mc * 1e3))
+    print("  integrate_scan, mapping.no_return_clear = 3 m (%.0f%% beams without return) "
+          "%7.3f ms" % (100 * np.mean([np.isinf(s.ranges).mean() for s in scans]),
+                        statistics.median(call_nr) * 1e3))
     print("  numpy reference         %7.3f ms  (%d cell updates)" % (mr * 1e3,
                                                                      statistics.median(upd_r)))
     print("  speed-up: kernel x%.0f, full call x%.0f (target: < 2 ms and >= 20x)"

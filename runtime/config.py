@@ -163,17 +163,14 @@ class MappingConfig:
                          lo=1.0, hi=500.0, unit="m")
     max_clear_range: float = _f(6.0, "how far a beam whose return lies beyond the LiDAR's "
                                 "range_max clears free space", lo=0.0, hi=40.0, unit="m")
-    no_return_clear: float = _f(0.0, "how far a beam with no return at all clears free space "
-                                "(the RPLIDAR's distance 0 is open space, but also a dropout, "
-                                "a dark or grazing surface, or a wall closer than range_min); "
-                                "0 clears nothing. Only when no_return_window_deg on both "
-                                "sides is return-free too, never within range_min of the "
-                                "LiDAR, never through a cell with occupied evidence",
+    no_return_clear: float = _f(0.0, "how far a beam with no return (RPLIDAR distance 0: open "
+                                "space, or a dropout, dark surface or too-close wall) clears; "
+                                "0 clears nothing. Never within range_min, never through an "
+                                "occupied cell (see runtime/mapping/raycast.py)",
                                 lo=0.0, hi=40.0, unit="m")
-    no_return_window_deg: float = _f(5.0, "a no-return beam clears only if every beam within "
-                                     "this angle on both sides has no return within range_max "
-                                     "either (open space, not a dropout inside a wall)",
-                                     lo=0.5, hi=45.0, unit="deg")
+    no_return_window_deg: float = _f(5.0, "a no-return beam clears only if no beam within this "
+                                     "angle on either side has a return", lo=0.5, hi=45.0,
+                                     unit="deg")
     cost_falloff: float = _f(0.20, "width of the soft cost band outside the inflation radius",
                              lo=0.0, hi=2.0, unit="m")
     cost_scale: float = _f(3.0, "extra cost multiplier at the inner edge of the soft band",

@@ -58,16 +58,26 @@ def test_oblique_beam_clears_exactly_the_cells_it_crosses(angle):
     assert free == cells - {hit}
 
 
-def test_beam_without_return_clears_up_to_max_clear_range_and_marks_nothing():
+def test_return_beyond_range_max_clears_up_to_max_clear_range_and_marks_nothing():
     g = SemanticGrid(cfg(max_clear_range=1.0), footprint_radius=0.0)
-    g.integrate_scan(Scan(0.0, np.array([0.0, math.pi / 2, math.pi]),
-                          np.array([math.inf, 20.0, 0.5]), np.array([0, 30, 0])),
+    g.integrate_scan(Scan(0.0, np.array([math.pi / 2]), np.array([20.0]), np.array([30])),
                      Pose(0.025, 0.025, 0.0))
     r, c = g.world_to_cell(0.025, 0.025)
     assert not (g.logodds > 0).any()
-    assert np.all(g.logodds[r, c:c + 20] < 0) and g.logodds[r, c + 21] == 0   # inf beam
-    assert np.all(g.logodds[r:r + 20, c] < 0) and g.logodds[r + 21, c] == 0   # beyond max
-    assert np.all(g.logodds[r, c - 20:c] < 0)  # quality 0: treated as no return
+    assert np.all(g.logodds[r:r + 20, c] < 0) and g.logodds[r + 21, c] == 0
+    assert np.count_nonzero(g.logodds) == np.count_nonzero(g.logodds[:, c])
+
+
+def test_beams_without_return_clear_nothing_by_default():
+    # inf and quality 0 are the RPLIDAR's distance 0: open space or a dropout, unknowable
+    g = SemanticGrid(cfg(max_clear_range=1.0), footprint_radius=0.0)
+    n = 360
+    ang = np.linspace(-math.pi, math.pi, n, endpoint=False)
+    rng = np.full(n, math.inf)
+    rng[::2] = 0.5
+    q = np.zeros(n, int)  # finite ranges with quality 0 are no return either
+    assert g.integrate_scan(Scan(0.0, ang, rng, q), Pose(0.025, 0.025, 0.0)) == 0
+    assert not g.logodds.any()
 
 
 def test_short_beams_are_ignored_and_footprint_is_cleared():

@@ -41,7 +41,7 @@ from runtime.config import MappingConfig
 from runtime.atomicio import atomic_open
 from runtime.mapping.distance import distance_to_occupied
 from runtime.mapping.frontiers import FREE, OCCUPIED, UNKNOWN, FrontierRegion, extract_frontiers
-from runtime.mapping.raycast import integrate_scan_kernel
+from runtime.mapping.raycast import integrate_scan_kernel, open_no_return_beams
 from runtime.mapping.reachability import nearest_in_disc, reachable_mask
 from runtime.types import ObjectObservation, Pose, Scan
 
@@ -213,10 +213,20 @@ class SemanticGrid:
         if np.isnan(ranges).any() or not np.isfinite(angles).all():
             raise ValueError("scan has NaN ranges or non-finite angles; expected metres "
                              "(inf for no return) and finite radians")
-        clear = min(float(self.cfg.max_clear_range), float(scan.range_max))
-        hit = scan.valid & (quality > 0)
-        reach = np.where(hit, ranges, clear)
-        reach = np.where(ranges < scan.range_min, 0.0, reach)
+        rmin, rmax = float(scan.range_min), float(scan.range_max)
+        clear = min(float(self.cfg.max_clear_range), rmax)
+        nr_clear = min(float(self.cfg.no_return_clear), rmax)
+        returned = np.isfinite(ranges) & (quality > 0)
+        closed = returned & (ranges <= rmax)
+        if nr_clear > 0.0 and not returned.all():
+            open_ok = open_no_return_beams(angles, closed,
+                                           math.radians(self.cfg.no_return_window_deg))
+        else:
+            open_ok = np.zeros(ranges.shape[0], np.uint8)
+        # how far each beam reaches into the grid (for growth), per the kernel's classes
+        reach = np.where(returned, np.where(closed, ranges, clear),
+                         np.where(open_ok != 0, nr_clear, 0.0))
+        reach = np.where(returned & (ranges < rmin), 0.0, reach)
         if reach.size:
             a = lidar_pose.theta + angles
             xs = lidar_pose.x + reach * np.cos(a)
@@ -233,10 +243,11 @@ class SemanticGrid:
         n = integrate_scan_kernel(
             self.logodds, self._tref, self._mark, self._scan_tag, self._origin[0],
             self._origin[1], self.resolution, float(lidar_pose.x), float(lidar_pose.y),
-            float(lidar_pose.theta), angles, ranges, quality, float(scan.range_min),
-            float(scan.range_max), clear, float(self.cfg.l_occ), float(self.cfg.l_free),
-            float(self.cfg.l_min), float(self.cfg.l_max), t,
-            float(self.cfg.decay_half_life_s), self.footprint_radius / self.resolution)
+            float(lidar_pose.theta), angles, ranges, quality, rmin, rmax, clear,
+            float(self.cfg.l_occ), float(self.cfg.l_free), float(self.cfg.l_min),
+            float(self.cfg.l_max), t,
+            float(self.cfg.decay_half_life_s), self.footprint_radius / self.resolution,
+            open_ok, nr_clear)
         self.last_stamp = max(self.last_stamp, t)
         self.version += 1
         return int(n)
