@@ -269,6 +269,14 @@ class Rp2040Link:
                 # The caller gave up on the primitive: the wheels must not keep going.
                 await self._stop_after_cancel(primitive)
                 raise
+            except Exception as exc:   # a bug here must not raise into the core, nor drive on
+                log.exception("executing %s failed", primitive)
+                stopped = await self.stop()
+                return PrimitiveResult(primitive, Outcome.ERROR,
+                                       duration=self.clock.now() - t0,
+                                       detail="internal error executing %s: %r; STOP %s" % (
+                                           primitive, exc,
+                                           "acknowledged" if stopped else "not acknowledged"))
 
     async def _run(self, primitive: Primitive, body: str, t0: float) -> PrimitiveResult:
         try:
@@ -321,6 +329,9 @@ class Rp2040Link:
         dt = self.clock.now() - t0
         if r is not _TIMEOUT:
             res = self._result(primitive, r)
+            if res.outcome is Outcome.ERROR:    # malformed DONE: the STOP is acknowledged
+                return dataclasses.replace(res, duration=dt,
+                                           detail="%s; %s" % (exc, res.detail))
             return dataclasses.replace(res, detail="%s; motors stopped; firmware: %s" % (
                 exc, res.detail))
         if started:
@@ -488,7 +499,10 @@ class Rp2040Link:
                 wait = min(poll, deadline - self.clock.now())
                 r = await self._wait(p.done, max(0.0, wait))
                 if r is not _TIMEOUT:
-                    return self._result(primitive, r)
+                    res = self._result(primitive, r)
+                    if res.outcome is Outcome.ERROR:
+                        await self.stop()   # we cannot tell what it did: make sure
+                    return res
                 if self.clock.now() >= deadline:
                     break
                 self._write(p.line)
@@ -498,6 +512,8 @@ class Rp2040Link:
             r = await self._wait(p.done, cfg.ack_timeout_s * (1 + cfg.retries))
             fields = r if r is not _TIMEOUT else None
             res = self._result(primitive, fields) if fields else None
+            if res is not None and res.outcome is Outcome.ERROR:
+                res = None
             return PrimitiveResult(primitive, Outcome.TIMEOUT,
                                    odom=res.odom if res else Pose(),
                                    duration=self.clock.now() - t0,
@@ -510,13 +526,24 @@ class Rp2040Link:
             self._pending.pop(seq, None)
 
     def _result(self, primitive: Primitive, f: List[str]) -> PrimitiveResult:
+        """The result a DONE reports; a malformed one (checksum-valid, body wrong: a
+        firmware bug, a foreign device) is an ERROR naming it, never an exception."""
         # DONE,<seq>,<outcome>,<ticks_l>,<ticks_r>,<ms>,<reason>
-        outcome = OUTCOMES.get(f[2], Outcome.ERROR)
-        tl, tr = int(f[3]), int(f[4])
-        assert self.info is not None
-        return PrimitiveResult(primitive, outcome, odom=odometry(tl, tr, self.info),
-                               duration=int(f[5]) / 1000.0, ticks=(tl, tr),
-                               detail="%s: %s" % (f[2], f[6]))
+        try:
+            if len(f) != 7 or f[2] not in OUTCOMES:
+                raise ValueError("expected DONE,SEQ,OUTCOME,TICKS_L,TICKS_R,MS,REASON with "
+                                 "OUTCOME one of %s" % "/".join(sorted(OUTCOMES)))
+            tl, tr, ms = int(f[3]), int(f[4]), int(f[5])
+            if self.info is None:
+                raise ValueError("no HELLO geometry to turn ticks into odometry")
+            odom = odometry(tl, tr, self.info)
+        except (ValueError, TypeError, IndexError, ZeroDivisionError) as exc:
+            log.error("malformed DONE from the firmware %r: %s", ",".join(map(str, f)), exc)
+            return PrimitiveResult(primitive, Outcome.ERROR,
+                                   detail="malformed DONE from the firmware %r: %s; motors "
+                                   "stopped" % (",".join(map(str, f))[:80], exc))
+        return PrimitiveResult(primitive, OUTCOMES[f[2]], odom=odom, duration=ms / 1000.0,
+                               ticks=(tl, tr), detail="%s: %s" % (f[2], f[6]))
 
     async def _wait(self, fut: "asyncio.Future", timeout: float) -> Any:
         """fut's result, or _TIMEOUT after `timeout` seconds of clock time."""

@@ -507,3 +507,19 @@ async def test_lost_command_frame_is_resent_and_runs_once(sim, plant):
         assert plant.travel[0] == pytest.approx(0.10, abs=0.004)
     finally:
         await link.close()
+
+
+async def test_malformed_done_over_the_link_is_an_error_and_stops(link, plant):
+    # A checksum-valid DONE with a broken body (firmware bug, foreign device): execute
+    # reports ERROR naming it, never raises, and makes sure the wheels stop.
+    task = asyncio.ensure_future(link.execute(Primitive.forward(0.50)))
+    assert await asyncio.get_running_loop().run_in_executor(
+        None, plant.wait_for, lambda p: p.travel[0] > 0.03, 5.0)
+    seq = next(s for s, p in link._pending.items() if p.kind == "FWD")
+    link._on_line(link._gen, frame("DONE,%d,done,12x,7,100,ok" % seq))
+    r = await task
+    assert r.outcome is Outcome.ERROR and "malformed DONE" in r.detail, r
+    assert await _settled(plant)
+    st = await link.query_status()
+    assert st["st"] == "idle" and st["last"] == "aborted:stop"
+    assert (await link.execute(Primitive.forward(0.05))).outcome is Outcome.DONE

@@ -81,3 +81,25 @@ def test_host_and_firmware_codecs_agree():
     assert r.returncode == 0, r.stderr
     fw = r.stdout.splitlines()
     assert fw == [frame(b).decode().rstrip("\r\n") for b in bodies]
+
+
+@pytest.mark.parametrize("body", [
+    "DONE,5,done,abc,1,2,ok",          # ticks not a number
+    "DONE,5,done,1,2,3.5,ok",          # ms not an integer
+    "DONE,5,sideways,1,2,3,ok",        # unknown outcome
+    "DONE,5,done,1,2,3,ok,extra",      # wrong field count
+    "DONE,5,done,,,,"])
+def test_malformed_done_body_is_an_error_result_not_a_raise(body):
+    from drivers.rp2040 import Rp2040Link
+    from runtime.clock import VirtualClock
+    from runtime.config import Rp2040Config
+    from runtime.types import Outcome, Primitive
+    link = Rp2040Link("/dev/null", Rp2040Config(), VirtualClock())
+    link.info = INFO
+    r = link._result(Primitive.forward(0.1), body.split(","))
+    assert r.outcome is Outcome.ERROR and "malformed DONE" in r.detail, r
+    assert r.ticks == (0, 0)
+    # Without HELLO geometry too.
+    link.info = None
+    r = link._result(Primitive.forward(0.1), "DONE,5,done,1,2,3,ok".split(","))
+    assert r.outcome is Outcome.ERROR and "geometry" in r.detail
