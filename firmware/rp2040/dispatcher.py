@@ -24,6 +24,9 @@ E_BUSY = "E_BUSY"            # a primitive is already running
 E_STALE = "E_STALE"          # sequence number older than the newest seen, not in history
 
 
+_KNOWN = ("HELLO", "HB", "STATUS", "FWD", "ROT", "STOP", "BYE", "REPL")
+
+
 class Dispatcher:
     def __init__(self, cfg, hal, send):
         self.cfg = cfg
@@ -80,12 +83,17 @@ class Dispatcher:
     def handle(self, body, now_ms):
         """Act on one valid frame body (checksum already verified)."""
         self.c["rx"] += 1
-        self.wd.feed(now_ms)
         try:
             kind, seq, args = protocol.split_body(body)
         except ValueError as exc:
             self._nak(0, str(exc))
             return
+        if kind not in _KNOWN:
+            self._nak(seq, E_UNKNOWN)
+            return
+        # Only a frame that parses into a known command proves a live host: a garbage body
+        # with a valid checksum must not keep a motion (or the session) alive.
+        self.wd.feed(now_ms)
         if kind == "HELLO":
             self._hello(seq, args, now_ms)
             return
@@ -98,9 +106,6 @@ class Dispatcher:
         if kind == "STATUS":
             self.send("ACK,%d" % seq)
             self.send(self.status_body(seq, now_ms))
-            return
-        if kind not in ("FWD", "ROT", "STOP", "BYE", "REPL"):
-            self._nak(seq, E_UNKNOWN)
             return
         if kind == "STOP":
             # STOP works at any moment, with or without a session, and is idempotent.

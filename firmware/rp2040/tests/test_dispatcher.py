@@ -147,3 +147,21 @@ def test_bye_and_repl():
     rig.hello(50)
     rig.cmd("REPL,51")
     assert rig.disp.request_repl
+
+
+def test_garbage_bodies_do_not_feed_the_watchdog():
+    # Checksum-valid frames whose body is no known command (a foreign device, a corrupted
+    # sender) arrive every 50 ms: they must not keep the motion alive.
+    rig = Rig()
+    rig.hello()
+    rig.cmd("FWD,2,500")
+    rig.step(100, heartbeat=True)
+    t_last = rig.disp.wd.last_ms
+    for i in range(12):
+        rig.cmd(["JUMP,%d,1" % (10 + i), "X", "FWD", "HB,0"][i % 4])
+        rig.step(50, heartbeat=False)
+    d = rig.done(2)
+    assert d is not None and d[2] == "aborted" and d[6] == "watchdog", rig.sent[-4:]
+    assert int(d[5]) <= t_last + 300 + 10, (d, t_last)
+    assert rig.hal.motors.duty == [0.0, 0.0]
+    assert rig.disp.c["nak"] >= 12
