@@ -10,8 +10,9 @@ them with the real drivers:
              rendering world.render_frame
     RP2040   the real firmware in the MicroPython unix port on a pty (FirmwareSim,
              symlink <workdir>/ttyRP2040) whose simulated HAL closes its control loop
-             through the PlantLink: each control tick's wheel travel goes to
-             world.move_wheels, and a blocked robot stalls the wheels
+             through the PlantLink: each control tick's intended wheel travel goes
+             to world.move_wheels, the encoders count the travel the world accepted,
+             and a robot driving into an obstacle has its wheels held (stall)
 
 SimWorld is not thread-safe and four threads touch it (plant link, LiDAR, IMU, frame
 server), so every access goes through one lock. The world's sensor models add the
@@ -149,8 +150,13 @@ class HilRig:
         with self.lock:
             return self.world.render_frame(width, height)
 
-    def _apply(self, d_left: float, d_right: float) -> Tuple[bool, bool]:
-        """Plant-link callback: one firmware control tick of wheel travel."""
+    def _apply(self, d_left: float, d_right: float) -> Tuple[bool, bool, float, float]:
+        """Plant-link callback: one firmware control tick of intended wheel travel.
+
+        The world moves the robot as far as it can and says how far each wheel got; the
+        firmware's encoders count exactly that. Into an obstacle both wheels are held, and
+        stay held on every tick the firmware keeps driving into it (its HAL keeps sending
+        the drive's push), so the firmware's stall detection sees silent encoders."""
         now = time.monotonic()
         with self.lock:
             dt = min(max((now - self._last_tick) * self.time_scale, 1e-3), 0.1)
@@ -159,11 +165,11 @@ class HilRig:
             if not self._hist:
                 self._record(now - dt / self.time_scale)
             if self._wheels_take_dt:
-                _, _, blocked = self.world.move_wheels(d_left, d_right, dt)
+                ml, mr, blocked = self.world.move_wheels(d_left, d_right, dt)
             else:  # a world without the dt argument (BoxRoom)
-                _, _, blocked = self.world.move_wheels(d_left, d_right)
+                ml, mr, blocked = self.world.move_wheels(d_left, d_right)
             self._record(now)
-        return bool(blocked), bool(blocked)
+        return bool(blocked), bool(blocked), float(ml), float(mr)
 
     # --- lifecycle ---------------------------------------------------------------------
 

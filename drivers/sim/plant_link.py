@@ -1,22 +1,37 @@
 """World side of the firmware's plant link (hardware-in-the-loop, DESIGN.md).
 
 The firmware's simulated HAL (firmware/rp2040/hal_sim.py) sends one UDP datagram per
-control tick with the wheel travel of that tick, and reads back per-wheel blocked flags:
+control tick and the world answers each one (ASCII, one message per datagram, SI units):
 
     firmware -> world   W,<n>,<t_ms>,<d_left_m>,<d_right_m>,<duty_left>,<duty_right>
                         E,<t_ms>,<name>,<frame body>     (BOOT, DONE, WATCHDOG, FAULT ...)
-    world -> firmware   B,<n>,<blocked_left 0|1>,<blocked_right 0|1>
+    world -> firmware   B,<n>,<blocked_left 0|1>,<blocked_right 0|1>,<moved_left_m>,<moved_right_m>
+
+``n`` counts the firmware's ticks from 1. ``d_*`` is the travel each wheel's drive turns
+in that tick (intended travel): for a free wheel what its motor model turned; for a wheel
+the world holds, what the drive would turn it by from rest, so the world keeps seeing the
+robot push while the duty (``duty_*``, signed, -1..1) is applied. The answer to tick n
+carries the travel the world accepted (``moved_*``) and whether it holds each wheel. The
+HAL counts a free wheel's travel on its encoder at once and corrects it by
+``moved - counted`` when the answer arrives, so the encoders count exactly what the world
+accepted; a held wheel stands still, its encoder is silent and the firmware's stall
+detection ends the primitive (STALLED / BLOCKED). Zero intended travel (no drive, or a
+duty inside the motor's deadband) is no push: the world answers not blocked and the wheel
+is free again. A lost or late answer leaves what the encoders counted unchanged.
 
 `PlantLink` serves that on localhost from a thread and calls the user's
-``apply(d_left_m, d_right_m) -> (blocked_left, blocked_right)`` for every tick (the
-simulated apartment plugs ``SimWorld.move_wheels`` in here). Without a callback the wheels
-turn freely. It also keeps what a test needs to see the firmware from the outside: wheel
-travel totals, the newest duties, and events stamped with their local arrival time.
+``apply(d_left_m, d_right_m)`` for every tick (the HIL rig plugs ``SimWorld.move_wheels``
+in here). It returns ``(blocked_left, blocked_right, moved_left_m, moved_right_m)``, or
+just ``(blocked_left, blocked_right)``, meaning a blocked wheel moved 0 and a free one
+its whole travel. Without a callback the wheels turn freely. It also keeps what a test
+needs to see the firmware from the outside: the travel totals the world accepted, the
+newest duties, and events stamped with their local arrival time.
 """
 from __future__ import annotations
 
 import collections
 import logging
+import math
 import socket
 import threading
 import time
@@ -25,7 +40,8 @@ from typing import Callable, Deque, List, Optional, Tuple
 
 log = logging.getLogger(__name__)
 
-ApplyFn = Callable[[float, float], Tuple[bool, bool]]
+# apply(d_left_m, d_right_m) -> (bl, br) or (bl, br, moved_left_m, moved_right_m)
+ApplyFn = Callable[[float, float], Tuple]
 
 
 @dataclass(frozen=True)
@@ -38,6 +54,7 @@ class PlantTick:
     duty_left: float
     duty_right: float
     blocked: Tuple[bool, bool]
+    moved: Tuple[float, float] = (0.0, 0.0)   # m the world accepted
 
     @property
     def driven(self) -> bool:
@@ -152,26 +169,41 @@ class PlantLink:
     def _tick(self, now: float, f: List[str], peer) -> None:
         n, fw_ms = int(f[1]), int(f[2])
         dl, dr, ul, ur = float(f[3]), float(f[4]), float(f[5]), float(f[6])
-        blocked = (False, False)
+        if not all(math.isfinite(v) for v in (dl, dr, ul, ur)):
+            raise ValueError("non-finite travel or duty")
+        blocked, moved = (False, False), (dl, dr)
         if self.apply is not None:
             try:
-                bl, br = self.apply(dl, dr)
-                blocked = (bool(bl), bool(br))
+                blocked, moved = _answer(self.apply(dl, dr), dl, dr)
             except Exception:
-                # The world could not move the robot: say so (both blocked), keep serving.
+                # The world could not move the robot: say so (both held), keep serving.
                 self.apply_errors += 1
-                log.exception("plant link: apply(%g, %g) raised; reporting both wheels "
+                log.exception("plant link: apply(%g, %g) failed; reporting both wheels "
                               "blocked", dl, dr)
-                blocked = (True, True)
-        if not blocked[0]:
-            self.travel[0] += dl
-        if not blocked[1]:
-            self.travel[1] += dr
+                blocked, moved = (True, True), (0.0, 0.0)
+        self.travel[0] += moved[0]
+        self.travel[1] += moved[1]
+        reply = "B,%d,%d,%d,%.7f,%.7f" % (n, blocked[0], blocked[1], moved[0], moved[1])
         try:
-            self._sock.sendto(("B,%d,%d,%d" % (n, blocked[0], blocked[1])).encode(), peer)
+            self._sock.sendto(reply.encode(), peer)
         except OSError as exc:
             log.debug("plant link: reply to %s failed: %s", peer, exc)
         with self._cond:
             self.n_ticks += 1
-            self.ticks.append(PlantTick(now, n, fw_ms, dl, dr, ul, ur, blocked))
+            self.ticks.append(PlantTick(now, n, fw_ms, dl, dr, ul, ur, blocked, moved))
             self._cond.notify_all()
+
+
+def _answer(res: Tuple, dl: float, dr: float
+            ) -> Tuple[Tuple[bool, bool], Tuple[float, float]]:
+    """Normalise what apply() returned to ((blocked_l, blocked_r), (moved_l, moved_r))."""
+    if not isinstance(res, tuple) or len(res) not in (2, 4):
+        raise TypeError("apply() returned %r; expected (blocked_left, blocked_right) or "
+                        "(blocked_left, blocked_right, moved_left_m, moved_right_m)" % (res,))
+    bl, br = bool(res[0]), bool(res[1])
+    if len(res) == 2:
+        return (bl, br), (0.0 if bl else dl, 0.0 if br else dr)
+    ml, mr = float(res[2]), float(res[3])
+    if not (math.isfinite(ml) and math.isfinite(mr)):
+        raise ValueError("apply() returned non-finite travel %r" % (res,))
+    return (bl, br), (ml, mr)

@@ -17,6 +17,9 @@ What it exposes:
   sub-steps against the footprint (circle of robot.radius) and the obstacles lower than
   sim.robot_height; on contact the robot stops at the last pose outside every obstacle,
   the returned travel is what the wheels turned before contact and ``blocked`` is True.
+  A robot that keeps pushing into the obstacle gets zero travel and ``blocked`` on every
+  call; zero travel is no push (rest, not blocked). The HIL plant link relies on this: it
+  passes each firmware tick's intended travel and the encoders count what is returned.
   With ``dt`` the call also sets ``linear_velocity``, ``angular_velocity`` and
   ``linear_accel`` (what an IMU fake reads while the robot moves); a zero call rests.
 - ``lidar_scan(stamp) -> Scan``: one RPLIDAR A1 revolution in the LiDAR frame
