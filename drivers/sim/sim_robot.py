@@ -23,6 +23,7 @@ from typing import List, Optional
 
 import numpy as np
 
+from drivers.sim.encoder import TICKS_PER_REV  # the firmware's fwconfig value
 from drivers.sim.scene import Scene
 from drivers.sim.world import SimWorld
 from runtime.clock import Clock, VirtualClock
@@ -39,7 +40,6 @@ SETTLE_S = 0.04          # wheels at rest to DONE reported
 STALL_DETECT_S = 0.25    # firmware's stall detection after the wheels stop turning
 FORWARD_ACCEL = 0.6      # m/s^2 (firmware ramp)
 TURN_ACCEL = 6.0         # rad/s^2 of the body
-TICKS_PER_REV = 1400     # quadrature ticks per wheel revolution (firmware fwconfig)
 IMU_BUFFER = 4096
 
 
