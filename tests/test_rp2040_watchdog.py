@@ -1,8 +1,9 @@
 """Safety when the host side disappears, and reconnecting when the board does.
 
-Real time (time_scale 1): the watchdog latency is measured here, from the moment the
-driver side dies to the first plant-link tick on which the firmware no longer drives the
-wheels. Bound: watchdog (300 ms) + 200 ms.
+Real time (time_scale 1). The stop is measured twice: by the firmware's own report (the
+frame age in its WATCHDOG event, on its clock: watchdog + a few control periods), and from
+the moment the driver side dies to the first plant-link tick on which the firmware no
+longer drives the wheels (real time on two loaded cores: watchdog + 400 ms).
 """
 import asyncio
 import os
@@ -23,7 +24,8 @@ from runtime.types import Outcome, Primitive
 pytestmark = [pytest.mark.firmware, pytest.mark.hil, pytest.mark.timeout(60)]
 
 WATCHDOG_S = 0.300
-BOUND_S = WATCHDOG_S + 0.200
+BOUND_S = WATCHDOG_S + 0.400          # real time, robust under load
+FW_AGE_BOUND_MS = 300 + 100           # firmware clock: watchdog + ten control periods
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 CLIENT = r"""
@@ -36,7 +38,7 @@ from runtime.types import Primitive
 async def main():
     link = Rp2040Link(sys.argv[1], Rp2040Config(), RealClock())
     await link.connect()
-    task = asyncio.ensure_future(link.execute(Primitive.forward(1.5)))
+    task = asyncio.ensure_future(link.execute(Primitive.forward(1.0)))
     print("started", flush=True)
     print(await task, flush=True)
 
@@ -67,6 +69,28 @@ def _stop_latency(plant, t_dead):
     return first - t_dead
 
 
+def _watchdog_age_ms(plant):
+    """The frame age the firmware reported when its watchdog tripped (EVT,0,WATCHDOG,AGE)."""
+    assert plant.wait_for(lambda p: p.events_named("EVT"), 2.0)
+    evt = [e for e in plant.events_named("EVT") if "WATCHDOG" in e.detail]
+    assert evt, plant.events_named("EVT")
+    return int(evt[-1].detail.split(",")[-1])
+
+
+def _stays_stopped(plant, ticks=30):
+    """Wait (on plant ticks, not wall time) until the wheels are at rest, then check that
+    `ticks` further control ticks bring no driven tick and no travel."""
+    assert plant.wait_for(lambda p: len(p.ticks) >= 3 and all(
+        not t.driven and t.d_left == 0.0 and t.d_right == 0.0
+        for t in list(p.ticks)[-3:]), 5.0), "the wheels never came to rest"
+    travel, n0 = tuple(plant.travel), plant.n_ticks
+    assert plant.wait_for(lambda p: p.n_ticks >= n0 + ticks, 5.0)
+    recent = list(plant.ticks)[-ticks:]
+    assert not any(t.driven for t in recent)
+    assert tuple(plant.travel) == travel
+    return travel
+
+
 def _driving(plant):
     return plant.wait_for(lambda p: p.last_tick() is not None and p.last_tick().driven
                           and p.travel[0] > 0.03, 10.0)
@@ -92,13 +116,11 @@ def test_killed_client_process_stops_motors_within_watchdog(sim, plant):
     assert "WATCHDOG" in plant.events_named("EVT")[-1].detail
     done = [e for e in plant.events_named("DONE") if "watchdog" in e.detail]
     assert done and ",aborted," in done[-1].detail
-    # The wheels stay stopped.
+    assert _watchdog_age_ms(plant) <= FW_AGE_BOUND_MS
+    # The wheels stay stopped, after coasting only a little.
     travel = tuple(plant.travel)
-    time.sleep(0.3)
-    later = tuple(plant.travel)
-    time.sleep(0.2)
-    assert tuple(plant.travel) == later
-    assert later[0] - travel[0] < 0.02       # only coasting after the stop
+    rest = _stays_stopped(plant)
+    assert rest[0] - travel[0] < 0.02
 
 
 def test_closed_port_stops_motors_within_watchdog(sim, plant):
@@ -122,6 +144,9 @@ def test_closed_port_stops_motors_within_watchdog(sim, plant):
     assert latency is not None and latency < BOUND_S, latency
     # Nothing before the watchdog period elapsed stopped it: the last heartbeat was fresh.
     assert latency > WATCHDOG_S - 0.15
+    age = _watchdog_age_ms(plant)
+    assert 300 <= age <= FW_AGE_BOUND_MS, age
+    _stays_stopped(plant)
 
 
 async def test_reconnects_when_the_device_disappears_and_returns(tmp_path, plant):

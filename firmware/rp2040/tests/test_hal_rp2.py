@@ -176,8 +176,13 @@ def test_hardware_watchdog_fed_each_control_step():
 
 def test_leave_to_repl_with_wdt_flags_and_resets():
     import os
+    import random
+    import time
     here = os.getcwd()
-    os.chdir("/tmp")
+    # A directory of our own: parallel runs must not see (or remove) each other's flag.
+    tmp = "/tmp/grip-fw-hal-%d-%d" % (time.ticks_us(), random.getrandbits(24))
+    os.mkdir(tmp)
+    os.chdir(tmp)
     try:
         hal = _hal(hw_wdt_ms=1000)
         hal.set_duty(0.5, 0.5)
@@ -198,3 +203,6 @@ def test_leave_to_repl_with_wdt_flags_and_resets():
             pass
     finally:
         os.chdir(here)
+        for name in os.listdir(tmp):
+            os.remove(tmp + "/" + name)
+        os.rmdir(tmp)
