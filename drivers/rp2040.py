@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Tuple
 
 from runtime.clock import Clock
+from runtime.odometry import wheel_odometry
 from runtime.primitive_limits import PrimitiveLimits, rejected
 from runtime.robot import RobotError
 from runtime.types import Outcome, Pose, Primitive, PrimitiveKind, PrimitiveResult
@@ -139,13 +140,7 @@ class FirmwareInfo:
 def odometry(ticks_left: int, ticks_right: int, info: FirmwareInfo) -> Pose:
     """Displacement of a differential drive from wheel ticks, in the start pose's frame."""
     m = info.metres_per_tick
-    dl, dr = ticks_left * m, ticks_right * m
-    ds = 0.5 * (dl + dr)
-    dth = (dr - dl) / info.wheel_base
-    if abs(dth) < 1e-9:
-        return Pose(ds, 0.0, 0.0)
-    # Constant-curvature arc.
-    return Pose(ds * math.sin(dth) / dth, ds * (1.0 - math.cos(dth)) / dth, dth)
+    return wheel_odometry(ticks_left * m, ticks_right * m, info.wheel_base)
 
 
 def _kv(fields: List[str]) -> Dict[str, Any]:

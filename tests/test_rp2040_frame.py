@@ -103,3 +103,26 @@ def test_malformed_done_body_is_an_error_result_not_a_raise(body):
     link.info = None
     r = link._result(Primitive.forward(0.1), "DONE,5,done,1,2,3,ok".split(","))
     assert r.outcome is Outcome.ERROR and "geometry" in r.detail
+
+
+def test_one_odometry_for_sim_and_hardware():
+    # rp2040.odometry (firmware ticks) and SimRobot._odom (simulated encoders) are the same
+    # runtime.odometry.wheel_odometry: equal for equal wheel travel, heading wrapped.
+    from drivers.sim.sim_robot import SimRobot
+    from drivers.sim.simple_scenes import room_scene
+    from runtime.config import Settings
+    from runtime.odometry import wheel_odometry
+    s = Settings()
+    s.robot.wheel_base, s.robot.wheel_radius = INFO.wheel_base, INFO.wheel_radius
+    robot = SimRobot(s, scene=room_scene(depth=4.0, width=4.0), noise=False)
+    m = INFO.metres_per_tick
+    for tl, tr in ((686, 686), (-647, 647), (300, 900), (-2000, 2000), (5, -700)):
+        hw = odometry(tl, tr, INFO)
+        sim = robot._odom(tl * m, tr * m)
+        assert hw == sim, (tl, tr, hw, sim)
+        assert -math.pi <= hw.theta < math.pi
+    # Opposite travel of 0.75 turn per wheel around a 0.12 m base: +3pi/2 wraps to -pi/2.
+    p = wheel_odometry(-0.75 * math.pi * 0.12, 0.75 * math.pi * 0.12, 0.12)
+    assert p.theta == pytest.approx(-0.5 * math.pi)
+    with pytest.raises(ValueError):
+        wheel_odometry(0.1, 0.1, 0.0)

@@ -28,6 +28,7 @@ from drivers.sim.scene import Scene
 from drivers.sim.world import SimWorld
 from runtime.clock import Clock, VirtualClock
 from runtime.config import Settings
+from runtime.odometry import wheel_odometry
 from runtime.primitive_limits import PrimitiveLimits, check_primitive
 from runtime.robot import Robot, RobotError
 from runtime.types import (Frame, ImuSample, Outcome, Pose, Primitive, PrimitiveKind,
@@ -262,12 +263,7 @@ class SimRobot(Robot):
 
     def _odom(self, ml: float, mr: float) -> Pose:
         """Encoder dead reckoning over the primitive, in the start frame."""
-        b = self.settings.robot.wheel_base
-        ds, dth = 0.5 * (ml + mr), (mr - ml) / b
-        if abs(dth) < 1e-9:
-            return Pose(ds, 0.0, 0.0)
-        r = ds / dth
-        return Pose(r * math.sin(dth), r * (1.0 - math.cos(dth)), wrap_angle(dth))
+        return wheel_odometry(ml, mr, self.settings.robot.wheel_base)
 
     def _ticks(self, ml: float, mr: float):
         k = TICKS_PER_REV / (2.0 * math.pi * self.settings.robot.wheel_radius)
