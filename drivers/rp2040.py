@@ -17,6 +17,12 @@ with the SAME sequence number (`retries` times, every `ack_timeout_s`); the firm
 acknowledges a repeat again but never executes it twice. When the port fails (USB device
 gone) or the firmware falls silent, in-flight commands end with Outcome.ERROR and the link
 keeps trying to reopen the port and HELLO again until it is back or closed.
+
+Motion safety: a primitive is checked against runtime/primitive_limits.py (the same check
+and detail as SimRobot) before anything is sent; a cancelled execute() sends STOP before
+re-raising; a FWD/ROT never acknowledged is stopped and then resolved through its DONE or
+STAT `lm` (PROTOCOL.md "Sequence numbers and retries"), so the result never says the robot
+is still while it may be moving.
 """
 from __future__ import annotations
 
