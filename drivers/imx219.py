@@ -13,9 +13,10 @@ pipeline can end in appsink and be opened with cv2.CAP_GSTREAMER instead
 of gst-launch: the same pipe, the same raw format, the same read path.
 
 A reader thread keeps only the newest frame (LatestBridge): a slow consumer gets fresh
-frames, never a backlog. When the pipeline dies (EOF, short read, process exit) or goes
-silent for `stall_timeout_s`, it is killed and started again after a back-off; a file
-source loops when it reaches its end.
+frames, never a backlog. When the pipeline dies (EOF, short read, process exit) it is
+started again after a back-off; a file source loops when it reaches its end. A source
+silent for `stall_timeout_s` (a hung pipe, or an OpenCV read or open that never returns)
+has its reader abandoned and a fresh one started (see the thread notes in Camera).
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ import logging
 import os
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import threading
@@ -78,6 +80,14 @@ def opencv_has_gstreamer() -> bool:
         if line.strip().startswith("GStreamer:"):
             return "YES" in line
     return False
+
+
+def _is_fifo(path: str) -> bool:
+    """A named pipe another process writes a video stream into is a file source too."""
+    try:
+        return stat.S_ISFIFO(os.stat(path).st_mode)
+    except OSError:
+        return False
 
 
 class PipeReader:
@@ -201,7 +211,9 @@ class Camera:
         self.restarts = 0
         self.state = "stopped"
         self.last_error = ""
-        self._kill_reason = ""
+        self._gen = 0  # reader generation: frames from an older one are dropped
+        self._reader_thread: Optional[threading.Thread] = None
+        self._abandoned: List[threading.Thread] = []
         self.transport = self._transport()
 
     def _transport(self) -> str:
@@ -235,8 +247,9 @@ class Camera:
             return CaptureReader(csi_pipeline(c, sink), c.width, c.height, cv2.CAP_GSTREAMER)
         if c.source == "v4l2":
             return CaptureReader(c.device, c.width, c.height, cv2.CAP_V4L2)
-        if not os.path.isfile(c.device):
-            raise OSError("video file %s not found" % c.device)
+        if not (os.path.isfile(c.device) or _is_fifo(c.device)):
+            raise OSError("video file %s not found (expected a file or a named pipe)"
+                          % c.device)
         return CaptureReader(c.device, c.width, c.height,
                              pace_s=1.0 / (c.fps * self.time_scale))
 
@@ -249,7 +262,6 @@ class Camera:
             self._stop.clear()
             self._thread = threading.Thread(target=self._run, name="camera", daemon=True)
             self._thread.start()
-            threading.Thread(target=self._watchdog, name="camera-watchdog", daemon=True).start()
 
     async def next_frame(self, timeout: Optional[float] = None) -> Frame:
         return await self.frames.next(timeout)
@@ -260,72 +272,135 @@ class Camera:
         return getattr(r, "pid", -1) if r is not None else -1
 
     def close(self) -> None:
+        """Stop streaming. Returns promptly even when a capture read is blocked: that
+        reader is abandoned (a daemon thread) and closes its source if it ever returns."""
         self._stop.set()
-        self._kill_reader()
+        with self._reader_lock:
+            gen = self._gen
+        self._abandon(gen)
         if self._thread is not None:
             self._thread.join(timeout=3.0)
             self._thread = None
+        t = self._reader_thread
+        if t is not None:
+            t.join(timeout=1.0)  # a reader that is not stuck finishes its read and exits
+            if t.is_alive():
+                log.warning("camera reader is blocked in the driver; abandoned (daemon)")
+                self._abandoned.append(t)
+            self._reader_thread = None
         self.state = "stopped"
 
     def status(self) -> Dict[str, Any]:
         return {"state": self.state, "source": self.config.source, "transport": self.transport,
                 "size": [self.config.width, self.config.height], "frames": self.seq,
-                "restarts": self.restarts, "last_error": self.last_error}
+                "restarts": self.restarts, "last_error": self.last_error,
+                "abandoned_readers": sum(1 for t in self._abandoned if t.is_alive())}
 
     # --- threads -----------------------------------------------------------------------
+    #
+    # The supervisor (_run) starts one reader thread per attempt, numbered by a generation
+    # counter, and watches it: a reader that ends is restarted after the back-off; one
+    # silent for stall_timeout_s (a blocked pipe read, a cv2 VideoCapture.read() or open
+    # that never returns) is abandoned: the generation moves on, so anything it reads later
+    # is dropped, a pipeline child is killed, and a fresh reader starts after the
+    # back-off. A blocked OpenCV capture is not released from here: cv2 is not
+    # thread-safe, and releasing under a read in progress can crash the process; the
+    # stuck thread (a daemon) releases its own capture if its read ever returns. At most MAX_ABANDONED stuck readers are kept
+    # before the camera stops starting new ones ("stalled"): each may hold the device, and
+    # OpenCV's FFmpeg backend opens one capture at a time, so a hung open queues the rest.
+
+    MAX_ABANDONED = 3
 
     def _run(self) -> None:
+        warned_stuck = False
         while not self._stop.is_set():
-            reader = None
-            try:
-                self.state = "starting"
-                reader = self._open()
+            self._abandoned = [t for t in self._abandoned if t.is_alive()]
+            if len(self._abandoned) >= self.MAX_ABANDONED:
+                self.state = "stalled"
+                msg = ("%d camera readers are blocked in the driver and never returned; "
+                       "not opening another until one does" % len(self._abandoned))
+                if not warned_stuck:
+                    log.error("%s", msg)
+                    warned_stuck = True
+                self.last_error = msg
+                self._stop.wait(max(self.restart_backoff_s, 0.25))
+                continue
+            warned_stuck = False
+            self.state = "starting"
+            done = threading.Event()
+            with self._reader_lock:
+                self._gen += 1
+                gen = self._gen
+            self._last_frame_mono = time.monotonic()
+            t = threading.Thread(target=self._read_loop, args=(gen, done), daemon=True,
+                                 name="camera-reader-%d" % gen)
+            self._reader_thread = t
+            t.start()
+            while not done.wait(0.1) and not self._stop.is_set():
+                silent = time.monotonic() - self._last_frame_mono
+                if silent > self.stall_timeout_s:
+                    self._note("camera silent for %.1f s: reader abandoned and restarted"
+                               % self.stall_timeout_s)
+                    self._abandon(gen)
+                    if t.is_alive():
+                        self._abandoned.append(t)
+                    break
+            if self._stop.is_set():
+                break
+            self.state = "restarting"
+            self.restarts += 1
+            self._stop.wait(self.restart_backoff_s)
+
+    def _read_loop(self, gen: int, done: threading.Event) -> None:
+        reader = None
+        try:
+            reader = self._open()
+            with self._reader_lock:
+                if gen != self._gen:
+                    return  # abandoned while opening (the finally closes it)
+                self._reader = reader
+            while True:
+                img = reader.read()
+                if img is None:
+                    break
                 with self._reader_lock:
-                    self._reader = reader
-                self._last_frame_mono = time.monotonic()
-                while not self._stop.is_set():
-                    img = reader.read()
-                    if img is None:
-                        break
+                    if gen != self._gen:
+                        return  # abandoned: a late frame from a stuck read is dropped
                     self._last_frame_mono = time.monotonic()
                     self.state = "streaming"
                     self.seq += 1
                     self.frames.publish(Frame(self.clock.now(), img, self.seq))
-                if not self._stop.is_set():
-                    err = getattr(reader, "last_stderr", "")
-                    why, self._kill_reason = self._kill_reason, ""
-                    self._note(why or "camera source ended%s" % (": " + err if err else ""))
-            except Exception as exc:  # a failed start is retried, never fatal
+            if gen == self._gen and not self._stop.is_set():
+                err = getattr(reader, "last_stderr", "")
+                self._note("camera source ended%s" % (": " + err if err else ""))
+        except Exception as exc:  # a failed start is retried, never fatal
+            if gen == self._gen and not self._stop.is_set():
                 self._note("camera source failed to start: %s" % exc)
-            finally:
-                with self._reader_lock:
+        finally:
+            with self._reader_lock:
+                if self._reader is reader:
                     self._reader = None
-                if reader is not None:
-                    try:
-                        reader.close()
-                    except Exception:
-                        pass
-            if not self._stop.is_set():
-                self.state = "restarting"
-                self.restarts += 1
-                self._stop.wait(self.restart_backoff_s)
+            if reader is not None:
+                try:
+                    reader.close()  # in this thread: never concurrent with its read()
+                except Exception:
+                    pass
+            if gen != self._gen and not self._stop.is_set():
+                log.info("abandoned camera reader %d returned and closed its source", gen)
+            done.set()
 
     def _note(self, msg: str) -> None:
         if msg != self.last_error:
             log.warning("%s; restarting in %.1f s", msg, self.restart_backoff_s)
         self.last_error = msg
 
-    def _watchdog(self) -> None:
-        while not self._stop.wait(0.25):
-            if self.state in ("streaming", "starting") and \
-                    time.monotonic() - self._last_frame_mono > self.stall_timeout_s:
-                self._kill_reason = "camera silent for %.1f s: killed" % self.stall_timeout_s
-                self._last_frame_mono = time.monotonic()
-                self._kill_reader()
-
-    def _kill_reader(self) -> None:
+    def _abandon(self, gen: int) -> None:
+        """Make reader `gen` stale (its frames are dropped from now on) and kill its
+        pipeline child, which ends a blocked pipe read; an OpenCV read is left to return."""
         with self._reader_lock:
-            reader = self._reader
+            if self._gen == gen:
+                self._gen += 1
+            reader, self._reader = self._reader, None
         if isinstance(reader, PipeReader) and reader.proc.poll() is None:
             try:
                 os.killpg(reader.proc.pid, signal.SIGKILL)
