@@ -72,7 +72,8 @@ class ImuConfig:
                       lo=0, hi=63)
     address: int = _f(0x68, "MPU-9250 I2C address (0x68, or 0x69 with AD0 high)",
                       choices=(0x68, 0x69))
-    rate_hz: float = _f(100.0, "sample rate", lo=1.0, hi=1000.0, unit="Hz")
+    rate_hz: float = _f(100.0, "sample rate: 1 kHz / (1 + SMPLRT_DIV), SMPLRT_DIV 0..255, "
+                        "so 3.91 Hz at the least", lo=3.91, hi=1000.0, unit="Hz")
     gyro_range_dps: int = _f(500, "gyro full-scale range", choices=(250, 500, 1000, 2000),
                              unit="deg/s")
     accel_range_g: int = _f(4, "accelerometer full-scale range", choices=(2, 4, 8, 16), unit="g")

@@ -236,3 +236,31 @@ def test_an_independent_driver_reads_the_register_fake_too():
     _, _, (mx, my, mz), _ = motion()
     assert (hx, hy, hz) == (pytest.approx(my, abs=0.3), pytest.approx(mx, abs=0.3),
                             pytest.approx(-mz, abs=0.3))
+
+
+def test_config_rate_bound_is_what_the_driver_accepts(tmp_path):
+    from runtime.config import parse_file
+    from runtime.cli import main as grip
+    # below the MPU-9250's slowest rate (SMPLRT_DIV 255: 1000 / 256 = 3.906 Hz)
+    for bad in (1.0, 3.5, 3.9):
+        path = tmp_path / "imu.toml"
+        path.write_text("[hardware.imu]\nrate_hz = %r\n" % bad)
+        _, problems = parse_file(str(path))
+        assert [p.path for p in problems] == ["hardware.imu.rate_hz"], problems
+        assert "[3.91, 1000] Hz" in problems[0].expected
+        assert grip(["config", "check", str(path)]) != 0
+    # every rate the config accepts, the driver configures, within one divider step
+    lo = ImuConfig.__dataclass_fields__["rate_hz"].metadata["lo"]
+    hi = ImuConfig.__dataclass_fields__["rate_hz"].metadata["hi"]
+    rates = list(np.geomspace(lo, hi, 400)) + [lo, hi, 3.92, 999.9]
+    for rate in rates:
+        path = tmp_path / "ok.toml"
+        path.write_text("[hardware.imu]\nrate_hz = %r\n" % float(rate))
+        settings, problems = parse_file(str(path))
+        assert problems == [], rate
+        bus = Mpu9250Bus(Motion(), now=SimTime().now)
+        imu = Mpu9250(bus, settings.hardware.imu)
+        assert 0 <= imu.smplrt_div <= 255
+        assert imu.rate_hz == pytest.approx(1000.0 / (1 + imu.smplrt_div))
+        assert abs(1000.0 / imu.rate_hz - 1000.0 / rate) <= 0.5 + 1e-9, rate
+    assert grip(["config", "check", str(path)]) == 0
