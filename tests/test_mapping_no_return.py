@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from mapping_scenes import box, cast
+from mapping_scenes import cast
 from runtime.config import MappingConfig
 from runtime.mapping.frontiers import OCCUPIED
 from runtime.mapping.grid import SemanticGrid
@@ -55,7 +55,6 @@ def test_classification_of_no_return_runs():
     closed = np.zeros(360, bool)
     closed[100:140] = True          # a wall
     closed[250] = True              # a lone return in open space
-    closed[200] = False
     out = open_no_return_beams(ang, closed, math.radians(5.0))
     assert out.dtype == np.uint8
     assert not out[closed].any()
