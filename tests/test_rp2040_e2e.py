@@ -346,7 +346,6 @@ async def test_rejected_primitive_is_the_same_error_as_on_sim_robot(link, plant)
     link.limits = PrimitiveLimits.from_nav(settings.nav)
     robot = SimRobot(settings, scene=room_scene(depth=6.0, width=6.0), noise=False)
     await robot.start()
-    sent = link.counters["sent"]
     try:
         for p in _BAD:
             hw, sim = await link.execute(p), await robot.execute(p)
@@ -354,12 +353,14 @@ async def test_rejected_primitive_is_the_same_error_as_on_sim_robot(link, plant)
             assert hw.detail == sim.detail and hw.detail.startswith("rejected: "), (hw, sim)
         # Both accept the limits themselves.
         for p in (Primitive.rotate(math.pi), Primitive.forward(-0.05)):
-            assert (await link.execute(p)).outcome is Outcome.DONE
-            assert (await robot.execute(p)).outcome is not Outcome.ERROR
+            hw, sim = await link.execute(p), await robot.execute(p)
+            assert hw.outcome is Outcome.DONE, (p, hw)
+            assert sim.outcome is not Outcome.ERROR, (p, sim)
     finally:
         await robot.close()
     st = await link.query_status()
-    assert st["motions"] == 2 and st["nak"] == 0
+    # Nothing of the refused ones reached the firmware: no NAK, only the two motions.
+    assert st["motions"] == 2 and st["nak"] == 0, st
 
 
 async def test_firmware_limits_stay_a_second_line_of_defence(link, plant):
