@@ -8,7 +8,6 @@ small room with a wall 6 cm ahead of the robot.
 from __future__ import annotations
 
 import asyncio
-import math
 import socket
 
 import pytest

@@ -237,6 +237,25 @@ def imu_fill(omega, accel_x, v, theta, h0, z, sig, gbias, abias, hard, acc, gyro
 
 
 @njit(cache=True)
+def _span_meets_z(t0, t1, tend, oz, slope, zlo, zhi):
+    """Does the part of a ray inside [t0, t1], clipped to [0, tend], pass between the
+    heights zlo and zhi (the ray climbs `slope` metres per metre from height oz)?"""
+    if t1 < t0:
+        return False
+    if t0 < 0.0:
+        t0 = 0.0
+    if t1 > tend:
+        t1 = tend
+    if t1 <= t0:
+        return False
+    za = oz + slope * t0
+    zb = oz + slope * t1
+    if za > zb:
+        za, zb = zb, za
+    return zb >= zlo and za <= zhi
+
+
+@njit(cache=True)
 def segment_blocked(ox, oy, oz, tx, ty, tz, boxes, box_owner, circles, circle_owner, skip):
     """True when a primitive (not owned by `skip`) cuts the 3D segment o -> t."""
     ddx = tx - ox
@@ -253,38 +272,14 @@ def segment_blocked(ox, oy, oz, tx, ty, tz, boxes, box_owner, circles, circle_ow
             continue
         b = boxes[j]
         t0, t1, axis = _ray_box(ox, oy, dx, dy, b)
-        if t1 < t0:
-            continue
-        if t0 < 0.0:
-            t0 = 0.0
-        if t1 > tend:
-            t1 = tend
-        if t1 <= t0:
-            continue
-        za = oz + slope * t0
-        zb = oz + slope * t1
-        if za > zb:
-            za, zb = zb, za
-        if zb >= b[B_ZLO] and za <= b[B_ZHI]:
+        if _span_meets_z(t0, t1, tend, oz, slope, b[B_ZLO], b[B_ZHI]):
             return True
     for j in range(circles.shape[0]):
         if circle_owner[j] == skip:
             continue
         cc = circles[j]
         t0, t1 = _ray_circle(ox, oy, dx, dy, cc[C_CX], cc[C_CY], cc[C_R])
-        if t1 < t0:
-            continue
-        if t0 < 0.0:
-            t0 = 0.0
-        if t1 > tend:
-            t1 = tend
-        if t1 <= t0:
-            continue
-        za = oz + slope * t0
-        zb = oz + slope * t1
-        if za > zb:
-            za, zb = zb, za
-        if zb >= cc[C_ZLO] and za <= cc[C_ZHI]:
+        if _span_meets_z(t0, t1, tend, oz, slope, cc[C_ZLO], cc[C_ZHI]):
             return True
     return False
 
