@@ -30,10 +30,27 @@ class _Formatter(logging.Formatter):
         return text
 
 
+class _CurrentStderr:
+    """Writes to whatever sys.stderr is at the time of writing, not at setup: a handler
+    that kept the setup-time object would write to a closed stream once that object is
+    replaced (pytest's capture, a daemon that reopens its stderr)."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+    def isatty(self) -> bool:
+        return hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
+
+
 def setup_logging(level: str = "INFO", color: str = "auto",
                   stream: Optional[object] = None) -> None:
-    """Install the one root handler (idempotent: calling again reconfigures it)."""
-    stream = stream or sys.stderr
+    """Install the one root handler (idempotent: calling again reconfigures it).
+
+    With no stream, records go to the current sys.stderr."""
+    stream = stream or _CurrentStderr()
     tty = hasattr(stream, "isatty") and stream.isatty()
     under_journald = bool(os.environ.get("JOURNAL_STREAM"))
     colour = color == "always" or (color == "auto" and tty and not under_journald)

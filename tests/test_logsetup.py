@@ -53,3 +53,13 @@ def test_setup_is_idempotent():
     setup_logging("INFO", stream=stream)
     logging.getLogger("grip.test").info("once")
     assert stream.getvalue().count("once") == 1
+
+
+def test_default_stream_follows_sys_stderr(monkeypatch):
+    first, second = io.StringIO(), io.StringIO()
+    monkeypatch.setattr("sys.stderr", first)
+    setup_logging("INFO")
+    first.close()                        # e.g. a test's captured stderr, gone
+    monkeypatch.setattr("sys.stderr", second)
+    logging.getLogger("grip.test").warning("still heard")
+    assert second.getvalue() == "WARNING grip.test: still heard\n"
