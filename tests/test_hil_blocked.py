@@ -2,13 +2,16 @@
 travel the world accepted, and the firmware's stall detection ends the primitive.
 
 Three levels: the plant link's wire protocol from a Python "firmware"; the real firmware
-(MicroPython) against the reviewer's wall stub; and HardwareRobot on the HIL rig in a
-small room with a wall 6 cm ahead of the robot.
+(MicroPython) against the reviewer's wall stub, a slow world and a silent one (the plant
+link is authoritative: no answer, no counted travel); and HardwareRobot on the HIL rig in
+a small room with a wall 6 cm ahead of the robot.
 """
 from __future__ import annotations
 
 import asyncio
 import socket
+import threading
+import time
 
 import pytest
 
@@ -153,6 +156,100 @@ async def test_firmware_reports_blocked_at_a_wall_with_silent_encoders():
     driven = [t for t in plant.ticks if t.driven]
     assert len(driven) > 10
     assert all(t.d_left > 0 and t.d_right > 0 and t.blocked == (True, True) for t in driven)
+
+
+class _SlowWall:
+    """A wall 30 mm ahead that takes SLOW_S real time to answer every tick (a loaded world).
+
+    It accepts travel up to the wall and holds both wheels while they push into it."""
+
+    SLOW_S = 0.04
+
+    def __init__(self, gap_m: float = 0.03) -> None:
+        self.x = 0.0
+        self.gap = gap_m
+
+    def apply(self, dl, dr):
+        time.sleep(self.SLOW_S)
+        want = 0.5 * (dl + dr)
+        if want == 0.0:
+            return False, False, 0.0, 0.0
+        step = min(want, self.gap - self.x)
+        self.x += step
+        held = step < want
+        return held, held, step, step
+
+
+async def _forward(plant_address: str, distance: float, scale: float):
+    sim = FirmwareSim(plant=plant_address, time_scale=scale)
+    sim.start()
+    try:
+        link = Rp2040Link(sim.path, Rp2040Config(), RealClock(scale))
+        await link.connect()
+        try:
+            return await link.execute(Primitive.forward(distance)), link.info.metres_per_tick
+        finally:
+            await link.close()
+    finally:
+        sim.close()
+
+
+async def test_slow_world_still_ends_at_the_wall_with_true_ticks():
+    # Each answer takes 40 ms: the firmware waits for it and counts only what the world
+    # accepted, so it cannot reach its target on travel that never happened.
+    wall = _SlowWall()
+    with PlantLink(wall.apply) as plant:
+        r, m_per_tick = await _forward(plant.address, 0.10, SCALE)
+    assert r.outcome in (Outcome.BLOCKED, Outcome.STALLED), r
+    assert not r.ok
+    assert plant.travel == pytest.approx([0.03, 0.03], abs=1e-9)
+    for w in (0, 1):
+        # The encoders count what the world accepted: within one tick of it, never more.
+        assert r.ticks[w] * m_per_tick <= plant.travel[w] + 1e-9, r
+        assert r.ticks[w] * m_per_tick == pytest.approx(plant.travel[w], abs=m_per_tick), r
+    assert r.odom.x == pytest.approx(0.03, abs=0.002), r
+
+
+class _SilentWorld:
+    """A plant-link address where the world hears every datagram and answers none."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.address = "%s:%d" % self.sock.getsockname()[:2]
+        self.datagrams: list = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._listen, daemon=True)
+        self._thread.start()
+
+    def _listen(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.datagrams.append(self.sock.recv(512).decode().split(","))
+            except socket.timeout:
+                continue
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self.sock.close()
+
+
+async def test_silent_world_means_no_counted_motion_and_a_failed_primitive():
+    world = _SilentWorld()
+    try:
+        r, _ = await _forward(world.address, 0.10, 1.0)
+    finally:
+        world.close()
+    # The drive was on, but no travel was ever accepted: no phantom motion.
+    assert not r.ok and r.outcome in (Outcome.STALLED, Outcome.BLOCKED), r
+    assert r.ticks == (0, 0) and r.odom.x == 0.0, r
+    driven = [d for d in world.datagrams if d[0] == "W" and float(d[5]) != 0.0]
+    assert driven and all(float(d[3]) > 0.0 for d in driven), world.datagrams[-5:]
+    # The firmware said the world stopped answering (once per run of timeouts).
+    timeouts = [d for d in world.datagrams if d[0] == "E" and d[2:4] == ["PLANT", "TIMEOUT"]]
+    assert len(timeouts) == 1, timeouts
 
 
 # --- HardwareRobot on the HIL rig: a wall 6 cm ahead -------------------------------------

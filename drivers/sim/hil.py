@@ -11,8 +11,10 @@ them with the real drivers:
     RP2040   the real firmware in the MicroPython unix port on a pty (FirmwareSim,
              symlink <workdir>/ttyRP2040) whose simulated HAL closes its control loop
              through the PlantLink: each control tick's intended wheel travel goes
-             to world.move_wheels, the encoders count the travel the world accepted,
-             and a robot driving into an obstacle has its wheels held (stall)
+             to world.move_wheels, the firmware waits for the answer and its encoders
+             count only the travel the world accepted (a world that does not answer
+             stalls the robot), and a robot driving into an obstacle has its wheels
+             held (stall)
 
 SimWorld is not thread-safe and four threads touch it (plant link, LiDAR, IMU, frame
 server), so every access goes through one lock. The world's sensor models add the
@@ -154,9 +156,11 @@ class HilRig:
         """Plant-link callback: one firmware control tick of intended wheel travel.
 
         The world moves the robot as far as it can and says how far each wheel got; the
-        firmware's encoders count exactly that. Into an obstacle both wheels are held, and
-        stay held on every tick the firmware keeps driving into it (its HAL keeps sending
-        the drive's push), so the firmware's stall detection sees silent encoders."""
+        firmware waits for this answer every control tick and its encoders count exactly
+        that, so nothing slow may run here or hold the lock for long. Into an obstacle
+        both wheels are held, and stay held on every tick the firmware keeps driving into
+        it (its HAL keeps sending the drive's push), so the firmware's stall detection
+        sees silent encoders."""
         now = time.monotonic()
         with self.lock:
             dt = min(max((now - self._last_tick) * self.time_scale, 1e-3), 0.1)

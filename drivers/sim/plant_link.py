@@ -4,24 +4,32 @@ The firmware's simulated HAL (firmware/rp2040/hal_sim.py) sends one UDP datagram
 control tick and the world answers each one (ASCII, one message per datagram, SI units):
 
     firmware -> world   W,<n>,<t_ms>,<d_left_m>,<d_right_m>,<duty_left>,<duty_right>
-                        E,<t_ms>,<name>,<frame body>     (BOOT, DONE, WATCHDOG, FAULT ...)
+                        E,<t_ms>,<name>,<frame body>     (BOOT, DONE, WATCHDOG, FAULT, PLANT ...)
     world -> firmware   B,<n>,<blocked_left 0|1>,<blocked_right 0|1>,<moved_left_m>,<moved_right_m>
 
 ``n`` counts the firmware's ticks from 1. ``d_*`` is the travel each wheel's drive turns
 in that tick (intended travel): for a free wheel what its motor model turned; for a wheel
 the world holds, what the drive would turn it by from rest, so the world keeps seeing the
 robot push while the duty (``duty_*``, signed, -1..1) is applied. The answer to tick n
-carries the travel the world accepted (``moved_*``) and whether it holds each wheel. The
-HAL counts a free wheel's travel on its encoder at once and corrects it by
-``moved - counted`` when the answer arrives, so the encoders count exactly what the world
-accepted; a held wheel stands still, its encoder is silent and the firmware's stall
-detection ends the primitive (STALLED / BLOCKED). Zero intended travel (no drive, or a
-duty inside the motor's deadband) is no push: the world answers not blocked and the wheel
-is free again. A lost or late answer leaves what the encoders counted unchanged.
+carries the travel the world accepted (``moved_*``) and whether it holds each wheel.
+
+The world is authoritative. The HAL waits for the answer to each tick (at most
+``sim_plant_timeout_ms`` of real time, fwconfig) and its encoders count only ``moved_*``;
+it never counts travel the world has not confirmed. A tick not answered in time counts no
+travel (the firmware reports ``E,<t_ms>,PLANT,TIMEOUT,...`` once per run of timeouts and
+``PLANT,ANSWERING,...`` when answers resume); its answer, if it still comes within 64
+ticks, counts then, since the world did move the robot. Duplicate and unknown answers are
+dropped. So a slow world slows the robot's counted motion and a silent one stalls it: the
+firmware's stall detection ends the primitive, it can never complete on phantom travel.
+The world must therefore answer every tick, promptly: this server does so from its own
+thread, one reply per W datagram, before anything else. A held wheel stands still, its
+encoder is silent and the stall detection ends the primitive (STALLED / BLOCKED). Zero
+intended travel (no drive, or a duty inside the motor's deadband) is no push: the world
+answers not blocked and the wheel is free again.
 
 `PlantLink` serves that on localhost from a thread and calls the user's
 ``apply(d_left_m, d_right_m)`` for every tick (the HIL rig plugs ``SimWorld.move_wheels``
-in here). It returns ``(blocked_left, blocked_right, moved_left_m, moved_right_m)``, or
+in here; it runs before the reply, so it must be quick). It returns ``(blocked_left, blocked_right, moved_left_m, moved_right_m)``, or
 just ``(blocked_left, blocked_right)``, meaning a blocked wheel moved 0 and a free one
 its whole travel. Without a callback the wheels turn freely. It also keeps what a test
 needs to see the firmware from the outside: the travel totals the world accepted, the

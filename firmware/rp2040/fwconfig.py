@@ -61,6 +61,7 @@ DEFAULTS = {
     "sim_stop_speed_mm_s": 10.0,    # an undriven wheel slower than this stops (friction)
     "sim_time_scale": 1.0,          # simulated time runs this many times faster than real
     "sim_plant": "",                # "host:port" of the world's plant link (UDP), "" = none
+    "sim_plant_timeout_ms": 100,    # real ms a control tick waits for the world's answer
 }
 
 

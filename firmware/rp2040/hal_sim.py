@@ -10,17 +10,24 @@
 # whose docstring is the reference for the datagrams). Every control tick the HAL sends the
 # travel each wheel's drive turns in that tick (the intended travel) with the applied duty:
 #   firmware -> world  W,<n>,<t_ms>,<d_left_m>,<d_right_m>,<duty_left>,<duty_right>
-#                      E,<t_ms>,<name>,<detail>       (events: BOOT, DONE, WATCHDOG, FAULT)
+#                      E,<t_ms>,<name>,<detail>       (events: BOOT, DONE, WATCHDOG, FAULT,
+#                                                       PLANT timeouts)
 #   world -> firmware  B,<n>,<blocked_left 0|1>,<blocked_right 0|1>,<moved_left_m>,<moved_right_m>
-# The world moves the robot, answers tick n with the travel it accepted and whether each
-# wheel is held. The encoders count a free wheel's travel at once (no link latency in the
-# loop) and the correction (accepted - counted) when the answer arrives, so they end up
-# counting exactly the travel the world accepted. A held wheel does not turn and its
-# encoder is silent (the controller's stall detection fires), but while it is driven the
-# HAL keeps sending the travel its drive would make from rest, so the world sees the push
-# and keeps the wheel held until the robot backs off, turns away or stops driving.
+# The world is authoritative: the HAL waits for the answer to THAT tick (blocking, at most
+# sim_plant_timeout_ms of real time, short enough that the main loop still serves the
+# serial line and its watchdog) and the encoders count only the travel the world accepted,
+# never what the motor model turned on its own. Answers to other ticks are not taken for
+# this one. If the world does not answer in time the tick counts no travel (and is counted:
+# PlantClient.timeouts, a PLANT event), so a slow or dead world stalls the robot and can
+# never make the firmware believe in motion that did not happen; an answer that comes late
+# (within PENDING ticks) still counts its accepted travel then, as the world did move the
+# robot that far. A held wheel does not turn and its encoder is silent (the controller's
+# stall detection fires), but while it is driven the HAL keeps sending the travel its drive
+# would make from rest, so the world sees the push and keeps the wheel held until the
+# robot backs off, turns away or stops driving.
 
 import math
+import select
 import socket
 import sys
 import time
@@ -43,69 +50,126 @@ class SimClock:
         return int(self._us // 1000)
 
 
-# How many ticks' counted travel wait for the world's answer; an answer older than this
-# (or lost) leaves what the encoders counted as it was.
+# A tick whose answer timed out still counts the world's answer if it arrives within this
+# many ticks; older (or lost) answers count nothing.
 PENDING = 64
+# Longest accepted wait for one answer (real ms): the main loop must keep serving input.
+MAX_TIMEOUT_MS = 500
 
 
 class PlantClient:
-    def __init__(self, addr):
+    def __init__(self, addr, timeout_ms=100):
         host, _, port = addr.rpartition(":")
         if not host or not port.isdigit():
             raise ValueError("plant link address %r: expected host:port" % (addr,))
+        if not isinstance(timeout_ms, (int, float)) or not 0 < timeout_ms <= MAX_TIMEOUT_MS:
+            raise ValueError("fwconfig sim_plant_timeout_ms: got %r, expected a number of "
+                             "real ms, 0 < t <= %d" % (timeout_ms, MAX_TIMEOUT_MS))
+        self.timeout_ms = int(math.ceil(timeout_ms))
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.connect(socket.getaddrinfo(host, int(port))[0][-1])
         self.sock.setblocking(False)
+        self._poll = select.poll()
+        self._poll.register(self.sock, select.POLLIN)
         self.n = 0
         self.sent = 0
         self.errors = 0
         self.bad = 0                   # malformed answers (dropped)
+        self.answered = 0              # ticks answered in time
+        self.timeouts = 0              # ticks without an answer in time: no travel counted
+        self.late = 0                  # late answers whose travel was counted on arrival
+        self.stale = 0                 # answers to ticks settled or never sent (dropped)
         self.newest = 0                # newest tick whose answer set the flags
-        # Ring of (n, counted_left_mm, counted_right_mm) awaiting the world's answer.
-        self.pending = [(0, 0.0, 0.0)] * PENDING
+        self.flags = (False, False)    # whether the world holds each wheel
+        self._missing = False          # in a run of timeouts (reported once per run)
+        # Ticks that timed out, by n % PENDING, awaiting a late answer.
+        self._unanswered = [0] * PENDING
 
     def _send(self, text):
         try:
             self.sock.send(text.encode())
             self.sent += 1
+            return True
         except OSError:
-            self.errors += 1     # world not up yet (ECONNREFUSED): keep going
+            self.errors += 1     # world not up (ECONNREFUSED): no answer can come
+            return False
 
-    def send_tick(self, t_ms, dl_m, dr_m, duty_l, duty_r, counted_l_mm, counted_r_mm):
-        """Report this tick's intended travel; remember what the encoders counted of it."""
+    def exchange(self, t_ms, dl_m, dr_m, duty_l, duty_r):
+        """Send this tick's intended travel and wait for the world's answer to it.
+
+        Returns ([accepted_left_mm, accepted_right_mm], flags): the travel the encoders
+        count (this tick's accepted travel plus that of late answers to earlier ticks;
+        nothing for this tick if the world did not answer within timeout_ms) and the
+        held flags of the newest answered tick."""
         self.n += 1
-        self.pending[self.n % PENDING] = (self.n, counted_l_mm, counted_r_mm)
-        self._send("W,%d,%d,%.7f,%.7f,%.3f,%.3f" % (self.n, t_ms, dl_m, dr_m, duty_l, duty_r))
+        n = self.n
+        moved = [0.0, 0.0]
+        if self._send("W,%d,%d,%.7f,%.7f,%.3f,%.3f" % (n, t_ms, dl_m, dr_m, duty_l, duty_r)):
+            deadline = time.ticks_add(time.ticks_ms(), self.timeout_ms)
+            while True:
+                left = time.ticks_diff(deadline, time.ticks_ms())
+                if left <= 0 or not self._poll.poll(left):
+                    break
+                data = self._recv()
+                if data is None:
+                    break                  # socket error (world gone): no answer
+                if self._take(data, moved, n):
+                    self.answered += 1
+                    if self._missing:
+                        self._missing = False
+                        self.event(t_ms, "PLANT", "ANSWERING,n=%d,timeouts=%d"
+                                   % (n, self.timeouts))
+                    return moved, self.flags
+        self.timeouts += 1
+        self._unanswered[n % PENDING] = n
+        if not self._missing:
+            self._missing = True
+            sys.stderr.write("plant link: no answer to tick %d within %d ms; counting no "
+                             "travel until the world answers (%d timeouts)\n"
+                             % (n, self.timeout_ms, self.timeouts))
+            self.event(t_ms, "PLANT", "TIMEOUT,n=%d,timeouts=%d" % (n, self.timeouts))
+        return moved, self.flags
 
-    def poll(self):
-        """Drain the world's answers: ([corr_left_mm, corr_right_mm], newest flags or None).
-
-        The corrections (accepted - counted, per answered tick) make the encoders count
-        what the world accepted; the flags are those of the newest tick answered."""
-        corr = [0.0, 0.0]
-        flags = None
+    def drain(self):
+        """Take in answers waiting now (late ones count): [accepted_l_mm, accepted_r_mm]."""
+        moved = [0.0, 0.0]
         while True:
-            try:
-                data = self.sock.recv(96)
-            except OSError:
-                break
-            parsed = parse_answer(data)
-            if parsed is None:
-                self.bad += 1
-                if self.bad == 1:
-                    sys.stderr.write("plant link: dropped answer %r; expected "
-                                     "B,<n>,<0|1>,<0|1>,<moved_l_m>,<moved_r_m>\n" % (data,))
-                continue
-            n, bl, br, ml, mr = parsed
-            slot = self.pending[n % PENDING]
-            if slot[0] == n:
-                corr[0] += ml * 1000.0 - slot[1]
-                corr[1] += mr * 1000.0 - slot[2]
-                self.pending[n % PENDING] = (0, 0.0, 0.0)   # each tick corrected once
-            if n > self.newest:
-                self.newest = n
-                flags = (bl, br)
-        return corr, flags
+            data = self._recv()
+            if data is None:
+                return moved
+            self._take(data, moved, 0)
+
+    def _recv(self):
+        try:
+            return self.sock.recv(96)
+        except OSError:
+            return None
+
+    def _take(self, data, moved, n):
+        """Count one answer into moved; True if it is the answer to tick n."""
+        parsed = parse_answer(data)
+        if parsed is None:
+            self.bad += 1
+            if self.bad == 1:
+                sys.stderr.write("plant link: dropped answer %r; expected "
+                                 "B,<n>,<0|1>,<0|1>,<moved_l_m>,<moved_r_m>\n" % (data,))
+            return False
+        an, bl, br, ml, mr = parsed
+        slot = an % PENDING
+        if an == n and n > 0:
+            pass
+        elif an > 0 and self._unanswered[slot] == an:
+            self._unanswered[slot] = 0     # each tick counted once
+            self.late += 1
+        else:
+            self.stale += 1                # duplicate, long forgotten or never sent
+            return False
+        moved[0] += ml * 1000.0
+        moved[1] += mr * 1000.0
+        if an > self.newest:
+            self.newest = an
+            self.flags = (bl, br)
+        return an == n
 
     def event(self, t_ms, name, detail):
         self._send("E,%d,%s,%s" % (t_ms, name, detail))
@@ -145,8 +209,8 @@ class MotorModel:
         m = self.mm_per_tick
         return (int(math.floor(self.pos[0] / m)), int(math.floor(self.pos[1] / m)))
 
-    def correct(self, left_mm, right_mm):
-        """The world accepted a different travel than the encoders counted."""
+    def count(self, left_mm, right_mm):
+        """The encoders count this travel."""
         self.pos[0] += left_mm
         self.pos[1] += right_mm
 
@@ -157,16 +221,17 @@ class MotorModel:
         mag = (abs(d) - db) / (1.0 - db) * self.cfg["sim_free_speed_mm_s"]
         return mag if d > 0 else -mag
 
-    def step(self, dt_ms):
-        """Advance by dt_ms; returns (intended, counted) travel per wheel in mm.
+    def drive(self, dt_ms):
+        """Advance the wheel speeds by dt_ms, counting nothing; returns (intended, turned)
+        travel per wheel in mm.
 
         intended: what the drive turns the wheel by if nothing holds it (for a held wheel,
-        what it would turn from rest: the push the world has to resist); counted: what
-        the encoders counted (zero for a held wheel, which stands still)."""
+        what it would turn from rest: the push the world has to resist); turned: what the
+        wheel turns by itself (zero for a held wheel, which stands still)."""
         intended = [0.0, 0.0]
-        counted = [0.0, 0.0]
+        turned = [0.0, 0.0]
         if dt_ms <= 0:
-            return intended, counted
+            return intended, turned
         cfg = self.cfg
         a = 1.0 - math.exp(-dt_ms / cfg["sim_tau_ms"])
         for w in (0, 1):
@@ -178,22 +243,28 @@ class MotorModel:
             self.speed[w] += (target - self.speed[w]) * a
             if target == 0.0 and abs(self.speed[w]) < cfg["sim_stop_speed_mm_s"]:
                 self.speed[w] = 0.0   # static friction holds a slow, undriven wheel
-            intended[w] = counted[w] = self.speed[w] * dt_ms / 1000.0
-            self.pos[w] += counted[w]
-        return intended, counted
+            intended[w] = turned[w] = self.speed[w] * dt_ms / 1000.0
+        return intended, turned
+
+    def step(self, dt_ms):
+        """Free running (no world): the encoders count what the wheels turned."""
+        intended, turned = self.drive(dt_ms)
+        self.count(turned[0], turned[1])
+        return intended, turned
 
 
 def plant_step(motors, plant, dt_ms, t_ms):
-    """One control tick through the world: take in its answers (encoder corrections, held
-    wheels), advance the motors by dt_ms, report the tick's intended travel."""
-    corr, flags = plant.poll()
-    motors.correct(corr[0], corr[1])
-    if flags is not None:
-        motors.blocked[0], motors.blocked[1] = flags
-    if dt_ms > 0:
-        intended, counted = motors.step(dt_ms)
-        plant.send_tick(t_ms, intended[0] / 1000.0, intended[1] / 1000.0,
-                        motors.duty[0], motors.duty[1], counted[0], counted[1])
+    """One control tick through the world: advance the motors by dt_ms, send the tick's
+    intended travel, wait for the world's answer and count only what it accepted; the
+    answer's held flags apply from the next tick on. dt_ms <= 0 only takes in late answers."""
+    if dt_ms <= 0:
+        moved = plant.drain()
+    else:
+        intended, _ = motors.drive(dt_ms)
+        moved, _ = plant.exchange(t_ms, intended[0] / 1000.0, intended[1] / 1000.0,
+                                  motors.duty[0], motors.duty[1])
+    motors.count(moved[0], moved[1])
+    motors.blocked[0], motors.blocked[1] = plant.flags
 
 
 class SimHal:
@@ -202,7 +273,8 @@ class SimHal:
         self.clock = SimClock(cfg["sim_time_scale"])
         self.port = StdioPort()
         self.motors = MotorModel(cfg)
-        self.plant = PlantClient(cfg["sim_plant"]) if cfg["sim_plant"] else None
+        self.plant = (PlantClient(cfg["sim_plant"], cfg["sim_plant_timeout_ms"])
+                      if cfg["sim_plant"] else None)
 
     def now_ms(self):
         return self.clock.now_ms()
