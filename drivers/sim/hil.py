@@ -195,6 +195,7 @@ class HilRig:
         if self.world is None:
             self.world = build_world(self.settings)
         self._wheels_take_dt = "dt" in inspect.signature(self.world.move_wheels).parameters
+        self._warm_up_world()
         sim = self.settings.sim
         try:
             self.lidar = RplidarFake(self._lidar_source, self.lidar_port,
@@ -218,6 +219,20 @@ class HilRig:
         log.info("HIL rig up in %s (time scale %g): lidar %s, rp2040 %s", self.workdir,
                  self.time_scale, self.lidar_port, self.rp2040_port or "-")
         return self
+
+    def _warm_up_world(self) -> None:
+        """Run the world's numba kernels once here, before any fake thread exists.
+
+        A first call compiles for seconds while holding the world lock (and the GIL):
+        inside the LiDAR fake's thread that would starve the plant link, the firmware,
+        which waits for the world every control tick, would count no travel and report
+        a stalled wheel mid-motion."""
+        self._lidar_source()
+        self._imu_source()
+        plan = getattr(self.world, "plan_wheels", None)
+        if plan is not None:
+            with self.lock:
+                plan(0.0, 0.0)   # the swept-collision kernel; nothing moves
 
     def _start_firmware(self) -> None:
         from drivers.sim.firmware_sim import FirmwareSim
