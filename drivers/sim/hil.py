@@ -229,6 +229,7 @@ class HilRig:
         a stalled wheel mid-motion."""
         self._lidar_source()
         self._imu_source()
+        self._render(64, 48)     # the camera fake's frames (numba rasteriser)
         plan = getattr(self.world, "plan_wheels", None)
         if plan is not None:
             with self.lock:
