@@ -7,6 +7,9 @@ not the current directory, so the service and a shell in $HOME see the same file
 from __future__ import annotations
 
 import os
+import shutil
+import sys
+from typing import Optional
 
 PROJECT_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MODELS_DIR = os.path.join(PROJECT_DIR, "models")
@@ -19,3 +22,13 @@ def resolve(path: str) -> str:
     if os.path.isabs(path):
         return path
     return os.path.join(PROJECT_DIR, path)
+
+
+def find_executable(name: str) -> Optional[str]:
+    """`name` on PATH, else beside the running interpreter (a venv's bin/ that is not on
+    PATH, as under systemd or `.venv/bin/python -m ...`); None when neither has it."""
+    found = shutil.which(name)
+    if found:
+        return found
+    beside = os.path.join(os.path.dirname(sys.executable), name)
+    return beside if os.path.exists(beside) else None

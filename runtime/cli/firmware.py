@@ -121,12 +121,10 @@ def _find_mpremote(explicit: Optional[str]) -> str:
         if not (os.path.exists(explicit) or shutil.which(explicit)):
             raise FlashError("mpremote %r not found" % explicit)
         return shutil.which(explicit) or explicit
-    found = shutil.which("mpremote")
+    from runtime.paths import find_executable
+    found = find_executable("mpremote")
     if found:
         return found
-    beside = os.path.join(os.path.dirname(sys.executable), "mpremote")
-    if os.path.exists(beside):
-        return beside
     raise FlashError("mpremote not found on PATH: install it with `pip install mpremote`")
 
 
