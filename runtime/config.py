@@ -294,6 +294,19 @@ class NavConfig:
     max_rotation_deg: float = _f(180.0, "largest rotation primitive any robot accepts (the "
                                  "firmware's own 360 deg limit is a backstop)",
                                  lo=1.0, hi=360.0, unit="deg")
+    # Variants of the same loop (runtime/eval names them); defaults are GRIP-R full.
+    relay_policy: str = _f("scored", "how relay anchors are chosen: scored (goal likelihood "
+                           "near the anchor, confidence, reachability, path cost), "
+                           "paper-chain (the paper's sum-of-w chain), random, none",
+                           choices=("scored", "paper-chain", "random", "none"))
+    explore_policy: str = _f("semantic", "frontier choice: semantic (path distance, "
+                             "information gain, co-occurrence prior), nearest (nearest "
+                             "frontier, no semantics), random-walk (collision-avoiding)",
+                             choices=("semantic", "nearest", "random-walk"))
+    use_kg: bool = _f(True, "use the co-occurrence knowledge graph (relays and the "
+                      "frontier prior); off is the no-KG ablation")
+    dynamic_replan: bool = _f(True, "re-plan relay chains as the scene graph changes (off: "
+                              "the chain chosen at start is followed, GRIP-L)")
 
 
 @dataclass
@@ -378,6 +391,9 @@ class SimConfig:
                                hi=200.0, unit="px")
     cam_min_visible: float = _f(0.3, "least visible fraction of an object to detect it",
                                 lo=0.0, hi=1.0)
+    noise_preset: str = _f("realistic", "sensor and detector noise preset (drivers/sim/"
+                           "noise.py): clean (no noise), realistic, harsh",
+                           choices=("clean", "realistic", "harsh"))
 
 
 @dataclass
