@@ -46,7 +46,10 @@ log = logging.getLogger(__name__)
 
 # Without a plant tick for this long (real seconds) the wheels are taken to be at rest.
 REST_AFTER_S = 0.1
-# Window (simulated seconds) over which the IMU fake's true rates are taken.
+# Each of the two moving averages (simulated seconds) that smooth the world's stepwise
+# heading into the IMU fake's rates (HilRig._rates), at least: rounded up to whole IMU
+# sample periods, so the plant ticks' ripple does not alias into the sampled rate. The
+# rate lags by one window and settles two windows after the world stops.
 RATE_WINDOW_S = 0.03
 
 
@@ -89,6 +92,9 @@ class HilRig:
         self._last_theta = 0.0
         self._last_xy = (0.0, 0.0)
         self._wheels_take_dt = False
+        # The IMU's sample period as the driver programs it (1 kHz / (1 + SMPLRT_DIV)).
+        period = max(1, int(round(1000.0 / settings.hardware.imu.rate_hz))) / 1000.0
+        self.rate_window_s = math.ceil(RATE_WINDOW_S / period - 1e-9) * period
         self.started = False
 
     # --- world access (all under the lock) ---------------------------------------------
@@ -98,9 +104,11 @@ class HilRig:
             s = self.world.lidar_scan(time.monotonic())
         return s.angles, s.ranges
 
-    def _imu_source(self) -> Tuple[Any, Any, Any, float]:
-        now = time.monotonic()
+    def _imu_source(self, at: Optional[float] = None) -> Tuple[Any, Any, Any, float]:
+        """The IMU fake's reading for its sample taken at `at` (monotonic; default now)."""
         with self.lock:
+            # Under the lock: every tick recorded so far is stamped before this reading.
+            now = time.monotonic() if at is None else min(at, time.monotonic())
             if self._moving and now - self._last_tick > REST_AFTER_S:
                 self._moving = False
                 hold = getattr(self.world, "hold", None)
@@ -114,26 +122,38 @@ class HilRig:
             w, v = self._rates(now)
         # The world's rates come from one tick's travel over that tick's (jittery) arrival
         # interval, so sampling them is biased; a gyro measures the heading's derivative.
-        # Replace the true-rate part of the reading by the heading's change over a short
-        # window, which integrates back to exactly the heading the world turned.
+        # Replace the true-rate part of the reading by the smoothed derivative of the
+        # heading (_rates), which integrates back to exactly the heading the world turned.
         gyro = (s.gyro[0], s.gyro[1], s.gyro[2] - w_world + w)
         accel = (s.accel[0], s.accel[1] - v_world * w_world + v * w, s.accel[2])
         return accel, gyro, s.mag, s.temperature
 
     def _rates(self, now: float) -> Tuple[float, float]:
-        """Yaw rate and speed from the pose history over the last RATE_WINDOW_S."""
-        if len(self._hist) < 2:
+        """Yaw rate and speed as the gyro (and the accelerometer's centripetal term) sees
+        them at `now`: the derivative of the heading (path length) smoothed by two moving
+        averages of RATE_WINDOW_S each.
+
+        The world moves in steps, one per plant tick, so its heading is a step function of
+        time. The derivative of its double moving average is a continuous, piecewise
+        linear rate whose integral over any span that starts and ends at rest (for two
+        windows) is exactly the heading change, however the ticks jitter: the IMU turns
+        exactly as far as the world did. A rate held from the window ending at the newest
+        tick until the next one is biased by the jitter instead (a late tick makes the
+        next window steep and holds it long: 96 to 121 deg read for 90 deg turns)."""
+        if not self._hist:
             return 0.0, 0.0
         h = np.asarray(self._hist)
-        if now - h[-1, 0] > REST_AFTER_S:  # no ticks: the wheels stand still
-            return 0.0, 0.0
-        win = RATE_WINDOW_S / self.time_scale
-        # End the window at the newest tick, not at `now`: the travel since that tick is
-        # not known yet, and a window ending at `now` would drop it (rates read low).
-        t_ref = min(now, float(h[-1, 0]))
-        th = np.interp([t_ref - win, t_ref], h[:, 0], h[:, 1])
-        ds = np.interp([t_ref - win, t_ref], h[:, 0], h[:, 2])
-        return (float(th[1] - th[0]) / RATE_WINDOW_S, float(ds[1] - ds[0]) / RATE_WINDOW_S)
+        t = h[:, 0]
+        val = h[:, 1:] - h[-1, 1:]        # relative to the newest pose: exact zero at rest
+        win = self.rate_window_s / self.time_scale      # real seconds
+        q = np.array([now - 2.0 * win, now - win, now])
+        # Running integral of the step functions at the breakpoints, then at q.
+        cum = np.zeros_like(val)
+        cum[1:] = np.cumsum(val[:-1] * np.diff(t)[:, None], axis=0)
+        i = np.maximum(np.searchsorted(t, q, side="right") - 1, 0)
+        c = cum[i] + val[i] * (q - t[i])[:, None]
+        rate = (c[2] - 2.0 * c[1] + c[0]) / (win * win) / self.time_scale  # per sim second
+        return float(rate[0]), float(rate[1])
 
     def _record(self, now: float) -> None:
         p = self.world.pose
@@ -161,8 +181,10 @@ class HilRig:
         both wheels are held, and stay held on every tick the firmware keeps driving into
         it (its HAL keeps sending the drive's push), so the firmware's stall detection
         sees silent encoders."""
-        now = time.monotonic()
         with self.lock:
+            # Stamped under the lock: an IMU reading taken before this tick was recorded
+            # must never have a later stamp than the tick (it would lose the tick's turn).
+            now = time.monotonic()
             dt = min(max((now - self._last_tick) * self.time_scale, 1e-3), 0.1)
             self._last_tick = now
             self._moving = d_left != 0.0 or d_right != 0.0
@@ -208,6 +230,7 @@ class HilRig:
                                       address=self.settings.hardware.imu.address,
                                       time_scale=self.time_scale, gyro_noise_dps=0.0,
                                       accel_noise_ug=0.0, mag_noise_ut=0.0,
+                                      timed_source=True,
                                       seed=sim.scene_seed)
             self.frames = FrameServer(self._render, self.frame_socket).start()
             if self.with_firmware:

@@ -30,7 +30,8 @@ AK8963 at 0x0C
   CNTL2 (0x0B) SRST; ASAX..ASAZ (0x10..0x12) readable only in fuse-ROM mode. The AK8963
   axes are the MPU's with x and y swapped and z reversed; the fake converts from body.
 
-Readings come from `source()`, returning the physical (accel m/s^2, gyro rad/s, mag uT,
+Readings come from `source()` (`source(t)`, the sample's time, with timed_source=True),
+returning the physical (accel m/s^2, gyro rad/s, mag uT,
 temperature C) in the body frame (the chip's axes: x forward, y left, z up), e.g. the
 simulated world's IMU model; the fake adds the gyro bias and white noise it is given.
 Errors: `fail_next(n, errno)` makes the next n transactions raise OSError like the
@@ -49,7 +50,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 Vec = Tuple[float, float, float]
-SourceFn = Callable[[], Tuple[Vec, Vec, Optional[Vec], float]]
+SourceFn = Callable[..., Tuple[Vec, Vec, Optional[Vec], float]]   # () or (t)
 
 GRAVITY = 9.80665
 I2C_SMBUS_BLOCK_MAX = 32
@@ -90,10 +91,14 @@ class Mpu9250Bus:
                  gyro_bias: Vec = (0.0, 0.0, 0.0), gyro_noise_dps: float = 0.01,
                  accel_noise_ug: float = 300.0, mag_noise_ut: float = 0.3,
                  asa: Tuple[int, int, int] = (0xB0, 0xB3, 0xA7), reset_busy_s: float = 0.05,
-                 seed: int = 0) -> None:
+                 seed: int = 0, timed_source: bool = False) -> None:
         if address not in (0x68, 0x69):
             raise ValueError("MPU-9250 address 0x%02x: expected 0x68 or 0x69" % address)
         self.source = source
+        # timed_source: source(t) takes the sample's own time on the now() clock, the tick
+        # of the chip's sample clock, not the (later, jittery) time of the read that
+        # latched it; a rate read at the read time aliases with whatever moves the source.
+        self.timed_source = timed_source
         self.address = address
         self._now = now
         self.time_scale = time_scale
@@ -241,7 +246,7 @@ class Mpu9250Bus:
         if k <= 0:
             return
         self._last_sample_t += k * period
-        accel, gyro, _, temp = self.source()
+        accel, gyro, _, temp = self._read_source(self._last_sample_t)
         g_sigma = math.radians(self.gyro_noise_dps) * math.sqrt(min(g_bw, rate / 2))
         a_sigma = self.accel_noise_ug * 1e-6 * GRAVITY * math.sqrt(min(a_bw, rate / 2))
         x = np.array([accel[0], accel[1], accel[2],
@@ -266,6 +271,11 @@ class Mpu9250Bus:
             self.regs[ACCEL_XOUT_H + 2 * i], self.regs[ACCEL_XOUT_H + 2 * i + 1] = _i16_be(c)
         if self.regs[INT_ENABLE] & 0x01:
             self._data_ready = True
+
+    def _read_source(self, t: float) -> Tuple[Vec, Vec, Optional[Vec], float]:
+        if self.timed_source:
+            return self.source(t)  # type: ignore[call-arg]
+        return self.source()
 
     def _mpu_read(self, reg: int) -> int:
         if reg >= 0x80:
@@ -304,14 +314,14 @@ class Mpu9250Bus:
             k = int((now - self._ak_mode_t) / period)
             if k > 0:
                 self._ak_mode_t += k * period
-                self._ak_measure()
+                self._ak_measure(self._ak_mode_t)
         elif mode in (AK_MODE_SINGLE, AK_MODE_SELF_TEST) and self._ak_single_at is not None \
                 and now >= self._ak_single_at:
             self._ak_single_at = None
-            self._ak_measure(self_test=mode == AK_MODE_SELF_TEST)
+            self._ak_measure(now, self_test=mode == AK_MODE_SELF_TEST)
             self.ak[AK_CNTL1] &= 0xF0  # back to power-down after one measurement
 
-    def _ak_measure(self, self_test: bool = False) -> None:
+    def _ak_measure(self, t: float, self_test: bool = False) -> None:
         if self._ak_reading:  # data protection: a read is open, this sample is skipped
             self.ak[AK_ST1] |= 0x02  # DOR
             return
@@ -321,7 +331,7 @@ class Mpu9250Bus:
             body = (0.0, 0.0, 0.0)
             chip = (0.0, 0.0, -200.0 * AK_UT_PER_LSB_16)  # internal field, per datasheet sign
         else:
-            _, _, mag, _ = self.source()
+            _, _, mag, _ = self._read_source(t)
             body = mag if mag is not None else (0.0, 0.0, 0.0)
             n = self._rng.normal(0.0, self.mag_noise_ut, 3)
             # Body (MPU axes) to AK8963 axes: x and y swap, z flips.
