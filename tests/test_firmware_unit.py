@@ -25,7 +25,8 @@ def test_all_firmware_unit_tests_pass_in_micropython():
     assert m and int(m.group(2)) == 0, out
     # Every module contributed (protocol, watchdog/ramp, controller, dispatcher, fuzz).
     for mod in ("test_protocol", "test_watchdog_ramp", "test_controller", "test_dispatcher",
-                "test_fuzz", "test_hal_rp2", "test_app", "test_hal_sim", "test_main"):
+                "test_fuzz", "test_hal_rp2", "test_app", "test_hal_sim", "test_main",
+                "test_hardening"):
         assert "ok   %s." % mod in out, (mod, out)
     assert int(m.group(1)) >= 30
     assert "fuzz: 30000 items" in out

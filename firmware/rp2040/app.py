@@ -12,13 +12,18 @@ from dispatcher import Dispatcher
 import fwconfig
 
 
+# Bytes read per loop pass. A read that returns this many leaves more waiting: the loop
+# is behind its input, and what it reads next may have arrived long ago.
+READ_LIMIT = 256
+
+
 def run(cfg, hal):
     hal.set_duty(0.0, 0.0)
     # Binary noise on the line (0x03) must not interrupt the firmware: Ctrl-C is off
     # while it runs. `grip firmware flash` sends REPL first to get the prompt back.
     micropython.kbd_intr(-1)
     port = hal.port
-    rx = protocol.Receiver(cfg["max_frame"])
+    rx = protocol.Receiver(cfg["max_frame"], cfg["frame_gap_ms"])
 
     def send(body):
         port.send(protocol.frame(body))
@@ -39,16 +44,27 @@ def run(cfg, hal):
     now = hal.now_ms()
     last = now
     next_t = now + period
+    # The watchdog counts from a frame's arrival. The loop cannot see when buffered bytes
+    # came, only that the input was empty (drained_at): while it is caught up a frame read
+    # now arrived since the previous pass; while behind (a host flooding the line) it may
+    # have waited since drained_at, and that is what feeds the watchdog.
+    drained_at = now
+    caught_up = True
     send("EVT,0,BOOT,fw=%s,proto=%d" % (fwconfig.FW_VERSION, fwconfig.PROTOCOL_VERSION))
     hal.log("boot: fw %s protocol %d" % (fwconfig.FW_VERSION, fwconfig.PROTOCOL_VERSION))
     try:
         while not disp.request_repl:
             try:
-                data = port.read(256)
+                t_read = hal.now_ms()
+                data = port.read(READ_LIMIT)
                 if data:
-                    now = hal.now_ms()
-                    for body in rx.feed(data):
-                        disp.handle(body, now)
+                    arrived = t_read if caught_up else drained_at
+                    for body in rx.feed(data, t_read):
+                        disp.handle(body, hal.now_ms(), arrived)
+                caught_up = len(data) < READ_LIMIT
+                if caught_up:
+                    drained_at = t_read
+                    rx.idle(t_read)     # a half frame silent for frame_gap_ms is dropped
                 now = hal.now_ms()
                 if now >= next_t:
                     dt = now - last

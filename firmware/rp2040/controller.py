@@ -7,6 +7,21 @@
 
 import math
 
+# Encoder counters are 32-bit on the board (hal_rp2) and wrap; every tick difference goes
+# through tick_diff, which is right across the wrap for any motion under 2**31 ticks.
+_WRAP = 1 << 32
+_HALF = 1 << 31
+
+
+def tick_diff(a, b):
+    """a - b for counts of a 32-bit counter (signed result in -2**31 .. 2**31 - 1)."""
+    return (a - b + _HALF) % _WRAP - _HALF
+
+
+def _finite(x):
+    return x == x and -1e30 < x < 1e30     # NaN fails x == x; inf fails the bounds
+
+
 DONE = "done"
 STALLED = "stalled"
 BLOCKED = "blocked"
@@ -83,16 +98,21 @@ class Controller:
     def busy(self):
         return self.active is not None
 
+    def travel_mm(self, kind, amount):
+        """Wheel travel (mm) of FWD amount mm or ROT amount degrees."""
+        if kind == "FWD":
+            return abs(amount)
+        return abs(math.radians(amount)) * self.cfg["wheel_base_mm"] / 2.0
+
     def start(self, seq, kind, amount, speed, now_ms):
         """Begin FWD (amount mm, signed) or ROT (amount degrees, CCW positive)."""
         cfg = self.cfg
+        dist = self.travel_mm(kind, amount)
         if kind == "FWD":
-            dist = abs(amount)
             s = 1 if amount >= 0 else -1
             sign_l, sign_r = s, s
             cruise = speed or cfg["speed_mm_s"]
         else:
-            dist = abs(math.radians(amount)) * cfg["wheel_base_mm"] / 2.0
             s = 1 if amount >= 0 else -1
             sign_l, sign_r = -s, s     # CCW: left wheel back, right wheel forward
             cruise = speed or cfg["turn_speed_mm_s"]
@@ -107,7 +127,8 @@ class Controller:
         m = self.active
         self.active = None
         tl, tr = self.hal.read_ticks()
-        return (m.seq, outcome, reason, tl - m.start[0], tr - m.start[1], now_ms - m.t0)
+        return (m.seq, outcome, reason, tick_diff(tl, m.start[0]), tick_diff(tr, m.start[1]),
+                now_ms - m.t0)
 
     def halt(self):
         self.duty[0] = 0.0
@@ -149,9 +170,9 @@ class Controller:
         coast_s = cfg["coast_ms"] / 1000.0
         duty = [0.0, 0.0]
         for w in (0, 1):
-            travel = m.sign[w] * (ticks[w] - m.start[w]) * self.mm_per_tick
+            travel = m.sign[w] * tick_diff(ticks[w], m.start[w]) * self.mm_per_tick
             if dt_ms > 0:
-                inst = m.sign[w] * (ticks[w] - m.prev[w]) * self.mm_per_tick * 1000.0 / dt_ms
+                inst = m.sign[w] * tick_diff(ticks[w], m.prev[w]) * self.mm_per_tick * 1000.0 / dt_ms
                 m.vel[w] += 0.5 * (inst - m.vel[w])
             m.prev[w] = ticks[w]
             # Cut the drive early by the distance the wheel will coast (inertia).
@@ -160,6 +181,9 @@ class Controller:
             if m.arrived[w]:
                 continue
             d = cfg["ff_duty_per_mm_s"] * v + cfg["kp_duty_per_mm"] * (s - travel)
+            if not _finite(d):
+                # A NaN passes every clamp below (and min(1.0, nan) is 1.0: full PWM).
+                return self._finish(FAULT, "duty", now_ms)
             lim = cfg["max_duty"]
             if d > lim:
                 d = lim

@@ -42,6 +42,7 @@ class Dispatcher:
                   "wd": 0, "faults": 0, "sessions": 0}
         self.last_stop = ""         # why the motors last stopped (STATUS, plant link)
         self.last_motion = 0        # seq of the newest motion started this session (STAT lm)
+        self.nonce = ""             # the session's HELLO nonce ("" from a host of pm < 2)
 
     # -- helpers -------------------------------------------------------------------------
 
@@ -80,8 +81,12 @@ class Dispatcher:
 
     # -- input -----------------------------------------------------------------------------
 
-    def handle(self, body, now_ms):
-        """Act on one valid frame body (checksum already verified)."""
+    def handle(self, body, now_ms, arrived_ms=None):
+        """Act on one valid frame body (checksum already verified).
+
+        arrived_ms: the earliest the frame can have arrived (app.run: while the loop is
+        behind on its input, frames read now may have waited long in the line's buffer);
+        the watchdog counts from there, so a backlog cannot keep the motors driven."""
         self.c["rx"] += 1
         try:
             kind, seq, args = protocol.split_body(body)
@@ -93,7 +98,7 @@ class Dispatcher:
             return
         # Only a frame that parses into a known command proves a live host: a garbage body
         # with a valid checksum must not keep a motion (or the session) alive.
-        self.wd.feed(now_ms)
+        self.wd.feed(now_ms if arrived_ms is None else arrived_ms)
         if kind == "HELLO":
             self._hello(seq, args, now_ms)
             return
@@ -157,16 +162,21 @@ class Dispatcher:
         self._motion(kind, seq, args, now_ms)
 
     def _hello(self, seq, args, now_ms):
-        if self.session:
+        # HELLO,SEQ,VERSION[,NONCE] (revision 2): the nonce names the host's session, so
+        # a resend of its HELLO (same nonce) is a DUP, but a new host whose first SEQ
+        # happens to equal the old HELLO's is a new session that aborts the old motion.
+        if len(args) not in (1, 2) or not args[0].isdigit() \
+                or (len(args) == 2 and not _nonce_ok(args[1])):
+            self._nak(seq, E_FORMAT)
+            return
+        nonce = args[1] if len(args) == 2 else ""
+        if self.session and nonce == self.nonce:
             h = self._find(seq)
             if h is not None and h[1] == "HELLO":
                 self.c["dup"] += 1
                 self.send("ACK,%d,DUP" % seq)
                 self.send(self.hello_body(seq))
                 return
-        if len(args) != 1 or not args[0].isdigit():
-            self._nak(seq, E_FORMAT)
-            return
         if int(args[0]) != fwconfig.PROTOCOL_VERSION:
             self.send(self.hello_body(seq))
             self._nak(seq, E_VERSION)
@@ -176,6 +186,7 @@ class Dispatcher:
         if res is not None:
             self._emit_done(res)
         self.session = True
+        self.nonce = nonce
         self.c["sessions"] += 1
         self.history = []
         self.last_motion = 0
@@ -202,6 +213,10 @@ class Dispatcher:
                                               cfg["max_speed_mm_s"])
         except ValueError as exc:
             self._nak(seq, str(exc))
+            return
+        if self.ctrl.travel_mm(kind, amount) < cfg["min_travel_mm"]:
+            # Below the motors' deadband: it would hum until the deadline, not move.
+            self._nak(seq, E_RANGE)
             return
         if self.ctrl.busy():
             self._nak(seq, E_BUSY)
@@ -249,10 +264,13 @@ class Dispatcher:
 
     def hello_body(self, seq):
         cfg = self.cfg
-        return ("HELLO,%d,proto=%d,fw=%s,tpr=%d,wr=%s,wb=%s,wd=%d,pm=%d" % (
+        body = ("HELLO,%d,proto=%d,fw=%s,tpr=%d,wr=%s,wb=%s,wd=%d,pm=%d" % (
             seq, fwconfig.PROTOCOL_VERSION, fwconfig.FW_VERSION, cfg["ticks_per_rev"],
             _num(cfg["wheel_radius_mm"]), _num(cfg["wheel_base_mm"]), cfg["watchdog_ms"],
             fwconfig.PROTOCOL_MINOR))
+        if self.session and self.nonce:
+            body += ",sid=" + self.nonce      # whose session this reply belongs to
+        return body
 
     def status_body(self, seq, now_ms, rx=None):
         tl, tr = self.hal.read_ticks()
@@ -270,6 +288,16 @@ class Dispatcher:
         return ",".join(parts)
 
     rx_counters = None   # set by the app: () -> [(name, count)] of the receiver's drops
+
+
+def _nonce_ok(text):
+    """A HELLO nonce: 1..16 letters or digits."""
+    if not 0 < len(text) <= 16:
+        return False
+    for ch in text:
+        if not ("0" <= ch <= "9" or "A" <= ch <= "Z" or "a" <= ch <= "z"):
+            return False
+    return True
 
 
 def _num(x):

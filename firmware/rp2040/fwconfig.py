@@ -7,8 +7,9 @@
 FW_VERSION = "0.1.0"
 PROTOCOL_VERSION = 1
 # Compatible revisions of version 1 (PROTOCOL.md "Versions"): 1 = HB/STATUS do not advance
-# the sequence number that staleness is judged against; STAT reports lm.
-PROTOCOL_MINOR = 1
+# the sequence number that staleness is judged against; STAT reports lm. 2 = HELLO carries
+# the host's session nonce (a new host is a new session whatever its first SEQ).
+PROTOCOL_MINOR = 2
 
 DEFAULTS = {
     # --- H-bridge (two channels). mode "dir_pwm": one PWM pin (speed) + one direction pin
@@ -42,6 +43,8 @@ DEFAULTS = {
     "settle_ms": 150,            # after both wheels arrive: wait for them to stop
     "max_distance_mm": 2000.0,   # largest FWD accepted
     "max_angle_deg": 360.0,      # largest ROT accepted
+    "min_travel_mm": 5.0,        # smaller wheel travel is refused (E_RANGE): below the
+                                 # motors' deadband it would only hum until the deadline
     # --- safety
     "watchdog_ms": 300,          # no valid frame for this long while moving: stop
     "session_ms": 3000,          # no valid frame for this long: the session ends
@@ -53,6 +56,7 @@ DEFAULTS = {
     "hw_wdt_ms": 2000,           # hardware watchdog (rp2 only; 0 = off): resets a hung board
     "safe_pin": 22,              # held low at boot: main.py does not start (rp2 only)
     "max_frame": 120,            # longest accepted frame in bytes, "$" to checksum
+    "frame_gap_ms": 100,         # a frame whose bytes stop this long is dropped (gap)
     "history": 32,               # sequence numbers remembered for duplicate detection
     # --- simulated HAL (desktop only)
     "sim_free_speed_mm_s": 500.0,   # wheel speed at duty 1.0 with no load
@@ -65,21 +69,51 @@ DEFAULTS = {
 }
 
 
+# Numeric keys and their ranges: (key, low, high, low_inclusive); None = unbounded.
+_POSITIVE = ("wheel_radius_mm", "wheel_base_mm", "speed_mm_s", "turn_speed_mm_s",
+             "max_speed_mm_s", "min_speed_mm_s", "accel_mm_s2", "kp_duty_per_mm",
+             "watchdog_ms", "session_ms", "stall_ms", "settle_ms", "max_distance_mm",
+             "max_angle_deg", "pwm_freq_hz", "frame_gap_ms", "sim_free_speed_mm_s",
+             "sim_tau_ms", "sim_time_scale", "sim_plant_timeout_ms")
+# stall_min_duty above max_duty turns stall detection off.
+_NON_NEGATIVE = ("ff_duty_per_mm_s", "tolerance_ticks", "coast_ms", "motion_extra_ms",
+                 "hw_wdt_ms", "min_travel_mm", "sim_stop_speed_mm_s", "stall_min_duty")
+_INTEGERS = ("ticks_per_rev", "control_hz", "max_frame", "history")
+
+
+def _number(key, v):
+    # bool is an int in Python: True must not pass as 1 tick per revolution.
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v == v) \
+            or not -1e30 < v < 1e30:
+        raise ValueError("fwconfig %s: got %r, expected a finite number" % (key, v))
+    return v
+
+
 def _check(cfg):
-    # Reject nonsense early with the key name: a typo here must not reach the motors.
-    for key in ("ticks_per_rev", "wheel_radius_mm", "wheel_base_mm", "speed_mm_s",
-                "turn_speed_mm_s", "max_speed_mm_s", "min_speed_mm_s", "accel_mm_s2", "watchdog_ms",
-                "control_hz", "max_frame", "history", "sim_free_speed_mm_s", "sim_tau_ms",
-                "sim_time_scale", "stall_ms", "session_ms"):
+    # Reject nonsense early with the key name: a typo here must not reach the motors, and
+    # a non-finite gain would make a NaN duty (which passes every clamp).
+    for key in _INTEGERS:
         v = cfg[key]
-        if not isinstance(v, (int, float)) or not v > 0:
-            raise ValueError("fwconfig %s: got %r, expected a number > 0" % (key, v))
+        if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+            raise ValueError("fwconfig %s: got %r, expected an integer > 0" % (key, v))
+    for key in _POSITIVE:
+        if not _number(key, cfg[key]) > 0:
+            raise ValueError("fwconfig %s: got %r, expected a number > 0" % (key, cfg[key]))
+    for key in _NON_NEGATIVE:
+        if _number(key, cfg[key]) < 0:
+            raise ValueError("fwconfig %s: got %r, expected a number >= 0" % (key, cfg[key]))
     if cfg["motor_mode"] not in ("dir_pwm", "in1_in2"):
         raise ValueError("fwconfig motor_mode: got %r, expected 'dir_pwm' or 'in1_in2'"
                          % (cfg["motor_mode"],))
-    if not 0 < cfg["max_duty"] <= 1:
+    if not 0 < _number("max_duty", cfg["max_duty"]) <= 1:
         raise ValueError("fwconfig max_duty: got %r, expected 0 < max_duty <= 1"
                          % (cfg["max_duty"],))
+    if not 0 <= _number("sim_deadband", cfg["sim_deadband"]) < 1:
+        raise ValueError("fwconfig sim_deadband: got %r, expected 0 <= x < 1"
+                         % (cfg["sim_deadband"],))
+    if _number("motion_margin", cfg["motion_margin"]) < 1:
+        raise ValueError("fwconfig motion_margin: got %r, expected a number >= 1"
+                         % (cfg["motion_margin"],))
     if cfg["min_speed_mm_s"] > cfg["speed_mm_s"]:
         raise ValueError("fwconfig min_speed_mm_s: got %r, expected <= speed_mm_s (%r)"
                          % (cfg["min_speed_mm_s"], cfg["speed_mm_s"]))

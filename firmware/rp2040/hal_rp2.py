@@ -16,6 +16,10 @@ _QDEC = array("b", [0, -1, 1, 0, 1, 0, 0, -1, -1, 0, 0, 1, 0, 1, -1, 0])
 _DUTY_FULL = 65535
 
 
+def _finite(x):
+    return x == x and -1e30 < x < 1e30     # NaN fails x == x; inf fails the bounds
+
+
 class _Encoder:
     def __init__(self, pins, invert):
         self.a = Pin(pins[0], Pin.IN, Pin.PULL_UP)
@@ -56,6 +60,8 @@ class _Bridge:
                 p.duty_u16(0)
 
     def set(self, duty):
+        if not _finite(duty):
+            duty = 0.0    # min(1.0, abs(nan)) is 1.0: a NaN would be full PWM
         duty *= self.sign
         mag = int(min(1.0, abs(duty)) * _DUTY_FULL)
         if self.mode == "dir_pwm":
@@ -92,6 +98,10 @@ class Rp2Hal:
         self.port.wait(int(ms))
 
     def set_duty(self, left, right):
+        if not (_finite(left) and _finite(right)):
+            self.left.set(0.0)
+            self.right.set(0.0)
+            raise ValueError("non-finite duty (%r, %r): motors stopped" % (left, right))
         self.left.set(left)
         self.right.set(right)
 

@@ -202,6 +202,10 @@ class MotorModel:
         self.mm_per_tick = 2.0 * math.pi * cfg["wheel_radius_mm"] / cfg["ticks_per_rev"]
 
     def set_duty(self, left, right):
+        for d in (left, right):
+            if not (d == d and -1e30 < d < 1e30):     # NaN or inf: never a drive command
+                self.duty[0] = self.duty[1] = 0.0
+                raise ValueError("non-finite duty (%r, %r): motors stopped" % (left, right))
         self.duty[0] = left
         self.duty[1] = right
 

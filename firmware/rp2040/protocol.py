@@ -14,7 +14,8 @@ OVERSIZE = "oversize"    # longer than max_frame
 BAD_CHAR = "bad_char"    # a byte outside printable ASCII inside a frame
 BAD_FORMAT = "bad_format"  # no "*", checksum not two hex digits, empty body/fields
 BAD_CHECKSUM = "bad_checksum"
-DROP_REASONS = (NOISE, TRUNCATED, OVERSIZE, BAD_CHAR, BAD_FORMAT, BAD_CHECKSUM)
+GAP = "gap"              # a frame whose bytes stopped for gap_ms (the rest never came)
+DROP_REASONS = (NOISE, TRUNCATED, OVERSIZE, BAD_CHAR, BAD_FORMAT, BAD_CHECKSUM, GAP)
 
 
 def _crc_table():
@@ -95,8 +96,10 @@ class Receiver:
     blank segments (spaces, tabs) are ignored so a person may press Enter freely.
     """
 
-    def __init__(self, max_frame=120):
+    def __init__(self, max_frame=120, gap_ms=100):
         self.max_frame = max_frame
+        self.gap_ms = gap_ms
+        self.quiet_since = None  # when the line was seen empty with a frame half in
         self.buf = bytearray()
         self.in_frame = False
         self.overflow = False
@@ -133,7 +136,32 @@ class Receiver:
         self.overflow = False
         self.junk = False
 
-    def feed(self, data):
+    def _reset(self):
+        self.buf = bytearray()
+        self.in_frame = False
+        self.overflow = False
+        self.junk = False
+        self.quiet_since = None
+
+    def idle(self, now_ms):
+        """The line had nothing more to read at now_ms. A frame begun before and silent
+        since for more than gap_ms is dropped (counted `gap`): its rest, if it ever comes,
+        must not complete it seconds (or a session) later."""
+        if not self.in_frame:
+            self.quiet_since = None
+        elif self.quiet_since is None:
+            self.quiet_since = now_ms
+        elif now_ms - self.quiet_since > self.gap_ms:
+            self._drop(GAP)
+            self._reset()
+
+    def feed(self, data, now_ms=None):
+        """Bodies of the valid frames completed by `data` (read at now_ms, if given)."""
+        if now_ms is not None and self.in_frame and self.quiet_since is not None \
+                and now_ms - self.quiet_since > self.gap_ms:
+            self._drop(GAP)
+            self._reset()
+        self.quiet_since = None
         out = []
         for ch in data:
             if ch == 10 or ch == 13:
@@ -183,9 +211,20 @@ def parse_number(text, lo, hi):
     """A finite decimal number within [lo, hi] from a field, else ValueError("E_ARGS")."""
     if not text or len(text) > 12:
         raise ValueError("E_ARGS")
-    for ch in text:
-        if ch not in "0123456789.-+":
-            raise ValueError("E_ARGS")   # no exponents, inf or nan on the wire
+    # [+-] digits [. digits] or [+-] . digits: at least one digit, one dot at most, the
+    # sign first. No exponents, inf or nan on the wire; and not "." or "-." (MicroPython's
+    # float() reads those as 0).
+    i = 1 if text[0] in "+-" else 0
+    digits = dots = 0
+    for ch in text[i:]:
+        if "0" <= ch <= "9":
+            digits += 1
+        elif ch == "." and not dots:
+            dots = 1
+        else:
+            raise ValueError("E_ARGS")
+    if not digits:
+        raise ValueError("E_ARGS")
     try:
         v = float(text)
     except ValueError:

@@ -9,7 +9,9 @@ class Watchdog:
         self.trips = 0
 
     def feed(self, now_ms):
-        self.last_ms = now_ms
+        # Never backwards: frames may be fed with their (earlier) arrival time.
+        if self.last_ms is None or now_ms > self.last_ms:
+            self.last_ms = now_ms
 
     def expired(self, now_ms):
         """True when nothing fed it for longer than the timeout (or it was never fed)."""

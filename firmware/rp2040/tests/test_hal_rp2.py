@@ -206,3 +206,36 @@ def test_leave_to_repl_with_wdt_flags_and_resets():
         for name in os.listdir(tmp):
             os.remove(tmp + "/" + name)
         os.rmdir(tmp)
+
+
+def test_encoder_counter_wrap_is_a_small_difference():
+    # The IRQ counter is a 32-bit array slot: it wraps silently. A motion across the wrap
+    # must see a few ticks, not -4.29e9 (which drove at full duty until the deadline).
+    from controller import tick_diff
+    hal = _hal(left_enc_invert=False, right_enc_invert=True)
+    la, lb = [_Pin.pins[p] for p in hal.cfg["left_enc_pins"]]
+    ra, rb = [_Pin.pins[p] for p in hal.cfg["right_enc_pins"]]
+    la.drive(0); lb.drive(0); ra.drive(0); rb.drive(0)
+    hal.enc_l.state[1] = (1 << 31) - 10
+    hal.enc_r.state[1] = -(1 << 31) + 10
+    base = hal.read_ticks()
+    _turn(la, lb, 40, forward=True)
+    _turn(ra, rb, 40, forward=False)      # inverted encoder counting down through -2**31
+    now = hal.read_ticks()
+    assert now[0] < base[0], (now, base)  # it did wrap
+    assert tick_diff(now[0], base[0]) == 40 and tick_diff(now[1], base[1]) == 40, (now, base)
+
+
+def test_non_finite_duty_drives_nothing():
+    hal = _hal()
+    hal.set_duty(0.5, 0.5)
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        try:
+            hal.set_duty(bad, 0.5)
+        except ValueError:
+            pass
+        else:
+            raise AssertionError("set_duty took %r" % bad)
+        assert all(p.duty == 0 for p in _PWM.all.values()), bad
+    hal.left.set(float("nan"))            # the bridge itself never turns NaN into full PWM
+    assert all(p.duty == 0 for p in _PWM.all.values())
