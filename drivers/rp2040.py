@@ -1,4 +1,4 @@
-"""The runtime's link to the RP2040 motor board (firmware/rp2040, PROTOCOL.md v1.1).
+"""The runtime's link to the RP2040 motor board (firmware/rp2040, PROTOCOL.md v1.2).
 
 asyncio on pyserial. A reader thread and a writer thread own the serial port, so the event
 loop never blocks on it; every wait is on the injected Clock. Used by HardwareRobot:
@@ -46,9 +46,15 @@ log = logging.getLogger(__name__)
 
 PROTOCOL_VERSION = 1
 # Revision of version 1 this driver relies on (HELLO `pm`, PROTOCOL.md "Versions"): 1 =
-# HB/STATUS do not make a resent command stale; STAT reports lm. Older firmware still
-# works, with those two weaknesses (a warning at connect says so).
-PROTOCOL_MINOR = 1
+# HB/STATUS do not make a resent command stale; STAT reports lm. 2 = HELLO carries a
+# session nonce. Older firmware still works, with the weaknesses a warning at connect
+# names (a revision-0/1 firmware refuses the nonce, and the HELLO is sent without it).
+PROTOCOL_MINOR = 2
+_MINOR_WEAKNESS = {
+    0: "a resent command whose first frame was lost may be refused E_STALE",
+    1: "no session identity: a new host whose first SEQ equals the previous session's "
+       "HELLO may be taken for it (its motion not aborted, an old DONE answered)",
+}
 MAX_LINE = 512           # longest line accepted from the firmware (STAT is the longest)
 _TIMEOUT = object()
 
@@ -141,6 +147,13 @@ class FirmwareInfo:
     @property
     def metres_per_tick(self) -> float:
         return 2.0 * math.pi * self.wheel_radius / self.ticks_per_rev
+
+
+def wrap_ticks(t: int) -> int:
+    """A tick difference of the firmware's 32-bit counters, taken modulo 2**32 into the
+    signed range: a firmware without wrap-safe differences reports a move across the
+    counter's wrap as about -4.29e9 ticks (its true value modulo 2**32)."""
+    return (int(t) + (1 << 31)) % (1 << 32) - (1 << 31)
 
 
 def odometry(ticks_left: int, ticks_right: int, info: FirmwareInfo) -> Pose:
@@ -534,7 +547,7 @@ class Rp2040Link:
             if len(f) != 7 or f[2] not in OUTCOMES:
                 raise ValueError("expected DONE,SEQ,OUTCOME,TICKS_L,TICKS_R,MS,REASON with "
                                  "OUTCOME one of %s" % "/".join(sorted(OUTCOMES)))
-            tl, tr, ms = int(f[3]), int(f[4]), int(f[5])
+            tl, tr, ms = wrap_ticks(int(f[3])), wrap_ticks(int(f[4])), int(f[5])
             if self.info is None:
                 raise ValueError("no HELLO geometry to turn ticks into odometry")
             odom = odometry(tl, tr, self.info)
@@ -590,9 +603,19 @@ class Rp2040Link:
             t.start()
         # A fresh random first seq per connection: never collides with the last session's.
         self._seq = random.randint(1, 65535)
+        # And a fresh session nonce (PROTOCOL.md pm=2): even a first SEQ equal to the last
+        # session's HELLO opens a new session, which aborts whatever the old one left.
+        nonce = "%08X" % random.getrandbits(32)
         self.state = "handshake"
         try:
-            seq, p, ack = await self._command("HELLO,%%d,%d" % PROTOCOL_VERSION)
+            seq, p, ack = await self._command("HELLO,%%d,%d,%s" % (PROTOCOL_VERSION, nonce))
+            if ack == ("NAK", "E_FORMAT"):
+                # A firmware older than revision 2 takes no nonce: HELLO as it expects.
+                self._pending.pop(seq, None)
+                log.info("firmware on %s refuses the HELLO nonce: revision < 2, HELLO "
+                         "without it", self.port)
+                nonce = ""
+                seq, p, ack = await self._command("HELLO,%%d,%d" % PROTOCOL_VERSION)
             r = await self._wait(p.reply, self.config.ack_timeout_s * (1 + self.config.retries))
         except _LinkLost as exc:
             raise LinkError("link lost during HELLO on %s: %s" % (self.port, exc))
@@ -617,12 +640,16 @@ class Rp2040Link:
         if info.protocol != PROTOCOL_VERSION:
             raise VersionMismatch("firmware HELLO says protocol %d, expected %d"
                                   % (info.protocol, PROTOCOL_VERSION))
+        sid = next((f[4:] for f in r[2:] if f.startswith("sid=")), nonce)  # raw: "00AB.."
+        if nonce and sid != nonce:
+            raise LinkError("HELLO reply on %s belongs to session %s, not ours (%s)"
+                            % (self.port, sid, nonce))
         self._check_geometry(info)
         if info.minor < PROTOCOL_MINOR:
-            log.warning("firmware %s speaks protocol 1.%d, this driver 1.%d: a resent command "
-                        "whose first frame was lost may be refused E_STALE; flash a matching "
-                        "firmware (grip firmware flash)", info.firmware, info.minor,
-                        PROTOCOL_MINOR)
+            log.warning("firmware %s speaks protocol 1.%d, this driver 1.%d: %s; flash a "
+                        "matching firmware (grip firmware flash)", info.firmware, info.minor,
+                        PROTOCOL_MINOR, "; ".join(w for m, w in sorted(_MINOR_WEAKNESS.items())
+                                                  if m >= info.minor))
         self.info = info
         self.state = "connected"
         self.last_error = ""

@@ -281,7 +281,8 @@ class MemoryConfig:
 @dataclass
 class NavConfig:
     forward_step: float = _f(0.10, "forward primitive length", lo=0.01, hi=1.0, unit="m")
-    rotate_step_deg: float = _f(90.0, "rotation primitive angle", lo=1.0, hi=180.0, unit="deg")
+    rotate_step_deg: float = _f(90.0, "rotation primitive angle (a turn under 5 deg is below "
+                                "what the drive can execute)", lo=5.0, hi=180.0, unit="deg")
     success_radius: float = _f(1.0, "episode succeeds within this distance of the goal",
                                lo=0.1, hi=5.0, unit="m")
     max_steps: int = _f(500, "primitive budget per episode", lo=1, hi=100000)
@@ -293,7 +294,7 @@ class NavConfig:
                               lo=0.01, hi=2.0, unit="m")
     max_rotation_deg: float = _f(180.0, "largest rotation primitive any robot accepts (the "
                                  "firmware's own 360 deg limit is a backstop)",
-                                 lo=1.0, hi=360.0, unit="deg")
+                                 lo=5.0, hi=360.0, unit="deg")
     # Variants of the same loop (runtime/eval names them); defaults are GRIP-R full.
     relay_policy: str = _f("scored", "how relay anchors are chosen: scored (goal likelihood "
                            "near the anchor, confidence, reachability, path cost), "
@@ -539,6 +540,47 @@ def _cross_checks(s: Settings, problems: List[ConfigProblem]) -> None:
     if s.hardware.lidar.range_min >= s.hardware.lidar.range_max:
         problems.append(ConfigProblem("hardware.lidar.range_min", s.hardware.lidar.range_min,
                                       "less than hardware.lidar.range_max"))
+    _motion_checks(s, problems)
+
+
+def _motion_checks(s: Settings, problems: List[ConfigProblem]) -> None:
+    # The motor link: a heartbeat slower than the firmware's watchdog lets the watchdog
+    # stop every move (0.5 s against 0.3 s aborted them all); half leaves room for one
+    # late or lost heartbeat.
+    hb = s.hardware.rp2040.heartbeat_s
+    wd = _firmware_watchdog_s()
+    if wd is not None and hb > wd / 2.0:
+        problems.append(ConfigProblem(
+            "hardware.rp2040.heartbeat_s", hb,
+            "at most half the firmware watchdog, <= %g s (firmware/rp2040/fwconfig.py "
+            "watchdog_ms = %g): slower heartbeats let the watchdog stop every move"
+            % (wd / 2.0, wd * 1000.0)))
+    n = s.nav
+    if n.forward_step > n.max_forward_m:
+        problems.append(ConfigProblem("nav.forward_step", n.forward_step,
+                                      "at most nav.max_forward_m (%g m): every forward "
+                                      "primitive would be refused" % n.max_forward_m))
+    if n.rotate_step_deg > n.max_rotation_deg:
+        problems.append(ConfigProblem("nav.rotate_step_deg", n.rotate_step_deg,
+                                      "at most nav.max_rotation_deg (%g deg): every rotation "
+                                      "would be refused" % n.max_rotation_deg))
+
+
+_FW_WATCHDOG: List[Optional[float]] = []
+
+
+def _firmware_watchdog_s() -> Optional[float]:
+    """watchdog_ms of the firmware this runtime ships (firmware/rp2040/fwconfig.py) in s,
+    or None when that file cannot be read (an installed runtime without the firmware)."""
+    if not _FW_WATCHDOG:
+        import runpy
+        from runtime.paths import FIRMWARE_DIR
+        try:
+            ns = runpy.run_path(os.path.join(FIRMWARE_DIR, "fwconfig.py"))
+            _FW_WATCHDOG.append(float(ns["DEFAULTS"]["watchdog_ms"]) / 1000.0)
+        except (OSError, KeyError, TypeError, ValueError, SyntaxError):
+            _FW_WATCHDOG.append(None)
+    return _FW_WATCHDOG[0]
 
 
 def settings_from_dict(data: Dict[str, Any], source: str = "") -> Tuple[Settings,

@@ -14,10 +14,20 @@ from typing import Any, Optional
 from runtime.types import Outcome, Primitive, PrimitiveKind, PrimitiveResult
 
 
+# The smallest moves the drive executes. Below about 4 mm of wheel travel the motors'
+# duty stays under their deadband: the wheels hum until the firmware's deadline (a
+# TIMEOUT two seconds later) instead of moving. The firmware refuses under 5 mm of wheel
+# travel (fwconfig min_travel_mm); a 5 deg turn is 5.2 mm on the 120 mm wheel base.
+MIN_FORWARD_M = 0.005
+MIN_ROTATION_DEG = 5.0
+
+
 @dataclass(frozen=True)
 class PrimitiveLimits:
     max_forward: float = 1.0          # m, |distance|
     max_rotation: float = math.pi     # rad, |angle|
+    min_forward: float = MIN_FORWARD_M                     # m, |distance|
+    min_rotation: float = math.radians(MIN_ROTATION_DEG)   # rad, |angle|
 
     @classmethod
     def from_nav(cls, nav: Any) -> "PrimitiveLimits":
@@ -32,12 +42,18 @@ def check_primitive(p: Any, limits: PrimitiveLimits) -> Optional[str]:
     a = p.amount
     if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a):
         return "amount must be a finite number, got %r" % (a,)
-    if p.kind is PrimitiveKind.FORWARD and not 0.0 < abs(a) <= limits.max_forward:
-        return "forward amount must be 0 < |d| <= %g m, got %g" % (limits.max_forward, a)
-    if p.kind is PrimitiveKind.ROTATE and not 0.0 < abs(a) <= limits.max_rotation:
-        return "rotate amount must be 0 < |angle| <= %g deg, got %g deg" % (
-            math.degrees(limits.max_rotation), math.degrees(a))
+    if p.kind is PrimitiveKind.FORWARD and not limits.min_forward <= abs(a) <= limits.max_forward:
+        return "forward amount must be %g <= |d| <= %g m, got %g%s" % (
+            limits.min_forward, limits.max_forward, a,
+            _BELOW if abs(a) < limits.min_forward else "")
+    if p.kind is PrimitiveKind.ROTATE and not limits.min_rotation <= abs(a) <= limits.max_rotation:
+        return "rotate amount must be %g <= |angle| <= %g deg, got %g deg%s" % (
+            math.degrees(limits.min_rotation), math.degrees(limits.max_rotation),
+            math.degrees(a), _BELOW if abs(a) < limits.min_rotation else "")
     return None
+
+
+_BELOW = " (below what the drive can execute: the motors would hum in their deadband)"
 
 
 def rejected(p: Any, limits: PrimitiveLimits) -> Optional[PrimitiveResult]:
