@@ -10,9 +10,12 @@ HIL rig (drivers/sim/hil.py), which puts the fakes and the firmware in MicroPyth
 front of a simulated apartment, and the same drivers open those instead.
 
 Every primitive is validated with the IMU: the gyro z rate is integrated over the
-primitive into PrimitiveResult.imu_yaw, and a disagreement with what was commanded
-beyond nav.imu_tolerance_deg is named in the result's detail (the navigation core
-decides what to do with it). Sensor failures never stop the robot: the drivers recover
+primitive into PrimitiveResult.imu_yaw, and a disagreement with what the wheels did
+beyond nav.imu_tolerance_deg marks the result (its detail starts with IMU_DISAGREES,
+runtime/primitive_limits.py; the navigation core decides what to do with it). Only
+samples that cover the primitive count: with a gap longer than MAX_IMU_GAP_PERIODS
+sample periods (an I2C outage, a starved reader) imu_yaw is nan and the detail says
+IMU_UNAVAILABLE, never a disagreement computed from what was missed. Sensor failures never stop the robot: the drivers recover
 on their own and health() says what is degraded. Only a motor board that cannot be
 reached makes start() fail, since nothing could move.
 """
@@ -26,12 +29,23 @@ from typing import Any, Dict, List, Optional
 
 from runtime.clock import Clock, VirtualClock
 from runtime.config import Settings
-from runtime.primitive_limits import PrimitiveLimits, rejected
+from runtime.primitive_limits import IMU_DISAGREES, IMU_UNAVAILABLE, PrimitiveLimits, \
+    rejected
 from runtime.robot import Robot, RobotError
 from runtime.types import Frame, ImuSample, Outcome, Primitive, PrimitiveKind, \
     PrimitiveResult, Scan
 
 log = logging.getLogger(__name__)
+
+# IMU coverage of a primitive: no two samples (nor the primitive's ends and the nearest
+# samples) further apart than this many sample periods. Across such a gap the integral
+# interpolates the rate, which is exact enough for a ramped turn (its rate changes by
+# at most accel x gap) but not for one sample in a long outage.
+MAX_IMU_GAP_PERIODS = 5
+# The gyro's reading lags the motion (its low-pass filter, the HIL world's smoothing):
+# the heading change is integrated this many sample periods past the primitive's end,
+# while the robot stands still.
+IMU_LAG_PERIODS = 3
 
 
 class HardwareRobot(Robot):
@@ -199,23 +213,33 @@ class HardwareRobot(Robot):
         if self.imu_reader is None:
             return result
         from drivers.mpu9250 import integrate_yaw
-        # Let the samples up to t1 arrive (the reader polls at a few times the rate).
-        await self.clock.sleep(2.0 / self.imu.rate_hz)
-        yaw = integrate_yaw(self.imu_reader.samples.between(t0, t1 + 0.5), t0, t1)
+        period = 1.0 / self.imu.rate_hz
+        t_end = t1 + IMU_LAG_PERIODS * period
+        # Let the samples up to t_end arrive (the reader polls at a few times the rate).
+        await self.clock.sleep(max(0.0, t_end - self.clock.now()) + 2.0 * period)
+        samples = self.imu_reader.samples.between(t0 - period, t_end + period)
+        gap = imu_gap(samples, t0, t_end)
+        max_gap = MAX_IMU_GAP_PERIODS * period
+        if gap > max_gap:
+            why = ("no IMU samples during the primitive" if not samples else
+                   "IMU samples do not cover the primitive (a %.2f s gap, at most %.2f s)"
+                   % (gap, max_gap))
+            note = "%s: %s" % (IMU_UNAVAILABLE, why)
+            detail = result.detail + "; " + note if result.detail else note
+            return dataclasses.replace(result, imu_yaw=float("nan"), detail=detail)
+        yaw = integrate_yaw(samples, t0, t_end)
         detail = result.detail
-        if math.isfinite(yaw):
-            p = result.primitive
-            want = p.amount if p.kind is PrimitiveKind.ROTATE else 0.0
-            if result.outcome is not Outcome.DONE:
-                want = result.odom.theta  # compare with what the wheels say happened
-            tol = math.radians(self.settings.nav.imu_tolerance_deg)
-            if abs(yaw - want) > tol:
-                note = "imu yaw %+.1f deg disagrees with %+.1f deg" % (math.degrees(yaw),
-                                                                       math.degrees(want))
-                detail = detail + "; " + note if detail else note
-        else:
-            note = "no IMU samples during the primitive"
-            detail = detail + "; " + note if detail else note
+        p = result.primitive
+        want = p.amount if p.kind is PrimitiveKind.ROTATE else 0.0
+        if result.outcome is not Outcome.DONE:
+            want = result.odom.theta  # compare with what the wheels say happened
+        tol = math.radians(self.settings.nav.imu_tolerance_deg)
+        if abs(yaw - want) > tol:
+            note = "%s: imu yaw %+.1f deg, wheels %+.1f deg (tolerance %.0f deg)" % (
+                IMU_DISAGREES, math.degrees(yaw), math.degrees(want),
+                self.settings.nav.imu_tolerance_deg)
+            log.warning("%s: %s", p, note)
+            detail = note + "; " + detail if detail else note
         return dataclasses.replace(result, imu_yaw=yaw, detail=detail)
 
     async def stop(self) -> None:
@@ -257,6 +281,17 @@ class HardwareRobot(Robot):
         if self.rig is not None:
             out["rig"] = self.rig.status()
         return out
+
+
+def imu_gap(samples: List[ImuSample], t0: float, t1: float) -> float:
+    """The longest stretch of [t0, t1] without an IMU sample (inf when none falls in it)."""
+    stamps = [s.stamp for s in samples if t0 <= s.stamp <= t1]
+    if not stamps:
+        return float("inf")
+    gap = max(stamps[0] - t0, t1 - stamps[-1])
+    for a, b in zip(stamps, stamps[1:]):
+        gap = max(gap, b - a)
+    return gap
 
 
 def _close_all(parts: List[Any]) -> None:

@@ -1,4 +1,5 @@
-"""What a motion primitive may ask for, checked the same way by every Robot.
+"""What a motion primitive may ask for, checked the same way by every Robot, and how a
+robot marks a result whose gyro disagrees with its wheels.
 
 SimRobot and HardwareRobot / Rp2040Link call check_primitive() before anything moves (or is
 sent), so a primitive the simulator refuses is refused on the real robot too, with the same
@@ -62,3 +63,16 @@ def rejected(p: Any, limits: PrimitiveLimits) -> Optional[PrimitiveResult]:
     if err is None:
         return None
     return PrimitiveResult(p, Outcome.ERROR, detail="rejected: " + err)
+
+
+# PrimitiveResult.detail markers of the IMU validation (HardwareRobot). A result whose gyro
+# yaw disagrees with the wheels beyond nav.imu_tolerance_deg starts with IMU_DISAGREES
+# (the navigation core reads it as a slip: trust the gyro for the heading); a primitive
+# the IMU did not cover has imu_yaw = nan and IMU_UNAVAILABLE in its detail.
+IMU_DISAGREES = "imu disagrees"
+IMU_UNAVAILABLE = "imu unavailable"
+
+
+def imu_disagrees(result: PrimitiveResult) -> bool:
+    """True when the robot marked `result` as its gyro disagreeing with its wheels."""
+    return result.detail.startswith(IMU_DISAGREES)
