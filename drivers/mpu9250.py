@@ -43,6 +43,12 @@ GRAVITY = 9.80665
 SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG, ACCEL_CONFIG2 = 0x19, 0x1A, 0x1B, 0x1C, 0x1D
 INT_PIN_CFG, INT_ENABLE, INT_STATUS, ACCEL_XOUT_H = 0x37, 0x38, 0x3A, 0x3B
 USER_CTRL, PWR_MGMT_1, PWR_MGMT_2, WHO_AM_I = 0x6A, 0x6B, 0x6C, 0x75
+FIFO_EN, FIFO_COUNTH, FIFO_R_W = 0x23, 0x72, 0x74
+FIFO_SIZE = 512
+FIFO_ACCEL_TEMP_GYRO = 0xF8   # FIFO_EN: TEMP, GYRO X/Y/Z, ACCEL: the 14-byte burst layout
+FIFO_FRAME = 14
+USER_FIFO_EN, USER_FIFO_RST = 0x40, 0x04
+INT_FIFO_OFLOW = 0x10         # INT_STATUS / INT_ENABLE: the FIFO overflowed
 WHO_AM_I_VALUES = (0x71, 0x73)
 AK8963_ADDR, AK_WIA, AK_ST1, AK_CNTL1, AK_CNTL2, AK_ASAX = 0x0C, 0x00, 0x02, 0x0A, 0x0B, 0x10
 AK8963_ID = 0x48
@@ -99,6 +105,7 @@ class Mpu9250:
         self.last_error = ""
         self._expected: Dict[int, int] = {}
         self._configuring = False
+        self.fifo_overflows = 0
 
     # --- I2C with retry ----------------------------------------------------------------
 
@@ -181,9 +188,10 @@ class Mpu9250:
             (GYRO_CONFIG, GYRO_FS[self.config.gyro_range_dps][0] << 3),  # FCHOICE_B = 0
             (ACCEL_CONFIG, ACCEL_FS[self.config.accel_range_g][0] << 3),
             (ACCEL_CONFIG2, a_dlpf),
-            (USER_CTRL, 0x00),  # I2C master off, so bypass can connect the aux bus
+            (FIFO_EN, FIFO_ACCEL_TEMP_GYRO),  # every sample into the FIFO (ImuReader)
+            (USER_CTRL, USER_FIFO_EN),  # FIFO on; I2C master off, so bypass connects aux
             (INT_PIN_CFG, 0x02),  # BYPASS_EN
-            (INT_ENABLE, 0x01),  # RAW_RDY_EN
+            (INT_ENABLE, 0x01 | INT_FIFO_OFLOW),  # RAW_RDY_EN, FIFO_OFLOW_EN
         ]
         for reg, value in settings:
             self.write_reg(reg, value)
@@ -194,6 +202,7 @@ class Mpu9250:
                 raise ImuError("register 0x%02x reads back 0x%02x after writing 0x%02x"
                                % (reg, got, value))
         self._sleep(0.02)  # let the PLL settle
+        self.reset_fifo()
         try:
             self._configure_mag()
         except ImuError as exc:
@@ -242,6 +251,35 @@ class Mpu9250:
 
     def data_ready(self) -> bool:
         return bool(self.read_reg(INT_STATUS) & 0x01)
+
+    def reset_fifo(self) -> None:
+        self.write_reg(USER_CTRL, USER_FIFO_EN | USER_FIFO_RST)
+
+    def read_fifo(self) -> Optional[List[Tuple[int, ...]]]:
+        """Every sample queued in the FIFO since the last call, oldest first, as read_raw
+        tuples; None when it overflowed (samples lost: the FIFO is reset)."""
+        flowed = self.read_reg(INT_STATUS) & INT_FIFO_OFLOW     # (reading clears it)
+        hi, lo = self.read_block(FIFO_COUNTH, 2)
+        count = (hi & 0x1F) << 8 | lo
+        if flowed or count > FIFO_SIZE - FIFO_FRAME:
+            return self._overflowed()
+        out = []
+        for _ in range(count // FIFO_FRAME // 2):   # two frames per burst (I2C block <= 32)
+            b = bytes(self.read_block(FIFO_R_W, 2 * FIFO_FRAME))
+            out.append(_BE7.unpack(b[:FIFO_FRAME]))
+            out.append(_BE7.unpack(b[FIFO_FRAME:]))
+        if count // FIFO_FRAME % 2:
+            out.append(_BE7.unpack(bytes(self.read_block(FIFO_R_W, FIFO_FRAME))))
+        if out and self.read_reg(INT_STATUS) & INT_FIFO_OFLOW:
+            return self._overflowed()    # it overflowed while we read: frames shifted
+        return out
+
+    def _overflowed(self) -> None:
+        # The oldest bytes were overwritten: frames no longer start on a frame boundary
+        # (512 is no multiple of 14), so nothing in the FIFO can be trusted. Start again.
+        self.fifo_overflows += 1
+        self.reset_fifo()
+        return None
 
     def read_raw(self) -> Tuple[int, ...]:
         """(ax, ay, az, temp, gx, gy, gz) counts from one 14-byte burst."""
@@ -316,7 +354,7 @@ class Mpu9250:
                 "rate_hz": self.rate_hz, "magnetometer": self.mag_adjust is not None,
                 "gyro_bias_dps": [round(math.degrees(b), 3) for b in self.gyro_bias],
                 "i2c_errors": self.errors, "failed_reads": self.failed_reads,
-                "last_error": self.last_error}
+                "fifo_overflows": self.fifo_overflows, "last_error": self.last_error}
 
 
 def _describe(exc: Optional[OSError]) -> str:
@@ -355,7 +393,14 @@ class HeadingIntegrator:
 
 
 class ImuReader:
-    """A thread polling data-ready and buffering ImuSamples (stamped on `clock`)."""
+    """A thread draining the chip's FIFO into ImuSamples (stamped on `clock`).
+
+    Every sample the chip takes is kept, however late the thread gets to run (the FIFO
+    holds 36 samples: 0.36 s at 100 Hz), and stamped on the chip's own sample clock
+    (one period apart, anchored to the read time), so the gyro integrates to the turn
+    the robot made even while the thread is starved (the GIL, a busy CPU). A FIFO that
+    overflowed is reset; the samples lost there are a gap that HardwareRobot's
+    coverage check reports as "imu unavailable"."""
 
     def __init__(self, imu: Mpu9250, clock: Clock, buffer_s: float = 30.0,
                  time_scale: float = 1.0) -> None:
@@ -363,10 +408,20 @@ class ImuReader:
         self.clock = clock
         self.samples: RingBuffer[ImuSample] = RingBuffer(max(16, int(buffer_s * imu.rate_hz)))
         self.heading = HeadingIntegrator()
-        self._poll_s = 0.4 / (imu.rate_hz * time_scale)
+        self.period = 1.0 / imu.rate_hz                   # clock seconds
+        self._poll_s = 2.0 / (imu.rate_hz * time_scale)   # real seconds
+        # Retries after an I2C error back off, but never past a third of what the FIFO
+        # holds: a bus that comes back soon loses no sample.
+        self._backoff_max = min(0.5, FIFO_SIZE // FIFO_FRAME / (imu.rate_hz * time_scale) / 3)
+        self._last_stamp: Optional[float] = None
         self._stop = threading.Event()
         self._thread: Optional[threading.Thread] = None
         self.count = 0
+
+    @property
+    def newest(self) -> Optional[float]:
+        """Stamp of the newest sample delivered (None before the first)."""
+        return self._last_stamp
 
     def start(self) -> None:
         if self._thread is None:
@@ -382,20 +437,70 @@ class ImuReader:
 
     def _run(self) -> None:
         backoff = 0.0
+        try:
+            self.imu.reset_fifo()        # drop what piled up since configure()
+        except ImuError:
+            pass
         while not self._stop.wait(backoff or self._poll_s):
             try:
-                if not self.imu.data_ready():
-                    backoff = 0.0
-                    continue
-                s = self.imu.sample(self.clock.now())
+                t = self.clock.now()     # before the count: every queued sample is older
+                frames = self.imu.read_fifo()
             except ImuError:
-                backoff = min(0.5, max(0.01, backoff * 2))  # degraded: try again, slower
+                # Degraded: try again, slower. The FIFO keeps sampling meanwhile; the next
+                # good read stamps its backlog from the read time (re-anchored).
+                backoff = min(self._backoff_max, max(0.005, backoff * 2))
+                self._last_stamp = None
                 continue
             except Exception:  # never let the reader die silently
                 log.exception("IMU reader error")
                 backoff = 0.5
                 continue
             backoff = 0.0
-            self.heading.add(s)
-            self.samples.append(s)
-            self.count += 1
+            if frames is None:           # overflowed: samples lost, stamps start again
+                self._last_stamp = None
+                continue
+            mag = None
+            if frames:
+                try:
+                    mag = self.imu.read_mag()
+                except ImuError:
+                    pass      # a lost magnetometer read must not lose the inertial samples
+            for s in self._stamped(frames, t, mag):
+                self.heading.add(s)
+                self.samples.append(s)
+                self.count += 1
+
+    def _stamped(self, frames: List[Tuple[int, ...]], t: float,
+                 mag: Optional[Vec]) -> List[ImuSample]:
+        """ImuSamples on the chip's sample clock: one period apart, continuing the last
+        read, the newest about half a period before `t` (the time of the FIFO count).
+
+        Read times jitter by milliseconds (the GIL, the bus): anchoring each batch to its
+        read time would stretch or squeeze the intervals, and every squeezed one loses
+        rate x interval of heading. So the grid only slews towards the read times (a
+        twentieth of the error per read, at most a twentieth of a period, for the chip's
+        clock drift) and is set anew only after a gap (an error, an overflow, or fewer
+        samples than three periods of time explain)."""
+        n = len(frames)
+        if not n:
+            return []
+        p = self.period
+        anchor = t - 0.5 * p - (n - 1) * p
+        last = self._last_stamp
+        if last is None:
+            first = anchor
+        else:
+            first = last + p
+            err = first - anchor
+            if err < -3.0 * p:
+                first = anchor          # fewer samples than time passed: a gap, kept
+            else:
+                # More samples than the read time suggests only means `t` is stale (the
+                # thread was held up between the clock and the count): keep the grid.
+                first -= 0.05 * max(-p, min(p, err))
+        out = []
+        for i, raw in enumerate(frames):
+            a, g, temp = self.imu.convert(raw)
+            out.append(ImuSample(first + i * p, a, g, mag if i == n - 1 else None, temp))
+        self._last_stamp = out[-1].stamp
+        return out

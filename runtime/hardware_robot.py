@@ -46,6 +46,8 @@ MAX_IMU_GAP_PERIODS = 5
 # the heading change is integrated this many sample periods past the primitive's end,
 # while the robot stands still.
 IMU_LAG_PERIODS = 3
+# Longest wait for the reader to deliver the samples up to there (the FIFO's depth).
+IMU_WAIT_PERIODS = 36
 
 
 class HardwareRobot(Robot):
@@ -215,8 +217,14 @@ class HardwareRobot(Robot):
         from drivers.mpu9250 import integrate_yaw
         period = 1.0 / self.imu.rate_hz
         t_end = t1 + IMU_LAG_PERIODS * period
-        # Let the samples up to t_end arrive (the reader polls at a few times the rate).
+        # Let the samples up to t_end arrive: the reader drains the chip's FIFO every two
+        # periods, later when starved; the FIFO holds IMU_WAIT_PERIODS of them.
         await self.clock.sleep(max(0.0, t_end - self.clock.now()) + 2.0 * period)
+        for _ in range(IMU_WAIT_PERIODS):
+            newest = getattr(self.imu_reader, "newest", None)
+            if newest is not None and newest >= t_end:
+                break
+            await self.clock.sleep(period)
         samples = self.imu_reader.samples.between(t0 - period, t_end + period)
         gap = imu_gap(samples, t0, t_end)
         max_gap = MAX_IMU_GAP_PERIODS * period

@@ -51,6 +51,10 @@ REST_AFTER_S = 0.1
 # sample periods, so the plant ticks' ripple does not alias into the sampled rate. The
 # rate lags by one window and settles two windows after the world stops.
 RATE_WINDOW_S = 0.03
+# Fastest turn (rad/s) and speed (m/s) the IMU fake's history ramps a tick's step at:
+# within the gyro's +-500 deg/s (8.7 rad/s) and well above what the robot drives.
+MAX_TURN_RATE = 6.0
+MAX_SPEED = 1.0
 
 
 def build_world(settings: Settings) -> Any:
@@ -88,7 +92,7 @@ class HilRig:
         self.rp2040_port = ""
         self._last_tick = time.monotonic()
         self._moving = False
-        self._hist: Deque[Tuple[float, float, float]] = collections.deque(maxlen=64)
+        self._hist: Deque[Tuple[float, float, float]] = collections.deque(maxlen=512)
         self._last_theta = 0.0
         self._last_xy = (0.0, 0.0)
         self._wheels_take_dt = False
@@ -131,15 +135,15 @@ class HilRig:
     def _rates(self, now: float) -> Tuple[float, float]:
         """Yaw rate and speed as the gyro (and the accelerometer's centripetal term) sees
         them at `now`: the derivative of the heading (path length) smoothed by two moving
-        averages of RATE_WINDOW_S each.
+        averages of rate_window_s each.
 
-        The world moves in steps, one per plant tick, so its heading is a step function of
-        time. The derivative of its double moving average is a continuous, piecewise
-        linear rate whose integral over any span that starts and ends at rest (for two
-        windows) is exactly the heading change, however the ticks jitter: the IMU turns
-        exactly as far as the world did. A rate held from the window ending at the newest
-        tick until the next one is biased by the jitter instead (a late tick makes the
-        next window steep and holds it long: 96 to 121 deg read for 90 deg turns)."""
+        The world moves in steps, one per plant tick; _record turns each into a short ramp
+        (a heading history that is piecewise linear in time). The derivative of its double
+        moving average is a continuous rate whose integral over any span that starts and
+        ends at rest is exactly the heading change, however the ticks jitter: the IMU
+        turns exactly as far as the world did. A rate held from the window ending at the
+        newest tick until the next one is biased by the jitter instead (a late tick makes
+        the next window steep and holds it long: 96 to 121 deg read for 90 deg turns)."""
         if not self._hist:
             return 0.0, 0.0
         h = np.asarray(self._hist)
@@ -147,26 +151,48 @@ class HilRig:
         val = h[:, 1:] - h[-1, 1:]        # relative to the newest pose: exact zero at rest
         win = self.rate_window_s / self.time_scale      # real seconds
         q = np.array([now - 2.0 * win, now - win, now])
-        # Running integral of the step functions at the breakpoints, then at q.
+        # Running integral of the piecewise linear history at the breakpoints, then at q
+        # (held constant before the first and after the last breakpoint).
+        dt = np.diff(t)[:, None]
         cum = np.zeros_like(val)
-        cum[1:] = np.cumsum(val[:-1] * np.diff(t)[:, None], axis=0)
-        i = np.maximum(np.searchsorted(t, q, side="right") - 1, 0)
-        c = cum[i] + val[i] * (q - t[i])[:, None]
+        cum[1:] = np.cumsum(0.5 * (val[:-1] + val[1:]) * dt, axis=0)
+        slope = np.zeros_like(val)
+        slope[:-1] = np.diff(val, axis=0) / np.maximum(dt, 1e-12)
+        i = np.searchsorted(t, q, side="right") - 1
+        before = i < 0
+        i = np.maximum(i, 0)
+        x = np.maximum(q - t[i], 0.0)[:, None]
+        seg_end = np.append(t[1:], np.inf)[i][:, None] - t[i][:, None]
+        xr = np.minimum(x, seg_end)           # inside the segment: ramp; beyond: hold
+        c = cum[i] + val[i] * xr + 0.5 * slope[i] * xr * xr + (val[i] + slope[i] * xr) * (x - xr)
+        c[before] = (val[0] * (q[before] - t[0])[:, None]) if before.any() else c[before]
         rate = (c[2] - 2.0 * c[1] + c[0]) / (win * win) / self.time_scale  # per sim second
         return float(rate[0]), float(rate[1])
 
     def _record(self, now: float) -> None:
+        """The world's pose after a tick into the heading / path history. The world jumps
+        by a tick's travel at once; the history ramps to it from `now` (or from the end of
+        a ramp still running) at up to MAX_TURN_RATE / MAX_SPEED, so a big tick (the
+        firmware stalled while its motors ran) reads as a fast turn, not as a spike past
+        the gyro's full scale. Nothing is lost: the ramp ends where the world is."""
         p = self.world.pose
-        if self._hist:
-            _, th_last, s_last = self._hist[-1]
-            dth = wrap_angle(p.theta - self._last_theta)
-            ds = math.hypot(p.x - self._last_xy[0], p.y - self._last_xy[1])
-            fwd = math.cos(math.atan2(p.y - self._last_xy[1], p.x - self._last_xy[0])
-                           - p.theta) >= 0 if ds > 0 else True
-            self._hist.append((now, th_last + dth, s_last + (ds if fwd else -ds)))
-        else:
+        if not self._hist:
             self._hist.append((now, p.theta, 0.0))
+            self._last_theta, self._last_xy = p.theta, (p.x, p.y)
+            return
+        t_last, th_last, s_last = self._hist[-1]
+        dth = wrap_angle(p.theta - self._last_theta)
+        ds = math.hypot(p.x - self._last_xy[0], p.y - self._last_xy[1])
+        fwd = math.cos(math.atan2(p.y - self._last_xy[1], p.x - self._last_xy[0])
+                       - p.theta) >= 0 if ds > 0 else True
         self._last_theta, self._last_xy = p.theta, (p.x, p.y)
+        if dth == 0.0 and ds == 0.0:
+            return
+        start = max(now, t_last)
+        dur = max(abs(dth) / MAX_TURN_RATE, ds / MAX_SPEED) / self.time_scale
+        if start > t_last:
+            self._hist.append((start, th_last, s_last))
+        self._hist.append((start + dur, th_last + dth, s_last + (ds if fwd else -ds)))
 
     def _render(self, width: int, height: int) -> np.ndarray:
         with self.lock:

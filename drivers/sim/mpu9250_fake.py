@@ -19,7 +19,11 @@ MPU-9250 at 0x68 (0x69 with AD0 high)
   count = (T - 21 C) * 333.87; INT_STATUS (0x3A) RAW_DATA_RDY_INT (bit 0) set for each
   new sample when INT_ENABLE bit 0 is set, cleared by reading INT_STATUS (or by any read
   with INT_PIN_CFG.INT_ANYRD_2CLEAR); INT_PIN_CFG BYPASS_EN (bit 1) with USER_CTRL
-  I2C_MST_EN (bit 5) clear connects the auxiliary bus: only then does 0x0C answer.
+  I2C_MST_EN (bit 5) clear connects the auxiliary bus: only then does 0x0C answer;
+  the 512-byte FIFO: USER_CTRL FIFO_EN (bit 6) and FIFO_RST (bit 2, self-clearing),
+  FIFO_EN (0x23) TEMP 0x80, GYRO_X/Y/Z 0x40/0x20/0x10, ACCEL 0x08, each sample's enabled
+  registers pushed in register order, the oldest overwritten when full (FIFO_OFLOW_INT,
+  INT_STATUS bit 4), FIFO_COUNTH/L (0x72/0x73), FIFO_R_W (0x74, a burst pops bytes).
 AK8963 at 0x0C
   WIA (0x00) = 0x48; ST1 (0x02) DRDY bit 0, DOR bit 1; HXL..HZH (0x03..0x08) little-endian
   signed; ST2 (0x09) HOFL bit 3 (|x|+|y|+|z| > 4912 uT), BITM bit 4; reading ST2 ends a
@@ -60,6 +64,8 @@ SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG, ACCEL_CONFIG2 = 0x19, 0x1A, 0x1B,
 INT_PIN_CFG, INT_ENABLE, INT_STATUS = 0x37, 0x38, 0x3A
 ACCEL_XOUT_H, TEMP_OUT_H, GYRO_XOUT_H = 0x3B, 0x41, 0x43
 USER_CTRL, PWR_MGMT_1, PWR_MGMT_2, WHO_AM_I = 0x6A, 0x6B, 0x6C, 0x75
+FIFO_EN, FIFO_COUNTH, FIFO_COUNTL, FIFO_R_W = 0x23, 0x72, 0x73, 0x74
+FIFO_SIZE = 512
 MPU9250_ID = 0x71
 GYRO_LSB_PER_DPS = (131.0, 65.5, 32.8, 16.4)
 ACCEL_LSB_PER_G = (16384.0, 8192.0, 4096.0, 2048.0)
@@ -196,7 +202,9 @@ class Mpu9250Bus:
                     for i, v in enumerate(data):
                         self._mpu_write((reg + i) & 0xFF, int(v) & 0xFF, now)
                     return []
-                return [self._mpu_read((reg + i) & 0xFF) for i in range(nread)]
+                # A burst from FIFO_R_W reads successive FIFO bytes (no auto-increment).
+                return [self._mpu_read(reg if reg == FIFO_R_W else (reg + i) & 0xFF)
+                        for i in range(nread)]
             if addr == AK8963_ADDR and self._aux_bypassed():
                 self._update(now)
                 if data is not None:
@@ -216,6 +224,8 @@ class Mpu9250Bus:
         self._last_sample_t = self._now()
         self._filt: Optional[np.ndarray] = None  # accel(3), gyro(3), temp
         self._data_ready = False
+        self.fifo = bytearray()
+        self._fifo_oflow = False
         self._ak_power_on()
 
     def _aux_bypassed(self) -> bool:
@@ -245,8 +255,20 @@ class Mpu9250Bus:
         k = int((now - self._last_sample_t) / period)
         if k <= 0:
             return
+        # Every sample due is produced at its own time (the FIFO keeps each), at most a
+        # FIFO's worth: older ones would be overwritten anyway.
+        n = min(k, FIFO_SIZE // 14 + 1)
+        t_first = self._last_sample_t + (k - n + 1) * period
         self._last_sample_t += k * period
-        accel, gyro, _, temp = self._read_source(self._last_sample_t)
+        for i in range(n):
+            self._sample(t_first + i * period, rate, g_bw, a_bw, k - n + 1 if i == 0 else 1)
+        if self.regs[INT_ENABLE] & 0x01:
+            self._data_ready = True
+
+    def _sample(self, t: float, rate: float, g_bw: float, a_bw: float, steps: int) -> None:
+        """One sample at time t (`steps` sample periods after the previous one): the
+        data registers, and the FIFO when it is on."""
+        accel, gyro, _, temp = self._read_source(t)
         g_sigma = math.radians(self.gyro_noise_dps) * math.sqrt(min(g_bw, rate / 2))
         a_sigma = self.accel_noise_ug * 1e-6 * GRAVITY * math.sqrt(min(a_bw, rate / 2))
         x = np.array([accel[0], accel[1], accel[2],
@@ -255,9 +277,9 @@ class Mpu9250Bus:
         if self._filt is None:
             self._filt = x.copy()
         else:
-            # k steps of a first-order low-pass at the configured bandwidth, closed form.
+            # `steps` steps of a first-order low-pass at the configured bandwidth.
             bw = np.array([a_bw] * 3 + [g_bw] * 3 + [5.0])
-            keep = np.exp(-2.0 * math.pi * bw / rate) ** min(k, 10000)
+            keep = np.exp(-2.0 * math.pi * bw / rate) ** min(steps, 10000)
             self._filt = x + (self._filt - x) * keep
         y = self._filt.copy()
         y[:3] += self._rng.normal(0.0, a_sigma, 3)
@@ -269,8 +291,25 @@ class Mpu9250Bus:
                   y[3] * g_lsb, y[4] * g_lsb, y[5] * g_lsb]
         for i, c in enumerate(counts):
             self.regs[ACCEL_XOUT_H + 2 * i], self.regs[ACCEL_XOUT_H + 2 * i + 1] = _i16_be(c)
-        if self.regs[INT_ENABLE] & 0x01:
-            self._data_ready = True
+        if self.regs[USER_CTRL] & 0x40:
+            self._fifo_push()
+
+    def _fifo_push(self) -> None:
+        """The enabled sensors' data registers into the FIFO, in register order; when full
+        the oldest bytes are overwritten (FIFO_MODE 0) and FIFO_OFLOW_INT is set."""
+        en = self.regs[FIFO_EN]
+        data = bytearray()
+        if en & 0x08:
+            data += self.regs[ACCEL_XOUT_H:ACCEL_XOUT_H + 6]
+        if en & 0x80:
+            data += self.regs[TEMP_OUT_H:TEMP_OUT_H + 2]
+        for bit, off in ((0x40, 0), (0x20, 2), (0x10, 4)):
+            if en & bit:
+                data += self.regs[GYRO_XOUT_H + off:GYRO_XOUT_H + off + 2]
+        self.fifo += data
+        if len(self.fifo) > FIFO_SIZE:
+            del self.fifo[:len(self.fifo) - FIFO_SIZE]
+            self._fifo_oflow = True
 
     def _read_source(self, t: float) -> Tuple[Vec, Vec, Optional[Vec], float]:
         if self.timed_source:
@@ -281,8 +320,19 @@ class Mpu9250Bus:
         if reg >= 0x80:
             return 0
         if reg == INT_STATUS:
-            v = 0x01 if self._data_ready else 0x00
+            v = (0x01 if self._data_ready else 0x00) | (0x10 if self._fifo_oflow else 0x00)
             self._data_ready = False
+            self._fifo_oflow = False
+            return v
+        if reg == FIFO_COUNTH:
+            return (len(self.fifo) >> 8) & 0x1F
+        if reg == FIFO_COUNTL:
+            return len(self.fifo) & 0xFF
+        if reg == FIFO_R_W:
+            if not self.fifo:
+                return 0xFF   # reading an empty FIFO
+            v = self.fifo[0]
+            del self.fifo[0]
             return v
         if self.regs[INT_PIN_CFG] & 0x10:  # INT_ANYRD_2CLEAR
             self._data_ready = False
@@ -295,6 +345,13 @@ class Mpu9250Bus:
             self._power_on()
             self._busy_until = now + self.reset_busy_s / self.time_scale
             return
+        if reg == USER_CTRL and value & 0x04:   # FIFO_RST, self-clearing
+            self.fifo = bytearray()
+            value &= ~0x04 & 0xFF
+        if reg in (FIFO_COUNTH, FIFO_COUNTL):
+            return
+        if reg == FIFO_R_W:
+            return    # writing the FIFO is not modelled
         self.regs[reg] = value
 
     # --- AK8963 ------------------------------------------------------------------------
