@@ -10,10 +10,19 @@ import pytest
 from runtime.clock import RealClock
 from runtime.config import Settings
 from runtime.hardware_robot import HardwareRobot
-from runtime.primitive_limits import PrimitiveLimits, check_primitive
+from runtime.primitive_limits import IMU_UNAVAILABLE, PrimitiveLimits, check_primitive
 from runtime.types import Outcome, Primitive, wrap_angle
 
 pytestmark = [pytest.mark.hil, pytest.mark.firmware, pytest.mark.timeout(120)]
+
+
+def _imu_agrees(res, turned):
+    """The gyro yaw is the world's turn within 2 deg, or (a reader starved past the
+    chip's FIFO on a loaded machine) reported unavailable: never a wrong number."""
+    if math.isnan(res.imu_yaw):
+        assert IMU_UNAVAILABLE in res.detail, res.detail
+    else:
+        assert res.imu_yaw == pytest.approx(turned, abs=math.radians(2.0)), res
 
 
 async def test_hardware_robot_moves_the_world_and_streams_sensors():
@@ -41,7 +50,7 @@ async def test_hardware_robot_moves_the_world_and_streams_sensors():
         moved = p1.relative_to(p0)
         assert moved.x == pytest.approx(0.10, abs=0.02) and abs(moved.y) < 0.02
         assert res.odom.x == pytest.approx(0.10, abs=0.02)
-        assert abs(res.imu_yaw) < math.radians(3.0)
+        _imu_agrees(res, wrap_angle(p1.theta - p0.theta))
 
         t_rot = clock.now()
         res = await robot.execute(Primitive.rotate(math.pi / 2))
@@ -49,7 +58,7 @@ async def test_hardware_robot_moves_the_world_and_streams_sensors():
         assert res.outcome is Outcome.DONE, res.detail
         assert wrap_angle(p2.theta - p1.theta) == pytest.approx(math.pi / 2, abs=math.radians(8))
         # The IMU saw the turn the world made (gyro integrated over the primitive).
-        assert res.imu_yaw == pytest.approx(wrap_angle(p2.theta - p1.theta), abs=math.radians(5))
+        _imu_agrees(res, wrap_angle(p2.theta - p1.theta))
         samples = robot.imu_since(t_rot)
         assert len(samples) > 20
         assert max(s.gyro[2] for s in samples) > 0.5  # rad/s during the turn
