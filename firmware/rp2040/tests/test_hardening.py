@@ -7,6 +7,7 @@ import app
 import fwconfig
 from controller import Controller, tick_diff
 from hal_sim import MotorModel
+from test_app import ScriptPort
 from vhal import Rig, VirtualHal, config
 
 _WRAP = 1 << 32
@@ -192,32 +193,19 @@ def test_sim_motor_model_refuses_non_finite_duty():
         assert m.duty == [0.0, 0.0], m.duty
 
 
-class FloodPort:
+class FloodPort(ScriptPort):
     """A line whose bytes arrive faster than the firmware reads them: read() returns at
     most `limit` bytes of what has arrived (the rest waits in the OS buffer)."""
 
     def __init__(self, hal, script):
-        self.hal = hal
-        self.script = script
+        ScriptPort.__init__(self, hal, script)
         self.pending = bytearray()
-        self.out = bytearray()
-        self.tx_dropped = 0
 
     def read(self, limit=256):
-        while self.script and self.script[0][0] <= self.hal.t:
-            self.pending += self.script.pop(0)[1]
+        self.pending += ScriptPort.read(self, limit)
         data = bytes(self.pending[:limit])
         self.pending = self.pending[limit:]
         return data
-
-    def send(self, data):
-        self.out += data
-
-    def flush(self):
-        pass
-
-    def bodies(self):
-        return P.Receiver(512).feed(bytes(self.out))
 
 
 class FloodHal(VirtualHal):
