@@ -10,12 +10,13 @@ HIL rig (drivers/sim/hil.py), which puts the fakes and the firmware in MicroPyth
 front of a simulated apartment, and the same drivers open those instead.
 
 Every primitive is validated with the IMU: the gyro z rate is integrated over the
-primitive into PrimitiveResult.imu_yaw, and a disagreement with what the wheels did
-beyond nav.imu_tolerance_deg marks the result (its detail starts with IMU_DISAGREES,
-runtime/primitive_limits.py; the navigation core decides what to do with it). Only
-samples that cover the primitive count: with a gap longer than MAX_IMU_GAP_PERIODS
-sample periods (an I2C outage, a starved reader) imu_yaw is nan and the detail says
-IMU_UNAVAILABLE, never a disagreement computed from what was missed. Sensor failures never stop the robot: the drivers recover
+primitive into PrimitiveResult.imu_yaw, and a disagreement with the wheels' heading
+change (odom.theta) beyond nav.imu_tolerance_deg marks the result: its detail starts
+with IMU_DISAGREES (runtime/primitive_limits.py; the navigation core decides what to do
+with it). Only samples that cover the primitive count: with a gap longer than
+MAX_IMU_GAP_PERIODS sample periods (an I2C outage, a reader starved past the chip's
+FIFO) imu_yaw is nan and the detail says IMU_UNAVAILABLE, never a disagreement computed
+from what was missed. Sensor failures never stop the robot: the drivers recover
 on their own and health() says what is degraded. Only a motor board that cannot be
 reached makes start() fail, since nothing could move.
 """
@@ -32,7 +33,7 @@ from runtime.config import Settings
 from runtime.primitive_limits import IMU_DISAGREES, IMU_UNAVAILABLE, PrimitiveLimits, \
     rejected
 from runtime.robot import Robot, RobotError
-from runtime.types import Frame, ImuSample, Outcome, Primitive, PrimitiveKind, \
+from runtime.types import Frame, ImuSample, Outcome, Primitive, \
     PrimitiveResult, Scan
 
 log = logging.getLogger(__name__)
@@ -238,9 +239,7 @@ class HardwareRobot(Robot):
         yaw = integrate_yaw(samples, t0, t_end)
         detail = result.detail
         p = result.primitive
-        want = p.amount if p.kind is PrimitiveKind.ROTATE else 0.0
-        if result.outcome is not Outcome.DONE:
-            want = result.odom.theta  # compare with what the wheels say happened
+        want = result.odom.theta          # what the wheels say the robot turned
         tol = math.radians(self.settings.nav.imu_tolerance_deg)
         if abs(yaw - want) > tol:
             note = "%s: imu yaw %+.1f deg, wheels %+.1f deg (tolerance %.0f deg)" % (

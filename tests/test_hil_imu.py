@@ -58,7 +58,7 @@ async def test_imu_yaw_agrees_with_the_world_within_2_deg_per_turn(robot):
         err = math.degrees(abs(res.imu_yaw - turned))
         assert err <= 2.0, (deg, math.degrees(res.imu_yaw), math.degrees(turned), res.detail)
         # The marker says exactly whether the gyro disagrees with the wheels.
-        off = abs(res.imu_yaw - res.primitive.amount) > math.radians(
+        off = abs(res.imu_yaw - res.odom.theta) > math.radians(
             robot.settings.nav.imu_tolerance_deg)
         assert imu_disagrees(res) == off, res.detail
     assert measured >= 2, "the IMU covered fewer than 2 of 6 turns"

@@ -2,7 +2,6 @@
 a gyro that disagrees with the wheels marks the result (IMU_DISAGREES), an outage the
 chip's FIFO cannot bridge is IMU_UNAVAILABLE with imu_yaw nan, and the reader keeps every
 sample of a turn while it is held up."""
-import asyncio
 import math
 import time
 
@@ -73,7 +72,8 @@ async def test_gyro_disagreeing_with_the_wheels_marks_the_result(rig):
     assert out.detail.endswith("; done: ok"), out.detail
     # Agreeing within nav.imu_tolerance_deg: not marked.
     t0, t1 = await _primitive(robot, turn, -1.0, math.pi / 2)
-    res = PrimitiveResult(Primitive.rotate(-math.pi / 2), Outcome.DONE, detail="done: ok")
+    res = PrimitiveResult(Primitive.rotate(-math.pi / 2), Outcome.DONE,
+                          odom=Pose(0.0, 0.0, -math.pi / 2), detail="done: ok")
     out = await robot._validate(res, t0, t1)
     assert out.imu_yaw == pytest.approx(-math.pi / 2, abs=math.radians(1.0)), out
     assert not imu_disagrees(out) and out.detail == "done: ok", out.detail
@@ -86,7 +86,8 @@ async def test_outage_longer_than_the_fifo_is_unavailable_not_a_disagreement(rig
     t0, t1 = await _primitive(robot, turn, 1.0, 1.5,
                               during=lambda: bus.fail_until(time.monotonic() + 0.6 / SCALE))
     await robot.clock.sleep(6.0)
-    res = PrimitiveResult(Primitive.rotate(1.5), Outcome.DONE, detail="done: ok")
+    res = PrimitiveResult(Primitive.rotate(1.5), Outcome.DONE, odom=Pose(0.0, 0.0, 1.5),
+                          detail="done: ok")
     out = await robot._validate(res, t0, t1)
     assert math.isnan(out.imu_yaw), out
     assert IMU_UNAVAILABLE in out.detail and IMU_DISAGREES not in out.detail, out.detail
@@ -101,7 +102,8 @@ async def test_a_short_outage_is_bridged_by_the_fifo(rig):
     overflows = robot.imu.fifo_overflows
     t0, t1 = await _primitive(robot, turn, 1.0, 1.0,
                               during=lambda: bus.fail_until(time.monotonic() + 0.15 / SCALE))
-    res = PrimitiveResult(Primitive.rotate(1.0), Outcome.DONE, detail="done: ok")
+    res = PrimitiveResult(Primitive.rotate(1.0), Outcome.DONE, odom=Pose(0.0, 0.0, 1.0),
+                          detail="done: ok")
     out = await robot._validate(res, t0, t1)
     if math.isnan(out.imu_yaw):
         assert robot.imu.fifo_overflows > overflows and IMU_UNAVAILABLE in out.detail, out
