@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Tuple, Union, get_type_hints
 
@@ -435,12 +437,38 @@ class ConfigError(ValueError):
 _MISSING = object()
 
 
+_SHOW_MAX = 80  # a problem quotes at most this much of a bad value
+
+
 def _show(value: Any) -> str:
     if value is _MISSING:
         return "nothing"
     if isinstance(value, dict):
         return "a table"
-    return repr(value)
+    if isinstance(value, int) and not isinstance(value, bool) and \
+            abs(value) >= 10 ** 30:  # no 400-digit echo
+        try:
+            digits = len(str(abs(value)))
+        except ValueError:  # a hex literal beyond int -> str's digit limit
+            digits = int(abs(value).bit_length() * math.log10(2)) + 1
+        return _LongInt(digits, value < 0).describe()
+    text = repr(value)
+    if len(text) > _SHOW_MAX:
+        return "%s... (%d characters)" % (text[:_SHOW_MAX - 20], len(text))
+    return text
+
+
+class _LongInt:
+    """An integer literal too long for Python to convert (sys.get_int_max_str_digits)."""
+
+    def __init__(self, digits: int, negative: bool, literal: str = "") -> None:
+        self.digits, self.negative, self.literal = digits, negative, literal
+
+    def describe(self) -> str:
+        return "%s integer of %d digits" % ("a negative" if self.negative else "an",
+                                            self.digits)
+
+    __repr__ = describe
 
 
 def _type_name(tp: Any) -> str:
@@ -456,9 +484,9 @@ def _check_scalar(tp: Any, value: Any) -> bool:
         return isinstance(value, bool)
     if tp is int:
         return isinstance(value, int) and not isinstance(value, bool)
-    if tp is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool) \
-            and math.isfinite(value)
+    if tp is float:  # any integer is a number; _convert range-checks its float value
+        return not isinstance(value, bool) and (
+            isinstance(value, int) or (isinstance(value, float) and math.isfinite(value)))
     if tp is str:
         return isinstance(value, str)
     return False
@@ -470,27 +498,46 @@ def _convert(tp: Any, meta: Dict[str, Any], value: Any, path: str,
     if origin is Union:  # Optional[X]
         inner = [a for a in tp.__args__ if a is not type(None)][0]
         return _convert(inner, meta, value, path, problems)
+    lo, hi = meta.get("lo"), meta.get("hi")
+    unit = (" " + meta["unit"]) if meta.get("unit") else ""
+    in_range = "a value in [%g, %g]%s" % (lo, hi, unit) if lo is not None else \
+        "a smaller number"
     if origin in (list, List):
         item_tp = tp.__args__[0]
-        if not isinstance(value, list) or not all(_check_scalar(item_tp, v) for v in value):
+        items = [_to_float(v) if item_tp is float and _check_scalar(float, v) else v
+                 for v in value] if isinstance(value, list) else None
+        if items is None or not all(v is not None and _check_scalar(item_tp, v) for v in items):
             problems.append(ConfigProblem(path, value, _type_name(tp)))
             return _MISSING
-        return [float(v) if item_tp is float else v for v in value]
+        return items
+    if isinstance(value, _LongInt) and tp in (int, float):
+        problems.append(ConfigProblem(path, value, in_range))
+        return _MISSING
     if not _check_scalar(tp, value):
         problems.append(ConfigProblem(path, value, _type_name(tp)))
         return _MISSING
     if tp is float:
-        value = float(value)
+        as_float = _to_float(value)
+        if as_float is None:  # an integer beyond the float range (1e308)
+            problems.append(ConfigProblem(path, value, in_range))
+            return _MISSING
+        value = as_float
     choices = meta.get("choices")
     if choices is not None and value not in choices:
         problems.append(ConfigProblem(path, value, "one of " + ", ".join(repr(c) for c in choices)))
         return _MISSING
-    lo, hi = meta.get("lo"), meta.get("hi")
     if (lo is not None and value < lo) or (hi is not None and value > hi):
-        unit = (" " + meta["unit"]) if meta.get("unit") else ""
-        problems.append(ConfigProblem(path, value, "a value in [%g, %g]%s" % (lo, hi, unit)))
+        problems.append(ConfigProblem(path, value, in_range))
         return _MISSING
     return value
+
+
+def _to_float(value: Any) -> Optional[float]:
+    """float(value), or None for an integer too large for a float."""
+    try:
+        return float(value)
+    except OverflowError:
+        return None
 
 
 def _build(cls: type, data: Any, prefix: str, problems: List[ConfigProblem]) -> Any:
@@ -555,14 +602,71 @@ def parse_file(path: str) -> Tuple[Settings, List[ConfigProblem]]:
     """Read and validate a TOML file; unreadable or malformed files are one problem."""
     try:
         with open(path, "rb") as fh:
-            data = _toml.load(fh)
+            text = fh.read().decode("utf-8")
     except FileNotFoundError:
         return Settings(), [ConfigProblem("", path, "an existing config file")]
     except OSError as exc:
         return Settings(), [ConfigProblem("", path, "a readable file (%s)" % exc.strerror)]
-    except (_toml.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
         return Settings(), [ConfigProblem("", path, "valid TOML (%s)" % exc)]
+    try:
+        data = _parse_toml(text)
+    except _toml.TOMLDecodeError as exc:
+        return Settings(), [ConfigProblem("", path, "valid TOML (%s)" % exc)]
+    except RecursionError:
+        return Settings(), [ConfigProblem("", path, "valid TOML (arrays or tables nested "
+                                          "too deeply)")]
+    except ValueError as exc:  # a conversion the parser does not catch itself
+        return Settings(), [ConfigProblem("", path, "valid TOML (%s)" % str(exc)[:200])]
     return settings_from_dict(data, path)
+
+
+# An integer literal: not part of a word, a float (1.5, 1e5), a date or a bare key.
+_INT_LITERAL = re.compile(r"(?<![\w.+-])([+-]?)([0-9](?:_?[0-9])*)(?![\w.:-])")
+_LONG_INT_MARK = "__grip_long_integer_%d__"
+
+
+def _parse_toml(text: str) -> Dict[str, Any]:
+    """TOML -> dict. The parser lets Python's int() refuse literals longer than
+    sys.get_int_max_str_digits() with a bare ValueError and no position; such literals
+    come back as _LongInt values, so validation names their key like any bad value."""
+    try:
+        return _toml.loads(text)
+    except _toml.TOMLDecodeError:
+        raise
+    except ValueError:
+        limit = getattr(sys, "get_int_max_str_digits", lambda: 0)()
+        if not limit:
+            raise
+        longs: List[_LongInt] = []
+
+        def mark(m: "re.Match[str]") -> str:
+            digits = len(m.group(2).replace("_", ""))
+            if digits <= limit:
+                return m.group(0)
+            longs.append(_LongInt(digits, m.group(1) == "-", m.group(0)))
+            return '"%s"' % (_LONG_INT_MARK % (len(longs) - 1))
+        try:
+            data = _toml.loads(_INT_LITERAL.sub(mark, text))
+        except ValueError:  # the literal sat where a string cannot (inside a string...)
+            raise ValueError("an integer literal longer than %d digits" % limit) from None
+        return _unmark(data, longs)
+
+
+def _unmark(value: Any, longs: List[_LongInt]) -> Any:
+    if isinstance(value, dict):
+        out = {}
+        for k, v in value.items():
+            key = _unmark(k, longs)  # a long digit-run bare key was quoted too: its text back
+            out[key.literal if isinstance(key, _LongInt) else k] = _unmark(v, longs)
+        return out
+    if isinstance(value, list):
+        return [_unmark(v, longs) for v in value]
+    if isinstance(value, str) and value.startswith("__grip_long_integer_"):
+        for i, long_int in enumerate(longs):
+            if value == _LONG_INT_MARK % i:
+                return long_int
+    return value
 
 
 def load_settings(path: Optional[str] = None) -> Settings:
