@@ -588,6 +588,22 @@ def _cross_checks(s: Settings, problems: List[ConfigProblem]) -> None:
                                       "less than hardware.lidar.range_max"))
 
 
+def field_spec(key: str) -> Tuple[Any, Dict[str, Any]]:
+    """(type, metadata: doc, lo, hi, choices, unit) of a dotted key, e.g. "nav.max_steps"."""
+    cls: Any = Settings
+    parts = key.split(".")
+    for i, part in enumerate(parts):
+        fields = {f.name: f for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(
+            cls) else {}
+        if part not in fields:
+            raise KeyError("no config key %s" % key)
+        tp = get_type_hints(cls)[part]
+        if i == len(parts) - 1:
+            return tp, dict(fields[part].metadata)
+        cls = tp
+    raise KeyError("no config key %r" % key)
+
+
 def settings_from_dict(data: Dict[str, Any], source: str = "") -> Tuple[Settings,
                                                                          List[ConfigProblem]]:
     """Settings from a parsed TOML table, plus every problem found (empty when valid)."""

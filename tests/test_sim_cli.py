@@ -43,7 +43,6 @@ def test_view_writes_the_camera_picture(tmp_path, capsys):
     (["sim", "view", "--seed", "3", "--pose", "100,1,0", "--png", "x.png"], "outside"),
     (["sim", "scene", "--seed", "3"], "nothing to do"),
     (["sim", "scene", "--scene", "/nonexistent.json", "--json", "x.json"], "existing scene"),
-    (["sim", "scene", "--seed", "-4", "--json", "x.json"], ">= 0"),
 ])
 def test_bad_input_is_reported(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -70,7 +70,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     if "--" in argv:  # everything after -- belongs to the subcommand's child (grip bench)
         i = argv.index("--")
         argv, passthrough = argv[:i], argv[i + 1:]
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a bad argument (argparse said why)
+        return exc.code if isinstance(exc.code, int) else 2
     args.bench_args = passthrough
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)

@@ -35,8 +35,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     s = fsub.add_parser("sim", help="run the firmware in micropython on a pty; print its path")
     s.add_argument("--plant", metavar="HOST:PORT",
                    help="world side of the plant link (UDP); default: wheels turn freely")
-    s.add_argument("--time-scale", type=float, default=1.0,
-                   help="simulated time runs this many times faster (default 1)")
+    from runtime.cli.common import config_number_arg
+    s.add_argument("--time-scale", type=config_number_arg("sim.time_scale"), default=1.0,
+                   help="simulated time runs this many times faster (default 1; the range "
+                   "of sim.time_scale)")
     s.add_argument("--link", metavar="PATH",
                    help="also create this stable symlink to the pty (like /dev/serial/by-id)")
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -76,16 +78,18 @@ def _parse_sets(items: List[str]) -> Dict[str, object]:
 
 def _sim(args: argparse.Namespace) -> int:
     from drivers.sim.firmware_sim import FirmwareSim, FirmwareSimError
-    if not args.time_scale > 0:
-        sys.stderr.write("grip firmware sim: --time-scale must be > 0, got %r\n" % args.time_scale)
-        return 2
+    sim = None
     try:
         sim = FirmwareSim(plant=args.plant, time_scale=args.time_scale,
                           overrides=_parse_sets(args.set), link=args.link)
         path = sim.start()
-    except (FirmwareSimError, ValueError, OSError) as exc:
-        sys.stderr.write("grip firmware sim: %s\n" % exc)
-        return 1
+    except BaseException as exc:  # Ctrl-C during boot too: leave nothing behind
+        if sim is not None:
+            _discard(sim)
+        if isinstance(exc, (FirmwareSimError, ValueError, OSError)):
+            sys.stderr.write("grip firmware sim: %s\n" % exc)
+            return 1
+        raise
     import signal
 
     def _term(signum, frame):   # systemd / kill: stop the firmware cleanly too
@@ -107,6 +111,14 @@ def _sim(args: argparse.Namespace) -> int:
         return 0
     finally:
         sim.close()
+
+
+def _discard(sim) -> None:
+    """After a failed start: stop the firmware and remove its temporary log directory;
+    remove --link only if it is ours (points at this firmware's pty)."""
+    if sim.link and not (sim.path and os.path.realpath(sim.link) == sim.path):
+        sim.link = None
+    sim.close()
 
 
 # --- flash ----------------------------------------------------------------------------
@@ -266,6 +278,10 @@ def _test(args: argparse.Namespace) -> int:
 def _frame(args: argparse.Namespace) -> int:
     from drivers.rp2040 import frame
     body = args.body.strip()
+    if not body:
+        sys.stderr.write("grip firmware frame: got an empty BODY, expected a message like "
+                         "'FWD,1,100'\n")
+        return 2
     if body.startswith("$") or "*" in body or not all(32 <= ord(c) < 127 for c in body):
         sys.stderr.write("grip firmware frame: expected a bare BODY like 'FWD,1,100' "
                          "(printable ASCII, no '$' or '*'), got %r\n" % args.body)

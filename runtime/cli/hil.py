@@ -17,7 +17,7 @@ import math
 import sys
 from typing import List
 
-from runtime.cli.common import add_config_arg, settings_from_args
+from runtime.cli.common import add_config_arg, config_number_arg, settings_from_args
 
 _MOVES = {"f": "forward", "l": "left", "r": "right", "b": "back"}
 
@@ -26,11 +26,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("hil", help="drive the robot over the hardware-in-the-loop fakes",
                        description=__doc__.split("\n\n")[1].replace("\n", " "))
     add_config_arg(p)
-    p.add_argument("--seed", type=int, help="apartment seed (default: sim.scene_seed)")
+    p.add_argument("--seed", type=config_number_arg("sim.scene_seed"),
+                   help="apartment seed (default: sim.scene_seed)")
     p.add_argument("--moves", default="f,f,l,f",
                    help="primitives to run, comma-separated: f (forward nav.forward_step), "
                    "b (back), l / r (rotate nav.rotate_step_deg left / right); default f,f,l,f")
-    p.add_argument("--time-scale", type=float, help="real-time factor (default: sim.time_scale)")
+    p.add_argument("--time-scale", type=config_number_arg("sim.time_scale"),
+                   help="real-time factor (default: sim.time_scale)")
     p.add_argument("--serve", action="store_true",
                    help="after the moves, keep the rig up and print its devices until Ctrl-C")
     p.set_defaults(func=_hil)
@@ -39,10 +41,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 def parse_moves(text: str) -> List[str]:
     moves = [m.strip().lower() for m in text.split(",") if m.strip()]
     bad = [m for m in moves if m not in _MOVES]
+    expected = "a comma-separated list of %s" % ", ".join("%s (%s)" % kv
+                                                           for kv in _MOVES.items())
     if bad:
-        raise ValueError("--moves: unknown move %s; expected a comma-separated list of %s"
-                         % (", ".join(repr(b) for b in bad),
-                            ", ".join("%s (%s)" % kv for kv in _MOVES.items())))
+        raise ValueError("--moves: unknown move %s; expected %s"
+                         % (", ".join(repr(b[:20]) for b in bad[:5]), expected))
+    if not moves:
+        raise ValueError("--moves: got %r, expected at least one move: %s" % (text, expected))
     return moves
 
 
@@ -54,16 +59,9 @@ def _hil(args: argparse.Namespace) -> int:
         sys.stderr.write("grip hil: %s\n" % exc)
         return 2
     sim = settings.sim
-    if args.seed is not None:
-        if args.seed < 0:
-            sys.stderr.write("grip hil: --seed must be >= 0, got %d\n" % args.seed)
-            return 2
+    if args.seed is not None:  # --seed and --time-scale are range-checked by argparse
         sim = dataclasses.replace(sim, scene_seed=args.seed, scene_path="")
     if args.time_scale is not None:
-        if not 0.05 <= args.time_scale <= 100.0:
-            sys.stderr.write("grip hil: --time-scale must be in [0.05, 100], got %g\n"
-                             % args.time_scale)
-            return 2
         sim = dataclasses.replace(sim, time_scale=args.time_scale)
     hardware = dataclasses.replace(settings.hardware, backend="sim",
                                    camera=dataclasses.replace(settings.hardware.camera,

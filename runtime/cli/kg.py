@@ -18,7 +18,7 @@ from runtime.labels import coco_names
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from runtime.cli.common import add_config_arg
+    from runtime.cli.common import add_config_arg, config_number_arg
     p = sub.add_parser("kg", help="co-occurrence knowledge graph: build, explain",
                        description="Build, inspect and query the co-occurrence knowledge graph "
                        "that picks relay objects.")
@@ -41,10 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("goal", metavar="GOAL", help="object to find (a label or everyday word)")
     e.add_argument("--from", dest="start", metavar="ANCHOR", help="start anchor (an object)")
     e.add_argument("--kg", metavar="FILE", help="graph file (default: planning.kg_path)")
-    e.add_argument("--top", type=int, metavar="K", help="chains to list (planning.relay_top_k)")
-    e.add_argument("--max-hops", type=int, metavar="H",
-                   help="most relays per chain (planning.relay_max_hops)")
-    e.add_argument("--hop-penalty", type=float, metavar="P",
+    e.add_argument("--top", type=config_number_arg("planning.relay_top_k"), metavar="K",
+                   help="chains to list (planning.relay_top_k)")
+    e.add_argument("--max-hops", type=config_number_arg("planning.relay_max_hops"),
+                   metavar="H", help="most relays per chain (planning.relay_max_hops)")
+    e.add_argument("--hop-penalty", type=config_number_arg("planning.relay_hop_penalty"),
+                   metavar="P",
                    help="per-edge penalty (planning.relay_hop_penalty; 0 = the paper)")
     e.add_argument("--exclude", default="", metavar="A,B", help="labels never used as relays")
     add_config_arg(e)
@@ -54,7 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("file", nargs="?", help="scene-graph file (default: memory.path)")
     g.add_argument("--ground", action="append", default=[], metavar="QUERY",
                    help="a description to ground, e.g. 'the cup on the table' (repeatable)")
-    g.add_argument("--min-confidence", type=float, default=None, metavar="C",
+    g.add_argument("--min-confidence", type=config_number_arg("planning.anchor_min_confidence"),
+                   default=None, metavar="C",
                    help="ignore nodes below this confidence (planning.anchor_min_confidence)")
     add_config_arg(g)
     g.set_defaults(func=_scene)

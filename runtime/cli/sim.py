@@ -17,12 +17,13 @@ from typing import Tuple
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from runtime.cli.common import config_number_arg, number_arg
     p = sub.add_parser("sim", help="simulated apartments: scenes, views, fast episodes",
                        description="Generate, inspect and look into simulated apartments.")
     ssub = p.add_subparsers(dest="sim_command", metavar="ACTION")
 
     def common(q: argparse.ArgumentParser) -> None:
-        q.add_argument("--seed", type=int, default=None,
+        q.add_argument("--seed", type=config_number_arg("sim.scene_seed"), default=None,
                        help="scene seed (default: sim.scene_seed from the config)")
         q.add_argument("--scene", default=None, help="scene JSON file instead of --seed")
         q.add_argument("--config", default=None, help="config file (default: $GRIP_CONFIG)")
@@ -31,7 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     common(s)
     s.add_argument("--png", help="top-down picture to write")
     s.add_argument("--json", help="scene JSON to write")
-    s.add_argument("--scale", type=float, default=80.0, help="pixels per metre (default 80)")
+    s.add_argument("--scale", type=number_arg(float, 5.0, 400.0), default=80.0,
+                   help="pixels per metre (default 80)")
     s.add_argument("--grid", action="store_true",
                    help="overlay the ground-truth inflated occupancy grid")
     s.set_defaults(func=_scene)
@@ -41,8 +43,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--pose", required=True, help="X,Y,THETA in metres and radians "
                    "(append 'deg' to THETA for degrees, e.g. 1.5,2,90deg)")
     v.add_argument("--png", required=True, help="image to write")
-    v.add_argument("--width", type=int, default=None, help="image width (default: camera)")
-    v.add_argument("--height", type=int, default=None, help="image height (default: camera)")
+    v.add_argument("--width", type=config_number_arg("hardware.camera.width"), default=None,
+                   help="image width (default: camera)")
+    v.add_argument("--height", type=config_number_arg("hardware.camera.height"), default=None,
+                   help="image height (default: camera)")
     v.add_argument("--no-noise", action="store_true",
                    help="ideal detector: no misses, false positives or confusions")
     v.add_argument("--topdown", help="also write a top-down picture with the pose marked")
