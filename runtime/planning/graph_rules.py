@@ -111,10 +111,13 @@ def validate_cell(cell, shape: Tuple[int, int], what: str) -> Tuple[int, int]:
     """(row, col) as ints inside the grid, or ValueError naming `what`."""
     try:
         r, c = cell
-        ri, ci = int(r), int(c)
     except (TypeError, ValueError):
         raise ValueError("%s must be a (row, col) pair of integers, got %r" % (what, cell))
-    if ri != r or ci != c:
+    try:
+        ri, ci = int(r), int(c)
+    except (TypeError, ValueError, OverflowError):  # "a", nan, inf (OverflowError)
+        ri = ci = None
+    if ri is None or ri != r or ci != c:
         raise ValueError("%s must be integer cell indices, got %r" % (what, cell))
     if not (0 <= ri < shape[0] and 0 <= ci < shape[1]):
         raise ValueError("%s %r is outside the %d x %d grid" % (what, (ri, ci), shape[0],
