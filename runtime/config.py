@@ -200,7 +200,8 @@ class PerceptionConfig:
                                                                512, 640, 960, 1280), unit="px")
     conf_threshold: float = _f(0.35, "minimum detection confidence", lo=0.0, hi=1.0)
     iou_threshold: float = _f(0.45, "NMS IoU threshold", lo=0.0, hi=1.0)
-    max_detections: int = _f(100, "detections kept per frame", lo=1, hi=1000)
+    max_detections: int = _f(300, "detections kept per frame (Ultralytics' max_det)",
+                             lo=1, hi=1000)
     providers: List[str] = _f(["TensorrtExecutionProvider", "CUDAExecutionProvider",
                                "CPUExecutionProvider"],
                               "onnxruntime providers in order of preference")

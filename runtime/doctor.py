@@ -257,15 +257,30 @@ def check_camera(settings: Settings, rig: Any = None) -> Check:
 
 
 def check_model(settings: Settings) -> Check:
-    path = resolve(settings.perception.model_path)
+    """The model opened and checked exactly as the detector does at service start (input,
+    output head, labels, a warm-up inference), on the CPU provider so that no TensorRT
+    engine is built just to look at it."""
+    p = settings.perception
+    path = resolve(p.model_path)
     if not os.path.isfile(path):
         return Check("model", MISSING, "%s not found" % path,
                      "export yolov8n to ONNX (see models/README.md) and set perception.model_path")
-    size = os.path.getsize(path)
-    if size < 1024:
-        return Check("model", FAIL, "%s is only %d bytes" % (path, size),
-                     "the file is truncated: export it again")
-    return Check("model", OK, "%s (%.1f MB)" % (path, size / 1e6))
+    try:
+        import onnxruntime  # noqa: F401  (the detector's dependency)
+    except ImportError:
+        return Check("model", MISSING, "%s present, but onnxruntime is not installed to "
+                     "load it" % path, "pip install onnxruntime (on the Jetson: NVIDIA's "
+                     "onnxruntime-gpu wheel)")
+    from runtime.perception.detector import Detector, ModelError
+    try:
+        det = Detector(p, providers=["CPUExecutionProvider"])
+    except ModelError as exc:
+        return Check("model", FAIL, str(exc), exc.hint or "see models/README.md")
+    out = det.session.get_outputs()[0]
+    return Check("model", OK, "%s (%.1f MB): input %dx%d, output %s, %d classes from %s; "
+                 "a test inference ran (on the CPU)"
+                 % (path, os.path.getsize(path) / 1e6, det.input_w, det.input_h,
+                    "x".join(str(d) for d in out.shape), det.num_classes, det.labels_source))
 
 
 def check_numba_cache() -> Check:

@@ -193,7 +193,8 @@ def const_model(path, in_shape, out_shape, names=None, dtype=TensorProto.FLOAT):
 
 @pytest.mark.parametrize("in_shape,out_shape,match", [
     ([1, 3, 320, 320], [1, 84, 2000], "2100 anchors .*YOLOv5"),
-    ([1, 3, 320, 320], [1, 300, 6], "2100 anchors"),
+    ([1, 3, 320, 320], [1, 300, 6], "shape \\[1, 300, 6\\]: an export with nms=True.*"
+     "without nms=True"),
     ([1, 3, 320, 320], [1, 84], "expected 1 x \\(4 \\+ classes\\) x anchors"),
     ([1, 1, 320, 320], [1, 84, 2100], "expected 1 x 3 x H x W"),
     ([1, 3, 640, 640], [1, 84, 8400], "input is 640x640 but perception.input_size is 320"),
@@ -283,3 +284,42 @@ def test_any_large_rectangle_is_found_to_an_input_pixel(detector, x, y, w, h, re
     dets = detector.detect(scene(640, 480, [(x, y, x2, y2, RED if red else WHITE)]))
     assert [d.label for d in dets] == ["backpack" if red else "tv"]
     assert_box(dets[0], (x, y, x2, y2), 2.0 + 1e-3)
+
+
+# --- the cap and boxes in the padding (Ultralytics' max_det) ----------------------------
+
+def test_max_detections_defaults_to_ultralytics_max_det():
+    assert Settings().perception.max_detections == 300
+
+
+def _raw_output(boxes_cxcywh, class_ids, scores, anchors=2100):
+    out = np.zeros((1, 84, anchors), np.float32)
+    for i, ((cx, cy, w, h), c, s) in enumerate(zip(boxes_cxcywh, class_ids, scores)):
+        out[0, :4, i] = (cx, cy, w, h)
+        out[0, 4 + c, i] = s
+    return out
+
+
+def test_boxes_in_the_padding_do_not_take_places_of_the_cap(detector):
+    """640x480 at input 320: rows 0..39 and 280..319 of the input are padding. Ten
+    best-scoring boxes lie entirely in it; the cap of 5 is filled with real boxes."""
+    _, info = detector.preprocess(scene(640, 480, []))
+    assert info.pad_y == 40
+    pad = [(20 + 30 * i, 15, 20, 10) for i in range(10)]        # y 10..20: all padding
+    real = [(20 + 30 * i, 160, 20, 20) for i in range(10)]      # inside the image
+    out = _raw_output(pad + real, [0] * 20, [0.99 - 0.01 * i for i in range(20)])
+    d = Detector(cfg(max_detections=5))
+    dets = d.postprocess(out, info)
+    assert len(dets) == 5
+    assert all(det.box[3] > det.box[1] and det.box[2] > det.box[0] for det in dets)
+    assert [round(det.score, 2) for det in dets] == [0.89, 0.88, 0.87, 0.86, 0.85]
+
+
+def test_a_box_in_the_padding_still_suppresses_like_ultralytics(detector):
+    _, info = detector.preprocess(scene(640, 480, []))
+    # a padding box (y 20..40) and a same-class box straddling the image edge (y 22..42,
+    # 2 rows inside): IoU 0.82, so Ultralytics' NMS drops the straddler too
+    out = _raw_output([(100, 30, 40, 20), (100, 32, 40, 20), (200, 160, 40, 40)], [0, 0, 0],
+                      [0.9, 0.8, 0.7])
+    dets = detector.postprocess(out, info)
+    assert [round(det.score, 2) for det in dets] == [0.7]

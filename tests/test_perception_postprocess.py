@@ -154,3 +154,16 @@ def test_nms_agrees_with_opencv(seed, n, iou):
     xywh = np.concatenate([boxes[:, :2], boxes[:, 2:] - boxes[:, :2]], 1)
     ref = cv2.dnn.NMSBoxesBatched(xywh.tolist(), scores.tolist(), cls.tolist(), 0.0, iou)
     assert ours == set(np.asarray(ref).ravel().tolist())
+
+
+def test_nms_uncountable_boxes_suppress_but_take_no_place():
+    # box 0 (uncountable, best) overlaps box 1 heavily; boxes 2..5 are separate
+    boxes = np.array([[0, 0, 10, 10], [1, 0, 11, 10]] +
+                     [[30 * i, 50, 30 * i + 10, 60] for i in range(1, 5)], np.float32)
+    scores = np.array([0.99, 0.95, 0.9, 0.8, 0.7, 0.6])
+    countable = np.array([False, True, True, True, True, True])
+    keep = nms(boxes, scores, np.zeros(6), 0.5, max_detections=3, countable=countable)
+    assert keep.tolist() == [2, 3, 4]  # 1 suppressed by 0; 0 returned nowhere, counted never
+    assert nms(boxes, scores, np.zeros(6), 0.5, max_detections=3).tolist() == [0, 2, 3]
+    with pytest.raises(ValueError, match="countable must have shape"):
+        nms(boxes, scores, None, 0.5, countable=np.ones(2, bool))

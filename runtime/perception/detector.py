@@ -37,7 +37,12 @@ _README_HINT = "see models/README.md for exporting yolov8n with `yolo export`"
 
 
 class ModelError(ValueError):
-    """The detection model or its labels cannot be used; the message says why."""
+    """The detection model or its labels cannot be used; the message says why, and
+    .hint (when set) the one thing to do about it (grip doctor prints it)."""
+
+    def __init__(self, message: str, hint: str = "") -> None:
+        super().__init__(message)
+        self.hint = hint
 
 
 def expected_anchors(width: int, height: int) -> int:
@@ -95,27 +100,31 @@ def select_providers(requested: Sequence[str], available: Sequence[str]) -> List
 class Detector:
     """A YOLOv8 ONNX detector; construction validates everything, detect() is pure work."""
 
-    def __init__(self, settings: Any, labels: Optional[Sequence[str]] = None) -> None:
+    def __init__(self, settings: Any, labels: Optional[Sequence[str]] = None,
+                 providers: Optional[Sequence[str]] = None) -> None:
+        """providers overrides settings.providers (grip doctor checks on the CPU, so a
+        TensorRT engine is not built just to look at the model)."""
         import onnxruntime as ort  # heavy; only the detector needs it
 
         self.settings = settings
         self.model_path = resolve(settings.model_path)
         self._check_file(self.model_path)
         available = ort.get_available_providers()
-        providers = select_providers(list(settings.providers), available)
+        requested = list(settings.providers if providers is None else providers)
+        chain = select_providers(requested, available)
         opts = ort.SessionOptions()
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         opts.log_severity_level = 3  # onnxruntime's own warnings go through our checks
         if settings.threads:
             opts.intra_op_num_threads = int(settings.threads)
-        self.session = self._open_session(ort, opts, providers)
+        self.session = self._open_session(ort, opts, chain)
         self.provider = self.session.get_providers()[0]
         log.info("detector %s: running on %s (requested %s; available %s)",
                  os.path.basename(self.model_path), self.provider,
-                 ", ".join(settings.providers), ", ".join(available))
-        if self.provider != providers[0]:
+                 ", ".join(requested), ", ".join(available))
+        if self.provider != chain[0]:
             log.warning("detector: %s could not start, fell back to %s",
-                        providers[0], self.provider)
+                        chain[0], self.provider)
         self._check_io(int(settings.input_size))
         self.names = self._load_labels(labels)
         self.conf_threshold = float(settings.conf_threshold)
@@ -129,11 +138,14 @@ class Detector:
     def _check_file(path: str) -> None:
         if not os.path.exists(path):
             raise ModelError("perception.model_path: model file %s does not exist; %s"
-                             % (path, _README_HINT))
+                             % (path, _README_HINT),
+                             hint="export yolov8n to ONNX (models/README.md) and set "
+                             "perception.model_path")
         if not os.path.isfile(path):
             raise ModelError("perception.model_path: %s is not a file" % path)
         if os.path.getsize(path) == 0:
-            raise ModelError("perception.model_path: model file %s is empty" % path)
+            raise ModelError("perception.model_path: model file %s is empty" % path,
+                             hint="export the model again (models/README.md)")
 
     def _open_session(self, ort: Any, opts: Any, providers: List[str]) -> Any:
         """The session on the first provider that starts; a bad model file fails at once."""
@@ -148,7 +160,9 @@ class Detector:
                     raise ModelError("perception.model_path: cannot load %s as an ONNX model "
                                      "(%s: %s); a truncated download or not an ONNX file? %s"
                                      % (self.model_path, kind, _first_line(exc),
-                                        _README_HINT)) from None
+                                        _README_HINT),
+                                     hint="not a usable ONNX file: copy or export it again "
+                                     "(models/README.md)") from None
                 log.warning("detector: %s failed to start (%s: %s); trying %s",
                             chain[0], kind, _first_line(exc), chain[1])
         raise ModelError("perception.providers is empty")  # select_providers prevents this
@@ -193,7 +207,9 @@ class Detector:
             if max(h, w) != input_size:
                 raise ModelError("%s: the model's input is %dx%d but perception.input_size is "
                                  "%d; set perception.input_size = %d or export the model with "
-                                 "imgsz=%d" % (path, w, h, input_size, max(h, w), input_size))
+                                 "imgsz=%d" % (path, w, h, input_size, max(h, w), input_size),
+                                 hint="set perception.input_size = %d, or export with imgsz=%d"
+                                 % (max(h, w), input_size))
             self.input_w, self.input_h = w, h
         else:  # dynamic export: the configured size
             self.input_w = self.input_h = input_size
@@ -213,6 +229,13 @@ class Detector:
             channels = rows   # Ultralytics' layout: 1 x (4 + nc) x anchors
         elif rows == self.anchors:
             channels = cols   # transposed by some converters: 1 x anchors x (4 + nc)
+        elif cols == 6 and isinstance(rows, int) and rows < self.anchors:
+            raise ModelError("%s: output %r has shape %s: an export with nms=True (up to %d "
+                             "boxes x1, y1, x2, y2, score, class after NMS). The runtime runs "
+                             "its own class-aware NMS on the plain head: export again without "
+                             "nms=True (the default nms=False); see models/README.md"
+                             % (path, out.name, oshape, rows),
+                             hint="yolo export ... without nms=True (models/README.md)")
         else:
             raise ModelError("%s: output %r has shape %s; a YOLOv8 detection model at %dx%d "
                              "has %d anchors (strides 8/16/32). Is it a YOLOv5, segmentation "
@@ -243,11 +266,14 @@ class Detector:
         nc = self._model_classes
         if nc is not None and len(names) != nc:
             raise ModelError("%s has %d class names but the model %s predicts %d classes"
-                             % (source, len(names), os.path.basename(self.model_path), nc))
+                             % (source, len(names), os.path.basename(self.model_path), nc),
+                             hint="point perception.labels_path at the model's own label "
+                             "file, or set it to \"\" to use the names stored in the model")
         if len(set(names)) != len(names):
             dup = sorted({n for n in names if names.count(n) > 1})
             raise ModelError("%s repeats class names: %s" % (source, ", ".join(dup)))
         self.num_classes = len(names)
+        self.labels_source = source
         return names
 
     def _warm_up(self) -> None:
@@ -290,17 +316,15 @@ class Detector:
         """Detections in the original image, best first."""
         boxes, scores, class_ids = decode(output.astype(np.float32, copy=False),
                                           self.conf_threshold, self.num_classes)
-        keep = nms(boxes, scores, class_ids, self.iou_threshold, self.max_detections)
-        if keep.size == 0:
-            return []
-        img_boxes = unletterbox_boxes(boxes[keep], info)
-        out = []
-        for b, s, c in zip(img_boxes, scores[keep], class_ids[keep]):
-            if b[2] - b[0] <= 0.0 or b[3] - b[1] <= 0.0:
-                continue  # a box entirely in the padding
-            out.append(Detection(self.names[int(c)], float(s),
-                                 (float(b[0]), float(b[1]), float(b[2]), float(b[3])), int(c)))
-        return out
+        # NMS in network pixels as Ultralytics does; a box that clips to nothing in the
+        # image (entirely in the padding) still suppresses, but never takes a place of
+        # the max_detections cap, so a busy frame returns the cap in real boxes.
+        img_boxes = unletterbox_boxes(boxes, info)
+        real = (img_boxes[:, 2] > img_boxes[:, 0]) & (img_boxes[:, 3] > img_boxes[:, 1])
+        keep = nms(boxes, scores, class_ids, self.iou_threshold, self.max_detections, real)
+        return [Detection(self.names[int(c)], float(s),
+                          (float(b[0]), float(b[1]), float(b[2]), float(b[3])), int(c))
+                for b, s, c in zip(img_boxes[keep], scores[keep], class_ids[keep])]
 
     def detect(self, image_bgr: np.ndarray) -> List[Detection]:
         """Objects in an H x W x 3 uint8 BGR image, boxes in its pixels, best first."""

@@ -75,12 +75,15 @@ def box_iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 
 
 def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: Optional[np.ndarray],
-        iou_threshold: float, max_detections: int = 300) -> np.ndarray:
+        iou_threshold: float, max_detections: int = 300,
+        countable: Optional[np.ndarray] = None) -> np.ndarray:
     """Greedy class-aware NMS: indices of kept boxes, best score first.
 
     A box is dropped when it overlaps a better kept box of the same class by IoU above
     iou_threshold; boxes of different classes never suppress each other. class_ids None
-    makes it class-agnostic.
+    makes it class-agnostic. countable (N bools) marks the boxes the caller can use (e.g.
+    not entirely in the letterbox padding): the others take part in suppression exactly as
+    in Ultralytics but are neither returned nor counted against max_detections.
     """
     boxes = np.asarray(boxes, dtype=np.float64)
     scores = np.asarray(scores, dtype=np.float64)
@@ -94,28 +97,36 @@ def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: Optional[np.ndarray],
         cls = np.asarray(class_ids).astype(np.int64)
         if cls.shape != (n,):
             raise ValueError("nms: class_ids must have shape (%d,), got %s" % (n, cls.shape))
+    if countable is None:
+        use = np.ones(n, np.bool_)
+    else:
+        use = np.asarray(countable, dtype=np.bool_)
+        if use.shape != (n,):
+            raise ValueError("nms: countable must have shape (%d,), got %s" % (n, use.shape))
     if n == 0 or max_detections <= 0:
         return np.zeros(0, np.int64)
     order = np.argsort(-scores, kind="stable")
     keep = np.empty(min(n, int(max_detections)), np.int64)
-    count = _greedy_nms(np.ascontiguousarray(boxes[order]), cls[order],
+    count = _greedy_nms(np.ascontiguousarray(boxes[order]), cls[order], use[order],
                         float(iou_threshold), keep)
     return order[keep[:count]]
 
 
 @njit(cache=True)
-def _greedy_nms(boxes, cls, iou_threshold, keep):  # pragma: no cover - compiled
-    """Boxes sorted best first; writes kept positions into keep, returns their count."""
+def _greedy_nms(boxes, cls, countable, iou_threshold, keep):  # pragma: no cover - compiled
+    """Boxes sorted best first; writes kept countable positions into keep, returns their
+    count. A kept box that is not countable still suppresses the boxes it overlaps."""
     n = boxes.shape[0]
     suppressed = np.zeros(n, np.bool_)
     count = 0
     for i in range(n):
         if suppressed[i]:
             continue
-        keep[count] = i
-        count += 1
-        if count == keep.shape[0]:
-            break
+        if countable[i]:
+            keep[count] = i
+            count += 1
+            if count == keep.shape[0]:
+                break
         x1, y1, x2, y2 = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3]
         area = max(x2 - x1, 0.0) * max(y2 - y1, 0.0)
         for j in range(i + 1, n):
