@@ -168,3 +168,78 @@ def test_from_settings(tmp_path):
     p.labels_path = str(tmp_path / "none.names")
     with pytest.raises(ValueError, match="perception.labels_path: cannot read"):
         Vocabulary.from_settings(p)
+
+
+# --- hardening: provenance, long and random input ---------------------------------------
+
+@pytest.mark.parametrize("text,label,how,described", [
+    ("find the tv", "tv", "exact", "tv"),
+    ("find the backpacks", "backpack", "exact", "backpack"),
+    ("find my back pack", "backpack", "exact", "backpack"),
+    ("where is my rucksack", "backpack", "synonym", "rucksack -> backpack"),
+    ("find the telly", "tv", "synonym", "telly -> tv"),
+    ("find the tablet", "dining table", "fuzzy", "tablet -> dining table (fuzzy)"),
+    ("go to the chiar", "chair", "fuzzy", "chiar -> chair (fuzzy)"),
+    ("find the potted plnat", "potted plant", "fuzzy", "potted plnat -> potted plant (fuzzy)"),
+    ("find the pottd plnat", "potted plant", "fuzzy", "pottd plnat -> potted plant (fuzzy)"),
+])
+def test_the_result_says_how_the_label_was_read(vocab, text, label, how, described):
+    got = vocab.resolve(text)
+    assert got == label and isinstance(got, str) and hash(got) == hash(label)
+    assert got.how == how and got.fuzzy == (how == "fuzzy")
+    assert got.describe() == described
+    import pickle
+    again = pickle.loads(pickle.dumps(got))
+    assert again == label and again.describe() == described
+
+
+def test_random_letters_rarely_resolve_and_never_silently(vocab):
+    """Random letter words: a fuzzy reading needs one edit in 5 to 9 letters and the first
+    letter right, so at most 1 in 1000 random texts is read as an object (here 1 of
+    3000: 'spoun' as spoon), and that reading is marked fuzzy for the user."""
+    rng = np.random.default_rng(7)
+    alphabet = np.array(list("bdfghjkmnpqrsuvxyz0123456789aeio"))
+    fuzzy = []
+    for _ in range(3000):
+        words = ["".join(rng.choice(alphabet, rng.integers(4, 10)))
+                 for _ in range(rng.integers(1, 5))]
+        # resolve() reads the first of these (mentions() is its scan, without the
+        # suggestions a failed resolve() computes)
+        objects = [m for m in vocab.mentions(" ".join(words)) if m.label is not None]
+        if objects and objects[0].fuzzy:
+            fuzzy.append(objects[0])
+        elif objects:  # exact: a real word by chance
+            assert " ".join(words[objects[0].start:objects[0].end]) == objects[0].term
+    assert len(fuzzy) <= 3, fuzzy
+    text = "spoun dhuoz d544f"  # the one of them
+    assert vocab.resolve(text).describe() == "spoun -> spoon (fuzzy)"
+
+
+@pytest.mark.parametrize("text", ["bttl", "xbotxtlex", "btlle", "obttlex"])
+def test_letters_near_bottle_are_not_a_bottle(vocab, text):
+    with pytest.raises(UnknownObjectError):
+        vocab.resolve("find the %s" % text)
+
+
+def test_long_text_is_refused_briefly_before_any_matching(vocab):
+    long_text = "find " + "qwzrtp " * 1500 + "backpack"  # 10 kB
+    with pytest.raises(ValueError) as err:
+        vocab.resolve(long_text)
+    msg = str(err.value)
+    assert "10513 characters long, at most 500" in msg and len(msg) < 200
+    with pytest.raises(ValueError, match="at most 500"):
+        vocab.mentions(long_text)
+
+
+def test_errors_quote_the_text_briefly(vocab):
+    text = "please go and find the " + "zqxv " * 90  # under the cap, no object
+    with pytest.raises(UnknownObjectError) as err:
+        vocab.resolve(text)
+    msg = str(err.value)
+    assert msg.count("zqxv") < 30 and len(msg) < 400, msg
+    assert "characters)" in msg
+
+
+def test_the_first_object_is_the_target_even_after_a_typo(vocab):
+    assert vocab.resolve("find the telivision on the couch") == "tv"
+    assert vocab.resolve("the couch near the telivision") == "couch"

@@ -2,10 +2,16 @@
 
 resolve("where is my rucksack") -> "backpack": the text is normalised (lower case, no
 punctuation), then scanned left to right for the longest known phrase (a detector label, a
-synonym from SYNONYMS, or the singular of either); words with no exact match are matched
-fuzzily (difflib) against the same phrases, to absorb typos ("telivision"). The first
-object mentioned is the target ("the remote on the couch" -> remote). An instruction that
-names no known object raises UnknownObjectError listing the closest labels.
+synonym from SYNONYMS, or the singular of either); a word with no exact match is matched
+fuzzily against the same phrases, to absorb typos ("telivision"): a word of 5 to 9
+letters within one edit (insertion, deletion, substitution or swap of neighbours), a longer
+one within two, and the first letter right, so random letters do not turn into objects. The scan stops at the first object
+mentioned, which is the target ("the remote on the couch" -> remote). The result is a
+ResolvedLabel: the label as a str, which also says how the text named it (.how "exact",
+"synonym" or "fuzzy"; .said, the user's words; .describe() -> "tablet -> dining table
+(fuzzy)"), so a caller can tell the user when a guess was made. An instruction that names no
+known object raises UnknownObjectError listing the closest labels; one longer than
+MAX_TEXT_CHARS raises ValueError before any matching.
 
 Similarity comes from sentence embeddings (all-MiniLM-L6-v2) precomputed by
 models/build_label_embeddings.py for every label and room word and shipped in
@@ -17,10 +23,11 @@ contains (labels, synonyms, room words); words outside the vocabulary add nothin
 from __future__ import annotations
 
 import difflib
+import itertools
 import logging
 import os
 import re
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Dict, Iterable, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -109,9 +116,85 @@ _IRREGULAR = {"mice": "mouse", "people": "person", "men": "man", "women": "woman
 
 _WORD = re.compile(r"[a-z0-9]+")
 _MAX_PHRASE = 3
-FUZZY_CUTOFF = 0.8
+MAX_TEXT_CHARS = 500     # an instruction, not a document: longer text is refused
+FUZZY_MIN_LEN = 5        # shorter words are matched exactly only
 SUGGEST_CUTOFF = 0.6
 LOOSE_CUTOFF = 0.45
+_SUGGEST_WORDS = 8       # content words probed for suggestions after a failed lookup
+_QUOTE_CHARS = 60        # an error quotes at most this much of the text
+
+
+def max_edits(length: int) -> int:
+    """Edits a fuzzy match may need for a word of this length (0: exact only)."""
+    return 0 if length < FUZZY_MIN_LEN else 1 if length < 10 else 2
+
+
+def edit_distance(a: str, b: str, limit: int) -> int:
+    """Optimal-string-alignment distance (a swap of neighbours is one edit), or limit + 1
+    as soon as it must exceed limit."""
+    if abs(len(a) - len(b)) > limit:
+        return limit + 1
+    prev2: List[int] = []
+    prev = list(range(len(b) + 1))
+    for i in range(1, len(a) + 1):
+        cur = [i] + [0] * len(b)
+        for j in range(1, len(b) + 1):
+            cost = 0 if a[i - 1] == b[j - 1] else 1
+            cur[j] = min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + cost)
+            if i > 1 and j > 1 and a[i - 1] == b[j - 2] and a[i - 2] == b[j - 1]:
+                cur[j] = min(cur[j], prev2[j - 2] + 1)
+        if min(cur) > limit:
+            return limit + 1
+        prev2, prev = prev, cur
+    return prev[-1]
+
+
+def _quote(text: str) -> str:
+    return repr(text) if len(text) <= _QUOTE_CHARS else \
+        "%r... (%d characters)" % (text[:_QUOTE_CHARS - 15], len(text))
+
+
+def _check_text(text: object) -> str:
+    if not isinstance(text, str):
+        raise TypeError("vocabulary: expected text, got %s" % type(text).__name__)
+    if len(text) > MAX_TEXT_CHARS:
+        raise ValueError("vocabulary: the text is %d characters long, at most %d are read; "
+                         "name the object to find in a short sentence"
+                         % (len(text), MAX_TEXT_CHARS))
+    return text
+
+
+class ResolvedLabel(str):
+    """A detector label (a str: it compares, hashes and prints as the label) that also
+    says how the text named it.
+
+    how: "exact" (the label, its plural or spaced form), "synonym" (an everyday word for
+    it, "telly"), or "fuzzy" (a typo-tolerant guess the user should hear about: "tablet"
+    read as "table"). said: the user's words; term: the known phrase they matched.
+    """
+
+    def __new__(cls, label: str, said: str = "", term: str = "",
+                how: str = "exact") -> "ResolvedLabel":
+        obj = str.__new__(cls, label)
+        obj.said, obj.term, obj.how = said or label, term or label, how
+        return obj
+
+    @property
+    def label(self) -> str:
+        return str.__str__(self)
+
+    @property
+    def fuzzy(self) -> bool:
+        return self.how == "fuzzy"
+
+    def describe(self) -> str:
+        """For the user: "tv", "telly -> tv", "tablet -> dining table (fuzzy)"."""
+        if self.how == "exact":
+            return self.label
+        return "%s -> %s%s" % (self.said, self.label, " (fuzzy)" if self.fuzzy else "")
+
+    def __reduce__(self):  # pickles (and copies) with its provenance
+        return (ResolvedLabel, (self.label, self.said, self.term, self.how))
 
 
 class UnknownObjectError(ValueError):
@@ -174,7 +257,13 @@ class Vocabulary:
         for label in labels:
             self._phrases[label] = label
         self._vectors: Dict[str, np.ndarray] = dict(vectors or {})
-        self._fuzzy_keys = [p for p in self._phrases if len(p) >= 4]
+        # fuzzy candidates by length, labels first, then synonyms, then room words (ties)
+        rank = {p: (0 if p == lb else 1 if lb is not None else 2)
+                for p, lb in self._phrases.items()}
+        self._fuzzy_by_len: Dict[int, List[str]] = {}
+        for p in sorted((p for p in self._phrases if len(p) >= FUZZY_MIN_LEN),
+                        key=lambda p: rank[p]):
+            self._fuzzy_by_len.setdefault(len(p), []).append(p)
 
     # --- loading ------------------------------------------------------------------------
 
@@ -217,35 +306,46 @@ class Vocabulary:
         return label in self._phrases and self._phrases[label] == label
 
     def mentions(self, text: str) -> List[Mention]:
-        """Every term the text names, in order: exact phrases first, then fuzzy words."""
-        if not isinstance(text, str):
-            raise TypeError("vocabulary: expected text, got %s" % type(text).__name__)
-        words = normalise(text)
-        out: List[Mention] = []
-        used = [False] * len(words)
+        """Every term the text names, in order (a fuzzy word only where no exact phrase)."""
+        return list(self._scan(normalise(_check_text(text))))
+
+    def _scan(self, words: List[str]) -> Iterator[Mention]:
+        """Mentions left to right, lazily: resolve() stops at the first object."""
         i = 0
         while i < len(words):
             hit = self._exact_at(words, i)
-            if hit is None:
+            if hit is not None:
+                n, term = hit
+                yield Mention(i, i + n, term, self._phrases[term], False)
+                i += n
+                continue
+            w, term, n = words[i], None, 1
+            if w not in STOPWORDS and len(w) >= FUZZY_MIN_LEN:
+                term = self._fuzzy(w) or self._fuzzy(singular(w))
+                if term is None and i + 1 < len(words) and \
+                        self._exact_at(words, i + 1) is None:  # "potted plnat"
+                    term, n = self._fuzzy(w + " " + words[i + 1]), 2
+            if term is not None:
+                yield Mention(i, i + n, term, self._phrases[term], True)
+                i += n
+            else:
                 i += 1
-                continue
-            n, term = hit
-            out.append(Mention(i, i + n, term, self._phrases[term], False))
-            for j in range(i, i + n):
-                used[j] = True
-            i += n
-        for i, w in enumerate(words):
-            if used[i] or w in STOPWORDS or len(w) < 4:
-                continue
-            close = difflib.get_close_matches(w, self._fuzzy_keys, n=1, cutoff=FUZZY_CUTOFF)
-            if not close and i + 1 < len(words) and not used[i + 1]:
-                pair = w + " " + words[i + 1]
-                close = difflib.get_close_matches(pair, self._fuzzy_keys, n=1,
-                                                  cutoff=FUZZY_CUTOFF)
-            if close:
-                out.append(Mention(i, i + 1, close[0], self._phrases[close[0]], True))
-        out.sort(key=lambda m: m.start)
-        return out
+
+    def _fuzzy(self, word: str) -> Optional[str]:
+        """The known phrase starting with word's letter within max_edits(len(word)) of
+        it (fewest edits), or None."""
+        limit = max_edits(len(word))
+        best, best_d = None, limit + 1
+        for n in range(len(word) - limit, len(word) + limit + 1):
+            for key in self._fuzzy_by_len.get(n, ()):
+                if key[0] != word[0]:
+                    continue  # typos rarely hit the first letter; random letters do
+                d = edit_distance(word, key, best_d - 1)
+                if d < best_d:
+                    best, best_d = key, d
+                    if d == 1:
+                        break  # (0 is an exact match, found before)
+        return best
 
     def _exact_at(self, words: List[str], i: int) -> Optional[Tuple[int, str]]:
         for n in range(min(_MAX_PHRASE, len(words) - i), 0, -1):
@@ -261,26 +361,34 @@ class Vocabulary:
                 return n, joined
         return None
 
-    def resolve(self, text: str) -> str:
-        """The detector label of the first object the text names.
+    def resolve(self, text: str) -> ResolvedLabel:
+        """The detector label of the first object the text names, as a ResolvedLabel (a
+        str) saying how it was matched.
 
-        Raises UnknownObjectError (a ValueError) listing close labels when there is none.
+        Raises UnknownObjectError (a ValueError) listing close labels when there is none,
+        ValueError when the text is longer than MAX_TEXT_CHARS.
         """
-        for m in self.mentions(text):
-            if m.label is not None:
-                if m.fuzzy:
-                    log.info("vocabulary: read %r as %r (%s)", text, m.term, m.label)
-                return m.label
+        words = normalise(_check_text(text))
+        for m in self._scan(words):
+            if m.label is None:
+                continue  # a room word
+            said = " ".join(words[m.start:m.end])
+            how = "fuzzy" if m.fuzzy else "exact" if m.term == m.label or \
+                m.term.replace(" ", "") == m.label.replace(" ", "") else "synonym"
+            if m.fuzzy:
+                log.info("vocabulary: read %r as %r (%s)", said, m.term, m.label)
+            return ResolvedLabel(m.label, said, m.term, how)
         raise self._unknown(text)
 
     def candidates(self, text: str, n: int = 5) -> List[str]:
         """Labels whose names or synonyms look closest to the content words of text."""
-        words = [w for w in normalise(text) if w not in STOPWORDS]
+        words = [w for w in normalise(_check_text(text)) if w not in STOPWORDS]
+        words = list(itertools.islice(dict.fromkeys(words), _SUGGEST_WORDS))
         phrase = " ".join(words)
         keys = [k for k, lb in self._phrases.items() if lb is not None]
         scored: Dict[str, float] = {}
         for cutoff in (SUGGEST_CUTOFF, LOOSE_CUTOFF):  # loosen only when nothing is close
-            for probe in [phrase] + words:
+            for probe in ([phrase] if len(words) > 1 else []) + words:
                 if not probe:
                     continue
                 for k in difflib.get_close_matches(probe, keys, n=10, cutoff=cutoff):
@@ -299,9 +407,16 @@ class Vocabulary:
         if close:
             hint = "did you mean: %s?" % ", ".join(close)
         else:
-            hint = "no label is close; the detector knows: %s" % ", ".join(self.labels)
-        return UnknownObjectError("unknown object %r in %r: the detector cannot see it; %s"
-                                  % (what, text, hint), close)
+            shown = self.labels[:12]
+            hint = "no label is close; the detector knows: %s%s" % (
+                ", ".join(shown), ", ... (%d labels)" % len(self.labels)
+                if len(self.labels) > len(shown) else "")
+        if what == text.strip():
+            where = ""
+        else:
+            where = " in %s" % _quote(text)
+        return UnknownObjectError("unknown object %s%s: the detector cannot see it; %s"
+                                  % (_quote(what), where, hint), close)
 
     # --- similarity ---------------------------------------------------------------------
 
