@@ -355,8 +355,10 @@ class SimConfig:
                          lo=0, hi=2**31 - 1)
     scene_path: str = _f("", "scene JSON file to load instead of generating one")
     noise: bool = _f(True, "simulate sensor and actuation noise")
-    time_scale: float = _f(1.0, "HIL real-time factor (2.0 runs twice as fast)",
-                           lo=0.05, hi=100.0)
+    time_scale: float = _f(1.0, "HIL real-time factor (2.0 runs twice as fast). Every "
+                           "link deadline shrinks with it: at 10 the firmware's 300 ms "
+                           "watchdog is 30 ms of real time; above that primitives hit it "
+                           "(BENCHMARKS.md)", lo=0.05, hi=10.0)
     # Simulated world models (drivers/sim/world.py, sim_robot.py).
     robot_height: float = _f(0.22, "robot body height: lower obstacles block it",
                              lo=0.05, hi=2.0, unit="m")

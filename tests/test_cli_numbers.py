@@ -68,6 +68,9 @@ def test_no_subcommand_takes_an_unchecked_number():
     (["kg", "scene", "--min-confidence", "inf"], "argument --min-confidence"),
     (["hil", "--time-scale", "nan"], "argument --time-scale: got 'nan'"),
     (["hil", "--time-scale", "1000"], "argument --time-scale: got '1000'"),
+    (["hil", "--time-scale", "50"], "got '50', expected a finite number in [0.05, 10] "
+     "(sim.time_scale)"),
+    (["firmware", "sim", "--time-scale", "20"], "expected a finite number in [0.05, 10]"),
     (["hil", "--seed", "-1"], "argument --seed: got '-1', expected an integer in [0, "),
     (["firmware", "sim", "--time-scale", "0"], "argument --time-scale: got '0'"),
     (["sim", "scene", "--seed", "-4", "--json", "x.json"], "argument --seed: got '-4'"),

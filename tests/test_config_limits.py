@@ -83,3 +83,10 @@ def test_every_command_reports_the_key(tmp_path, capsys, argv, number):
     assert "mapping.resolution: got an integer of %d digits, expected a value in " \
         "[0.01, 0.5] m" % len(number) in err, err
     assert "Traceback" not in err and "Error" not in err.replace("error", "")
+
+
+def test_time_scale_is_bounded_to_what_the_link_deadlines_survive(tmp_path):
+    _, problems = parse_file(write(tmp_path, "[sim]\ntime_scale = 50\n"))
+    assert [(p.path, p.expected) for p in problems] == [("sim.time_scale",
+                                                         "a value in [0.05, 10]")]
+    assert load_settings(write(tmp_path, "[sim]\ntime_scale = 10\n")).sim.time_scale == 10
