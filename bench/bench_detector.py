@@ -112,6 +112,17 @@ def opencv_post(output, info, conf, iou, max_det):
     return unletterbox_boxes(xyxy, info), scores[m][keep], cls[m][keep]
 
 
+def same_boxes(a, b, tol: float = 0.01) -> bool:
+    """The same set of boxes to within tol pixels (the two paths round float32 apart)."""
+    a, b = np.asarray(a, np.float64).reshape(-1, 4), np.asarray(b, np.float64).reshape(-1, 4)
+    if len(a) != len(b):
+        return False
+    if not len(a):
+        return True
+    d = np.abs(a[:, None, :] - b[None, :, :]).max(axis=2)
+    return bool((d.min(axis=1) <= tol).all() and (d.min(axis=0) <= tol).all())
+
+
 def timed(fn, repeat):
     fn()
     ts = []
@@ -164,8 +175,7 @@ def main() -> int:
         for name, out in (("frame", out_syn), ("yolov8n-rand", out_y8), ("crowded", out_crowd)):
             ours = det_syn.postprocess(out, info)
             ref = opencv_post(out, info, p.conf_threshold, p.iou_threshold, p.max_detections)
-            same = sorted(np.round([d.box for d in ours], 2).tolist()) == \
-                sorted(np.round(ref[0], 2).tolist())
+            same = same_boxes([d.box for d in ours], ref[0])
             t_ours = timed(lambda: det_syn.postprocess(out, info), args.repeat)
             t_cv = timed(lambda: opencv_post(out, info, p.conf_threshold, p.iou_threshold,
                                              p.max_detections), args.repeat)
