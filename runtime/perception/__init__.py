@@ -6,7 +6,8 @@
     camera.py       pinhole camera with extrinsics: pixel -> ray in the robot frame
     localise.py     localise(): box + LiDAR scan + pose -> ObjectObservation (world)
     object_sizes.py typical object heights for the box-size range fallback
-    vocabulary.py   Vocabulary: instruction -> detector label, label similarity
+    vocabulary.py   Vocabulary: instruction -> detector label (a ResolvedLabel saying
+                    exact / synonym / fuzzy), label similarity
     pipeline.py     PerceptionPipeline: a Frame (+ scan, pose) -> detections, observations
 
 Submodules are imported on use: the detector pulls in onnxruntime, which the rest of the
