@@ -47,7 +47,8 @@ def parse_moves(text: str) -> List[str]:
         raise ValueError("--moves: unknown move %s; expected %s"
                          % (", ".join(repr(b[:20]) for b in bad[:5]), expected))
     if not moves:
-        raise ValueError("--moves: got %r, expected at least one move: %s" % (text, expected))
+        raise ValueError("--moves: got %r, expected at least one move: %s"
+                         % (text[:40], expected))
     return moves
 
 
