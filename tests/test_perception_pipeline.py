@@ -79,3 +79,22 @@ def test_bad_frames_are_clear_errors_and_bad_boxes_are_skipped():
     out = pipe.process(Frame(0.0, None, seq=5, detections=(bad, good)), None, Pose())
     assert len(out.detections) == 2 and len(out.observations) == 1
     assert out.observations[0].range_source == "box"
+
+
+def test_simulated_detections_pass_the_same_confidence_threshold():
+    """Issue 14: the sim camera's low-score false positives bypassed conf_threshold."""
+    s = settings()
+    s.perception.conf_threshold = 0.35
+    pipe = PerceptionPipeline(s)
+    weak = Detection("cup", 0.30, (100.0, 250.0, 140.0, 290.0), 41)
+    edge = Detection("bowl", 0.35, (200.0, 250.0, 240.0, 290.0), 45)
+    strong = Detection("tv", 0.80, (280.0, 180.0, 360.0, 300.0), 62)
+    out = pipe.process(Frame(1.0, None, seq=6, detections=(weak, edge, strong)), None, Pose())
+    # the detector's decode keeps scores strictly above the threshold: so does the sim path
+    assert out.detections == (strong,)
+    assert [o.label for o in out.observations] == ["tv"]
+    s.perception.max_detections = 1
+    more = Detection("chair", 0.9, (400.0, 200.0, 460.0, 300.0), 56)
+    out = PerceptionPipeline(s).process(
+        Frame(1.0, None, seq=7, detections=(strong, more)), None, Pose())
+    assert out.detections == (more,)

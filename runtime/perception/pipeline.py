@@ -1,8 +1,11 @@
 """One call per camera frame: detections, then their world positions.
 
 A Frame either carries detections (a simulated camera produces them directly) or an image
-for the detector. Detection and localisation of a frame run together as one job in an
-executor, so the event loop only hands the frame over and gets the result back.
+for the detector. Both kinds then pass the same gate (accept_detections: the
+perception.conf_threshold and max_detections the real detector applies), so a simulator's
+low-score false positives never reach the scene graph while the real ones would not.
+Detection and localisation of a frame run together as one job in an executor, so the
+event loop only hands the frame over and gets the result back.
 """
 from __future__ import annotations
 
@@ -10,7 +13,7 @@ import asyncio
 import logging
 from concurrent.futures import Executor
 from dataclasses import dataclass
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from runtime.perception.localise import Localiser
 from runtime.types import Detection, Frame, ObjectObservation, Pose, Scan
@@ -18,9 +21,19 @@ from runtime.types import Detection, Frame, ObjectObservation, Pose, Scan
 log = logging.getLogger(__name__)
 
 
+def accept_detections(detections: Sequence[Detection], perception: Any) -> List[Detection]:
+    """The detections a frame keeps, whatever produced them: score above
+    perception.conf_threshold (as the detector's decode), best first, at most
+    perception.max_detections."""
+    thr = float(perception.conf_threshold)
+    kept = [d for d in detections if float(d.score) > thr]
+    kept.sort(key=lambda d: -float(d.score))
+    return kept[:int(perception.max_detections)]
+
+
 @dataclass(frozen=True)
 class FramePerception:
-    """What one frame showed: its detections and those that could be placed in the world."""
+    """What one frame showed: its accepted detections and those placed in the world."""
 
     stamp: float
     detections: Tuple[Detection, ...]
@@ -60,6 +73,7 @@ class PerceptionPipeline:
                              "(build Detector(settings.perception) at start)" % frame.seq)
         else:
             dets = self.detector.detect(frame.image)
+        dets = accept_detections(dets, self.settings.perception)
         size = frame.size
         if size == (0, 0):  # detections without an image: the configured camera size
             cam = self.settings.hardware.camera
