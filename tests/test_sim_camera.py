@@ -109,3 +109,24 @@ def test_rendered_frame_agrees_with_the_boxes():
     assert small.shape == (240, 320, 3)
     with pytest.raises(ValueError, match="frame size"):
         w.render_frame(0, 10)
+
+
+def test_detector_noise_is_drawn_per_observation_not_per_scene():
+    """Issue 14: `grip sim view --seed 2003` built a world per pose seeded by the scene
+    seed, so the first draw was the same at every pose and the object was missed at all."""
+    scene = room_scene(depth=6.0, width=3.0, objects=[SUITCASE])
+    s = Settings()
+    s.sim.cam_miss_rate = 0.5
+    s.sim.cam_false_positive_rate = 0.0
+    s.sim.cam_confusion_rate = 0.0
+    poses = [Pose(0.8 + 0.02 * k, 1.5 + 0.01 * (k % 5), 0.002 * k) for k in range(40)]
+    hits = [len(_world(scene, p, noise=True, settings=s, seed=2003).detections())
+            for p in poses]
+    assert 8 <= sum(hits) <= 32, hits          # about half, not all or none
+    # reproducible: the same seed, pose and stamp give the same observation
+    a = _world(scene, poses[3], noise=True, settings=s, seed=7)
+    b = _world(scene, poses[3], noise=True, settings=s, seed=7)
+    assert [a.detections(0.5) for _ in range(5)] == [b.detections(0.5) for _ in range(5)]
+    # and successive frames at one pose are independent draws
+    w = _world(scene, poses[0], noise=True, settings=s, seed=7)
+    assert 0 < sum(len(w.detections(0.1 * k)) for k in range(40)) < 40

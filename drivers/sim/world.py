@@ -32,7 +32,10 @@ What it exposes:
   per-world bias + white noise), accelerometer (+9.81 on z at rest, forward and centripetal
   acceleration while moving), magnetometer (earth field rotated into the body, plus the
   indoor disturbance near steel appliances and the robot's own hard-iron offset), in uT.
-- ``detections(stamp) -> List[Detection]``: the camera model (detection_model.py).
+- ``detections(stamp) -> List[Detection]``: the camera model (detection_model.py). Its
+  noise comes from a generator of its own per observation, seeded by (world seed, frame
+  counter, stamp, true pose): independent across observations (never the same first draw
+  at every pose), reproducible for an episode replayed with the same seed.
 - ``render_frame(width, height) -> np.ndarray``: BGR uint8 first-person view, consistent
   with the detection boxes (render.py).
 """
@@ -66,7 +69,9 @@ class SimWorld:
         self.scene = scene
         self.settings = settings or Settings()
         self.noise = bool(noise)
+        self.seed = int(rng_seed)
         self.rng = np.random.default_rng(rng_seed)
+        self._frames = 0
         s = self.settings
         self.radius = s.robot.radius
         self.base = s.robot.wheel_base
@@ -291,7 +296,15 @@ class SimWorld:
     def detections(self, stamp: float = 0.0) -> List[Detection]:
         """What the detector reports for the camera at the current pose (image pixels at
         hardware.camera width x height)."""
-        return self._detector.detect(self._pose, self.rng, self.noise)
+        self._frames += 1
+        return self._detector.detect(self._pose, self.observation_rng(stamp), self.noise)
+
+    def observation_rng(self, stamp: float) -> np.random.Generator:
+        """The detector noise stream of the next observation (see detections())."""
+        p = self._pose
+        bits = np.array([stamp, p.x, p.y, p.theta], dtype=np.float64).view(np.uint64)
+        return np.random.default_rng([self.seed & 0xFFFFFFFF, 0x5EED, self._frames]
+                                     + [int(b) for b in bits])
 
     def render_frame(self, width: Optional[int] = None, height: Optional[int] = None
                      ) -> np.ndarray:
