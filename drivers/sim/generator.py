@@ -23,6 +23,7 @@ import random
 from typing import Callable, Dict, List, Optional, Tuple
 
 from drivers.sim.scene import Scene
+from runtime.perception.object_sizes import SIZES
 
 Rect = Tuple[float, float, float, float]  # x0, y0, x1, y1
 
@@ -34,28 +35,18 @@ MAX_ATTEMPTS = 40
 ACCEPT_RADIUS = 1.0   # success radius the acceptance check uses (NavConfig default)
 ACCEPT_ROBOT_R = 0.10
 
-# Sizes (w along the body's yaw, d across, h) and shapes of the COCO things we place.
-SMALL = {
-    "cup": ((0.08, 0.08, 0.10), "cylinder"), "bowl": ((0.16, 0.16, 0.07), "cylinder"),
-    "bottle": ((0.07, 0.07, 0.26), "cylinder"), "wine glass": ((0.07, 0.07, 0.18), "cylinder"),
-    "fork": ((0.03, 0.19, 0.02), "box"), "knife": ((0.03, 0.22, 0.02), "box"),
-    "spoon": ((0.04, 0.17, 0.02), "box"), "banana": ((0.19, 0.07, 0.05), "box"),
-    "apple": ((0.08, 0.08, 0.08), "cylinder"), "orange": ((0.08, 0.08, 0.08), "cylinder"),
-    "book": ((0.16, 0.23, 0.035), "box"), "cell phone": ((0.075, 0.15, 0.012), "box"),
-    "remote": ((0.05, 0.19, 0.025), "box"), "laptop": ((0.34, 0.25, 0.22), "box"),
-    "keyboard": ((0.44, 0.14, 0.03), "box"), "mouse": ((0.06, 0.10, 0.035), "box"),
-    "vase": ((0.13, 0.13, 0.26), "cylinder"), "scissors": ((0.08, 0.20, 0.012), "box"),
-    "toothbrush": ((0.025, 0.025, 0.19), "cylinder"), "hair drier": ((0.11, 0.25, 0.21), "box"),
-    "teddy bear": ((0.25, 0.20, 0.32), "box"), "handbag": ((0.30, 0.13, 0.26), "box"),
-    "clock": ((0.14, 0.07, 0.14), "box"), "microwave": ((0.50, 0.38, 0.30), "box"),
-    "toaster": ((0.28, 0.18, 0.20), "box"), "sink": ((0.50, 0.40, 0.08), "box"),
-    "potted plant": ((0.20, 0.20, 0.32), "cylinder"),
-}
-FLOOR = {
-    "backpack": ((0.32, 0.20, 0.45), "box"), "suitcase": ((0.45, 0.26, 0.66), "box"),
-    "sports ball": ((0.22, 0.22, 0.22), "cylinder"), "umbrella": ((0.08, 0.08, 0.90), "cylinder"),
-    "handbag": ((0.30, 0.13, 0.26), "box"), "teddy bear": ((0.30, 0.25, 0.38), "box"),
-}
+# Sizes (w along the body's yaw, d across, h) and shapes of the COCO things we place: the
+# one table the localiser's priors read too (runtime/perception/object_sizes.py). On
+# furniture an object takes the small end of its range, on the floor the large end.
+_SMALL_LABELS = ("cup", "bowl", "bottle", "wine glass", "fork", "knife", "spoon", "banana",
+                 "apple", "orange", "book", "cell phone", "remote", "laptop", "keyboard",
+                 "mouse", "vase", "scissors", "toothbrush", "hair drier", "teddy bear",
+                 "handbag", "clock", "microwave", "toaster", "sink", "potted plant")
+_FLOOR_LABELS = ("backpack", "suitcase", "sports ball", "umbrella", "handbag", "teddy bear")
+SMALL = {k: (SIZES[k].lo, SIZES[k].shape) for k in _SMALL_LABELS}
+FLOOR = {k: (SIZES[k].hi, SIZES[k].shape) for k in _FLOOR_LABELS}
+_CLOCK = SIZES["clock"]   # a standing clock is small and deep, a wall clock large and flat
+SMALL["clock"] = ((_CLOCK.lo[0], _CLOCK.hi[1], _CLOCK.lo[2]), "box")
 CLUTTER = ("cup", "bottle", "book", "cell phone", "remote", "vase", "scissors", "bowl",
            "teddy bear", "handbag", "sports ball", "umbrella", "backpack")
 
@@ -354,7 +345,8 @@ def _wall_clock(b: _Builder, room: _Room) -> None:
     else:
         x, y = (x1 - 0.035 if s == 1 else x0 + 0.035), rng.uniform(y0 + 0.3, y1 - 0.3)
         yaw = 0.5 * math.pi if s == 1 else -0.5 * math.pi
-    b.add(room, True, "clock", x, y, rng.uniform(1.55, 1.85), yaw, (0.30, 0.05, 0.30), "box")
+    b.add(room, True, "clock", x, y, rng.uniform(1.55, 1.85), yaw,
+          (_CLOCK.hi[0], _CLOCK.lo[1], _CLOCK.hi[2]), "box")
 
 
 def _chair_at(b: _Builder, room: _Room, table: dict, side: int) -> Optional[dict]:
@@ -389,8 +381,9 @@ def _kitchen(b: _Builder, room: _Room, has_dining: bool) -> None:
     rng = b.rng
     counter = _wall_piece(b, room, False, "counter", rng.uniform(1.6, 2.6), 0.6, 0.9,
                           margin=0.0)
-    _wall_piece(b, room, True, "refrigerator", 0.7, 0.7, 1.8, margin=0.0, material="glossy")
-    _wall_piece(b, room, True, "oven", 0.6, 0.6, 0.9, margin=0.0,
+    _wall_piece(b, room, True, "refrigerator", *SIZES["refrigerator"].lo, margin=0.0,
+                material="glossy")
+    _wall_piece(b, room, True, "oven", *SIZES["oven"].lo, margin=0.0,
                 material="dark" if rng.random() < 0.5 else "glossy")
     supports = []
     if counter is not None:
@@ -423,7 +416,9 @@ def _kitchen(b: _Builder, room: _Room, has_dining: bool) -> None:
 def _living(b: _Builder, room: _Room) -> bool:
     """Returns True when a dining table was placed here."""
     rng = b.rng
-    couch = _wall_piece(b, room, True, "couch", rng.uniform(1.7, 2.2), 0.9, 0.85,
+    cs = SIZES["couch"]
+    couch = _wall_piece(b, room, True, "couch", rng.uniform(cs.lo[0], cs.hi[0]), cs.lo[1],
+                        cs.lo[2],
                         material="dark" if rng.random() < 0.4 else "matte")
     supports = []
     if couch is not None:
@@ -584,7 +579,7 @@ def _office(b: _Builder, room: _Room) -> None:
 
 def _bathroom(b: _Builder, room: _Room) -> None:
     rng = b.rng
-    _wall_piece(b, room, True, "toilet", 0.4, 0.7, 0.75, margin=0.25, material="glossy")
+    _wall_piece(b, room, True, "toilet", *SIZES["toilet"].lo, margin=0.25, material="glossy")
     vanity = _wall_piece(b, room, False, "vanity", rng.uniform(0.6, 1.0), 0.5, 0.85,
                          margin=0.25)
     if vanity is not None:

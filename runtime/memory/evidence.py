@@ -186,3 +186,22 @@ class NegativeEvidence:
                 a[r - e._r0, c - e._c0] = n
             e.hits[l] = a
         return e
+
+
+def view_for_frame(settings: Any, pose: Any, scan: Any = None, grid: Any = None) -> ViewCone:
+    """The view of one camera frame taken with the robot at `pose` (world frame)."""
+    cam = settings.robot.camera
+    fov = 2.0 * math.atan(0.5 * settings.hardware.camera.width / cam.fx)
+    theta = pose.theta + math.radians(cam.yaw_deg)
+    cx = pose.x + cam.x * math.cos(pose.theta) - cam.y * math.sin(pose.theta)
+    cy = pose.y + cam.x * math.sin(pose.theta) + cam.y * math.cos(pose.theta)
+    bearings = ranges = None
+    if scan is not None:
+        lid = settings.hardware.lidar
+        a = np.asarray(scan.angles, np.float64) + math.radians(lid.mount_yaw_deg)
+        rel = (a + pose.theta - theta + math.pi) % (2 * math.pi) - math.pi
+        order = np.argsort(rel)
+        bearings = rel[order]
+        r = np.asarray(scan.ranges, np.float64)[order]
+        ranges = np.where(np.asarray(scan.quality)[order] > 0, r, np.inf)
+    return ViewCone(cx, cy, theta, fov, cam.max_range, bearings=bearings, ranges=ranges)
