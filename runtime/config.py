@@ -227,8 +227,10 @@ class PerceptionConfig:
     sigma_bearing_edge_deg: float = _f(4.0, "extra bearing uncertainty at the image edge "
                                        "(lens distortion, yaw calibration)",
                                        lo=0.0, hi=45.0, unit="deg")
-    box_fallback: bool = _f(True, "without a LiDAR return, range from the box height and "
-                            "the label's typical height")
+    box_fallback: bool = _f(True, "without a LiDAR return, range from the box's bottom on "
+                            "the floor or its height and the label's typical size")
+    sigma_box_edge_frac: float = _f(0.03, "box edge noise as a fraction of the box height "
+                                    "(1 sigma; the detector's jitter)", lo=0.0, hi=0.5)
 
 
 @dataclass
@@ -387,6 +389,10 @@ class SimConfig:
                                         lo=0.0, hi=10.0)
     cam_confusion_rate: float = _f(0.05, "chance a detection carries a look-alike label",
                                    lo=0.0, hi=1.0)
+    cam_far_miss: float = _f(0.3, "extra miss share at camera.max_range (grows with the "
+                             "square of the distance)", lo=0.0, hi=1.0)
+    cam_box_jitter: float = _f(0.03, "box edge noise as a fraction of the box size (1 sigma)",
+                               lo=0.0, hi=0.5)
     cam_min_box_px: float = _f(10.0, "smallest box side the detector finds", lo=1.0,
                                hi=200.0, unit="px")
     cam_min_visible: float = _f(0.3, "least visible fraction of an object to detect it",

@@ -103,10 +103,13 @@ class Prior:
     height_rel_sd: float  # relative spread of the height between instances
     width_max: float      # widest horizontal extent from any side (the footprint diagonal)
     width_min: float      # narrowest horizontal extent from any side
+    width: float          # typical width of the face a camera sees
+    width_rel_sd: float
     half_depth: float     # expected distance from the near face to the centre along a ray
     half_depth_sd: float
     mount: str            # support, floor or wall
     known: bool           # False: a generic guess (no size table entry)
+    label: str = ""
 
 
 def _mid(a: float, b: float) -> float:
@@ -118,7 +121,7 @@ def prior(label: str) -> Prior:
     s = SIZES.get(label)
     if s is None:
         h, rel = TYPICAL_HEIGHT.get(label, DEFAULT)
-        return Prior(h, rel, 2.5 * h, 0.0, 0.25 * h, 0.25 * h, "floor", False)
+        return Prior(h, rel, 2.5 * h, 0.0, h, 0.6, 0.25 * h, 0.25 * h, "floor", False, label)
     w, d, h = (_mid(a, b) for a, b in zip(s.lo, s.hi))
     rel = max(_MIN_REL_SPREAD, (s.hi[2] - s.lo[2]) / (2.0 * h) if h > 0 else 1.0)
     diag = math.hypot(s.hi[0], s.hi[1])
@@ -130,7 +133,14 @@ def prior(label: str) -> Prior:
         # dimension behind it (0.5 d or 0.5 w). Mean and spread of the two.
         half = 0.25 * (w + d)
         half_sd = 0.25 * abs(w - d) + 0.25 * max(s.hi[0] - s.lo[0], s.hi[1] - s.lo[1])
-    return Prior(h, rel, diag, narrow, half, half_sd, s.mount, True)
+    big, small = max(w, d), min(w, d)
+    if big > 2.0 * small:   # a flat thing (a tv, a book) is seen by its wide face
+        i = 0 if w >= d else 1
+        face, face_rel = big, max(0.15, (s.hi[i] - s.lo[i]) / (2.0 * big))
+    else:
+        face = 0.55 * (w + d)
+        face_rel = max(0.15, (big - small) / (w + d) + (s.hi[0] - s.lo[0]) / (2.0 * w))
+    return Prior(h, rel, diag, narrow, face, face_rel, half, half_sd, s.mount, True, label)
 
 
 def typical_height(label: str) -> Tuple[float, float]:
