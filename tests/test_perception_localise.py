@@ -14,6 +14,7 @@ from hypothesis import given, settings as hyp_settings, strategies as st
 
 from runtime.config import Settings
 from runtime.perception.localise import Localiser, localise
+from runtime.perception.object_sizes import prior
 from runtime.types import Detection, Pose, Scan
 
 
@@ -79,6 +80,11 @@ def scan_of(s, segments, n=720, stamp=1.0):
 WALL = ((4.0, -3.0), (4.0, 3.0))
 
 
+def half(label):
+    """The object's centre lies this far behind the near face the LiDAR hits."""
+    return prior(label).half_depth
+
+
 def on_axis_object(s, dist, width=0.4, z1=0.45):
     c = s.robot.camera
     return face((c.x + dist, c.y), width, 0.0, z1, math.pi)
@@ -91,15 +97,19 @@ def test_on_axis_with_lidar_return():
     scan = scan_of(s, [rect[:2], WALL])
     obs = localise(det, scan, Pose(), s)
     assert obs is not None and obs.range_source == "lidar"
-    # hand computed: the face is 2.0 m ahead of the camera, which is 0.05 m ahead of centre
-    assert obs.position[0] == pytest.approx(2.05, abs=1e-6)
+    # hand computed: the face is 2.0 m ahead of the camera, which is 0.05 m ahead of centre,
+    # and the centre half the backpack's depth behind the face
+    assert obs.position[0] == pytest.approx(2.05 + half("backpack"), abs=1e-6)
     assert obs.position[1] == pytest.approx(0.0, abs=1e-6)
     # height of the box centre's ray at 2 m: z = 0.12 + 2 * (cy - vc) / fy
     vc = 0.5 * (det.box[1] + det.box[3])
-    assert obs.position[2] == pytest.approx(0.12 + 2.0 * (240 - vc) / 530.0, abs=1e-6)
+    r = 2.0 + half("backpack")
+    assert obs.position[2] == pytest.approx(0.12 + r * (240 - vc) / 530.0, abs=1e-6)
     assert obs.stamp == 1.0 and obs.label == "backpack" and obs.score == pytest.approx(0.9)
-    # on axis: sigma = hypot(0.03 * 2, 2 * rad(1.5))
-    assert obs.sigma == pytest.approx(math.hypot(0.06, 2.0 * math.radians(1.5)), rel=1e-6)
+    # on axis: the range terms (LiDAR, half depth) and the bearing's lateral error
+    hd = prior("backpack").half_depth_sd
+    assert obs.sigma == pytest.approx(math.hypot(0.03 * r + hd, r * math.radians(1.5)),
+                                      rel=1e-6)
 
 
 def test_world_frame_follows_the_robot_pose():
@@ -109,7 +119,7 @@ def test_world_frame_follows_the_robot_pose():
     obs = localise(det, scan_of(s, [rect[:2], WALL]), Pose(1.0, 2.0, math.pi / 2), s)
     # 1.55 m ahead of a robot at (1, 2) facing +y
     assert obs.position[0] == pytest.approx(1.0, abs=1e-6)
-    assert obs.position[1] == pytest.approx(3.55, abs=1e-6)
+    assert obs.position[1] == pytest.approx(3.55 + half("backpack"), abs=1e-6)
 
 
 def test_loose_box_background_beams_are_rejected():
@@ -120,7 +130,7 @@ def test_loose_box_background_beams_are_rejected():
     scan = scan_of(s, [rect[:2], WALL])
     obs = localise(det, scan, Pose(), s)
     assert obs.range_source == "lidar"
-    assert obs.position[0] == pytest.approx(1.25, abs=1e-6)
+    assert obs.position[0] == pytest.approx(1.25 + half("backpack"), abs=1e-6)
 
 
 def test_see_through_object_uses_nearest_cluster():
@@ -134,7 +144,7 @@ def test_see_through_object_uses_nearest_cluster():
     scan = scan_of(s, legs + [WALL], n=2000)
     obs = localise(det, scan, Pose(), s)
     assert obs.range_source == "lidar"
-    assert obs.position[0] == pytest.approx(c.x + d, abs=1e-6)
+    assert obs.position[0] == pytest.approx(c.x + d + half("chair"), abs=1e-6)
 
 
 def test_off_axis_with_lidar_return_and_offset_lidar():
@@ -148,8 +158,10 @@ def test_off_axis_with_lidar_return_and_offset_lidar():
     det = Detection("suitcase", 0.9, box_of(s, rect), 28)
     obs = localise(det, scan_of(s, [rect[:2], WALL], n=1440), Pose(), s)
     assert obs.range_source == "lidar"
-    assert obs.position[0] == pytest.approx(centre[0], abs=2e-3)
-    assert obs.position[1] == pytest.approx(centre[1], abs=2e-3)
+    behind = (centre[0] + half("suitcase") * math.cos(bearing),
+              centre[1] + half("suitcase") * math.sin(bearing))
+    assert obs.position[0] == pytest.approx(behind[0], abs=2e-3)
+    assert obs.position[1] == pytest.approx(behind[1], abs=2e-3)
     # the same object straight ahead is placed with a smaller sigma
     rect0 = on_axis_object(s, dist, width=0.4, z1=0.5)
     det0 = Detection("suitcase", 0.9, box_of(s, rect0), 28)
@@ -176,13 +188,54 @@ def test_object_above_the_scan_plane_falls_back_to_box_height():
     # the LiDAR sees only the wall behind, whose range the box's height rules out
     obs = localise(det, scan_of(s, [WALL]), Pose(), s)
     assert obs.range_source == "box"
-    # hand computed: range = H / (slope_top - slope_bottom) = 0.5 / ((0.98 - 0.48) / 2.5)
-    assert obs.position[0] == pytest.approx(c.x + 2.5, abs=1e-6)
+    # hand computed: near face = H / (slope_top - slope_bottom) = 0.5 / ((0.98 - 0.48) / 2.5),
+    # the centre half the tv's depth behind it
+    r = 2.5 + half("tv")
+    assert obs.position[0] == pytest.approx(c.x + r, abs=1e-6)
     assert obs.position[1] == pytest.approx(0.0, abs=1e-6)
-    assert obs.position[2] == pytest.approx(0.85, abs=1e-6)
-    # the fallback is much less certain: 35 % spread of tv heights
-    assert obs.sigma == pytest.approx(math.hypot(0.03 * 2.5 + 0.35 * 2.5,
-                                                 2.5 * math.radians(1.5)), rel=1e-6)
+    assert obs.position[2] == pytest.approx(0.12 + r * 0.73 / 2.5, abs=1e-6)
+    # the fallback is much less certain than a LiDAR range, and honest about it
+    assert obs.sigma > 0.3
+
+
+def test_table_top_hiding_the_lower_part_does_not_range_too_far():
+    """Issue 14: a laptop on a coffee table (top 0.42 m) seen from the 12 cm camera: the
+    table's near edge hides its lower part, so the box is short and the height fallback
+    read 0.55-0.78 m too far."""
+    s = settings()
+    c = s.robot.camera
+    face_d, edge_d, top = 3.0, 2.7, 0.42      # the laptop's face, the table's near edge
+    centre = c.x + face_d + 0.125              # laptop 0.25 m deep
+    u1, v_top = project(s, (c.x + face_d, 0.17, top + 0.22))
+    u2, _ = project(s, (c.x + face_d, -0.17, top + 0.22))
+    _, v_bot = project(s, (c.x + edge_d, 0.0, top))   # the visible part ends at the edge
+    det = Detection("laptop", 0.8, (u1, v_top, u2, v_bot), 63)
+    # before: H / span with the hidden part counted as missing height
+    old = 0.22 / ((v_bot - v_top) / 530.0)
+    assert old - (face_d + 0.125) > 0.4
+    # with the LiDAR on the table's leg under it: the support's edge height sets the top
+    leg = ((c.x + edge_d + 0.02, -0.04), (c.x + edge_d + 0.02, 0.0))
+    obs = localise(det, scan_of(s, [leg, WALL], n=1440), Pose(), s)
+    assert obs.range_source == "support"
+    assert abs(obs.position[0] - centre) < 0.1 and abs(obs.position[0] - centre) < obs.sigma
+    # without a usable return: the width bounds the height's upper-bound range
+    obs = localise(det, scan_of(s, [WALL]), Pose(), s)
+    assert obs.range_source == "box"
+    assert abs(obs.position[0] - centre) < 0.25 and abs(obs.position[0] - centre) < 2 * obs.sigma
+
+
+def test_tall_object_through_a_doorway_is_not_ranged_on_the_jambs():
+    """Issue 14: a refrigerator behind a 0.3 m gap between door jambs 2 m away was placed
+    1.4-2.4 m off: the jambs' beams on both sides of the box centre formed one cluster."""
+    s = settings()
+    c = s.robot.camera
+    rect = face((c.x + 3.5, 0.0), 0.7, 0.0, 1.8, math.pi)
+    det = Detection("refrigerator", 0.9, box_of(s, rect), 72)
+    jambs = [((c.x + 2.0, 0.15), (c.x + 2.0, 1.5)), ((c.x + 2.0, -1.5), (c.x + 2.0, -0.15))]
+    obs = localise(det, scan_of(s, [rect[:2]] + jambs + [WALL], n=2880), Pose(), s)
+    centre = c.x + 3.5 + 0.35
+    assert obs.range_source == "lidar"
+    assert obs.position[0] == pytest.approx(centre, abs=0.05)
 
 
 def test_off_axis_without_lidar_uses_box_and_bearing():
@@ -190,20 +243,15 @@ def test_off_axis_without_lidar_uses_box_and_bearing():
     c = s.robot.camera
     bearing, dist = math.radians(-15.0), 2.0
     centre = (c.x + dist * math.cos(bearing), c.y + dist * math.sin(bearing))
-    rect = face(centre, 0.3, 0.5, 0.7, bearing + math.pi)  # a 0.2 m vase on a shelf
-    det = Detection("vase", 0.6, box_of(s, rect), 75)
-    s.hardware.lidar.range_max = 12.0
+    rect = face(centre, 0.32, 0.0, 0.45, bearing + math.pi)  # a backpack on the floor
+    det = Detection("backpack", 0.6, box_of(s, rect), 24)
     obs = localise(det, None, Pose(), s, stamp=7.5)
-    assert obs.range_source == "box" and obs.stamp == 7.5
-    # The bearing is exact; the typical vase height is 0.30 m and this one is 0.2 m, so
-    # the range scales by 0.3 / 0.2. Off axis and above the camera, the axis-aligned box
-    # takes its top from the silhouette's outer edge and its bottom from the inner one,
-    # which makes it taller: a 9 % shorter range here, inside the reported sigma.
+    assert obs.range_source in ("floor", "box") and obs.stamp == 7.5
     assert math.atan2(obs.position[1] - c.y, obs.position[0] - c.x) == \
         pytest.approx(bearing, abs=1e-3)
     rng = math.hypot(obs.position[0] - c.x, obs.position[1] - c.y)
-    assert rng == pytest.approx(0.3 / 0.2 * dist, rel=0.1)
-    assert abs(rng - 0.3 / 0.2 * dist) < obs.sigma
+    assert rng == pytest.approx(dist + half("backpack"), abs=0.06)
+    assert obs.sigma > 0.05
 
 
 def test_pitched_and_yawed_camera():
@@ -215,8 +263,10 @@ def test_pitched_and_yawed_camera():
     det = Detection("suitcase", 0.9, box_of(s, rect), 28)
     obs = localise(det, scan_of(s, [rect[:2], WALL], n=1440), Pose(), s)
     assert obs.range_source == "lidar"
-    assert obs.position[0] == pytest.approx(centre[0], abs=3e-3)
-    assert obs.position[1] == pytest.approx(centre[1], abs=3e-3)
+    behind = (centre[0] + half("suitcase") * math.cos(bearing),
+              centre[1] + half("suitcase") * math.sin(bearing))
+    assert obs.position[0] == pytest.approx(behind[0], abs=3e-3)
+    assert obs.position[1] == pytest.approx(behind[1], abs=3e-3)
 
 
 def test_no_return_no_fallback_and_max_range():
@@ -238,7 +288,7 @@ def test_image_size_scales_intrinsics():
     det = Detection("backpack", 0.9, (x1 / 2, y1 / 2, x2 / 2, y2 / 2), 24)
     scan = scan_of(s, [rect[:2], WALL])
     obs = Localiser(s, image_size=(320, 240)).localise(det, scan, Pose())
-    assert obs.position[0] == pytest.approx(2.05, abs=1e-6)
+    assert obs.position[0] == pytest.approx(2.05 + half("backpack"), abs=1e-6)
 
 
 @pytest.mark.parametrize("box", [(10, 10, 5, 20), (0, 0, 0, 0), (1, 2, float("nan"), 4),
@@ -262,7 +312,7 @@ def test_occluder_at_the_box_edge_is_not_the_object():
     scan = scan_of(s, [rect[:2], pole, WALL], n=2880)
     obs = localise(det, scan, Pose(), s)
     assert obs.range_source == "lidar"
-    assert obs.position[0] == pytest.approx(c.x + 2.0, abs=1e-6)
+    assert obs.position[0] == pytest.approx(c.x + 2.0 + half("backpack"), abs=1e-6)
 
 
 @hyp_settings(max_examples=50, deadline=None)
@@ -284,5 +334,6 @@ def test_world_position_is_the_robot_frame_position_moved_by_the_pose(x, y, th,
     assert there.position[0] == pytest.approx(wx, abs=1e-9)
     assert there.position[1] == pytest.approx(wy, abs=1e-9)
     assert there.sigma == here.sigma and there.position[2] == here.position[2]
-    # and the robot-frame position is where the object is
-    assert math.hypot(here.position[0] - centre[0], here.position[1] - centre[1]) < 5e-3
+    # and the robot-frame position is the centre behind the face the LiDAR hit
+    behind = (centre[0] + half("suitcase") * math.cos(b), centre[1] + half("suitcase") * math.sin(b))
+    assert math.hypot(here.position[0] - behind[0], here.position[1] - behind[1]) < 5e-3

@@ -43,8 +43,10 @@ def test_image_frame_is_detected_and_localised():
     assert [d.label for d in out.detections] == ["backpack"]
     (o,) = out.observations
     assert o.range_source == "lidar" and o.stamp == 5.0
-    # the camera is 0.05 m ahead of the LiDAR: 1.45 m of depth, placed 1.5 m ahead
-    assert o.position[0] == pytest.approx(1.5, abs=1e-3)
+    # the camera is 0.05 m ahead of the LiDAR: 1.45 m of depth to the face, 1.5 m ahead,
+    # and the backpack's centre half its depth behind that
+    from runtime.perception.object_sizes import prior
+    assert o.position[0] == pytest.approx(1.5 + prior("backpack").half_depth, abs=1e-3)
     assert o.position[1] == pytest.approx(0.0, abs=0.01)
 
 
@@ -63,7 +65,9 @@ async def test_simulated_detections_skip_the_detector_and_run_off_loop():
     pipe._localiser = spy
     out = await pipe.process_async(frame, wall_scan(s, 2.0), Pose(1.0, 0.0, math.pi))
     assert out.detections == (det,)
-    assert out.observations[0].position[0] == pytest.approx(-1.0, abs=0.01)
+    from runtime.perception.object_sizes import prior
+    assert out.observations[0].position[0] == pytest.approx(-1.0 - prior("tv").half_depth,
+                                                            abs=0.01)
     assert threading.get_ident() not in seen
 
 
@@ -78,7 +82,7 @@ def test_bad_frames_are_clear_errors_and_bad_boxes_are_skipped():
     good = Detection("cup", 0.5, (300.0, 250.0, 340.0, 290.0))
     out = pipe.process(Frame(0.0, None, seq=5, detections=(bad, good)), None, Pose())
     assert len(out.detections) == 2 and len(out.observations) == 1
-    assert out.observations[0].range_source == "box"
+    assert out.observations[0].range_source in ("floor", "box")   # no scan: the camera alone
 
 
 def test_simulated_detections_pass_the_same_confidence_threshold():
