@@ -207,3 +207,28 @@ def test_summary_and_explain_are_printable():
     assert len(s["nodes"]) == 4 and s["relations"]
     text = g.explain()
     assert "on-top-of" in text and "next-to" in text and "4 nodes" in text
+
+
+def test_repeated_views_from_one_place_do_not_shrink_sigma():
+    """Issue 14: correlated errors fused as independent reported 0.08 m for a node 0.62 m
+    off. Twenty frames from one spot, each with the same 0.45 m bias (within the match
+    epsilon, so a better view can still match), are worth one."""
+    g = graph(half_life_s=0.0)
+    here = ViewCone(0.0, 0.0, 0.0, math.radians(60), 4.0)
+    for k in range(20):
+        g.update([obs("tv", 3.0 + 0.45, 0.0, sigma=0.3, stamp=0.1 * k)], 0.1 * k, here)
+    (n,) = g.nodes.values()
+    assert n.count == 20
+    err = abs(n.position[0] - 3.0)
+    assert math.sqrt(n.variance) >= 0.29 and err <= 2.2 * math.sqrt(n.variance)
+    # another viewpoint (90 deg round the node) is independent: the sigma shrinks
+    side = ViewCone(3.45, -2.5, math.pi / 2, math.radians(60), 4.0)
+    g.update([obs("tv", 3.45, 0.1, sigma=0.3, stamp=3.0)], 3.0, side)
+    assert math.sqrt(n.variance) == pytest.approx(0.3 / math.sqrt(2), rel=1e-6)
+    # a better view (close, LiDAR-ranged: small sigma) corrects the node
+    near = ViewCone(2.0, 0.0, 0.0, math.radians(60), 4.0)
+    g.update([obs("tv", 3.0, 0.0, sigma=0.05, stamp=4.0)], 4.0, near)
+    assert abs(n.position[0] - 3.0) < 0.05 and abs(n.position[1]) < 0.05
+    # the viewpoints survive a save and load
+    g2 = SceneGraph.from_dict(g.to_dict(), VOCAB)
+    assert g2.nodes[n.id].view_sigma == n.view_sigma

@@ -12,7 +12,12 @@ Per frame (update):
      embedding is within cos 0.8);
   2. update matched nodes: inverse-variance fusion of the position (the observation's
      sigma against the node's), running mean of the embedding, label votes, noisy-or
-     confidence; add unmatched detections as new nodes;
+     confidence; add unmatched detections as new nodes. Views from nearly the same place
+     share their errors (the same face, the same size prior, the same occluder), so the
+     fused sigma is floored by fusing only the best sigma per viewpoint (bins of
+     view_bin_deg of bearing from the node and 1 m of range; frames given without a view
+     cannot be told apart and fuse as independent): twenty frames from one spot are worth
+     one, and a better view (a lower sigma: closer, LiDAR-ranged) still pulls the node;
   3. negative evidence: nodes inside the frame's view cone that were not detected lose
      confidence (miss_factor), and the looked-at places are recorded per label;
   4. prune nodes whose confidence, decayed with the time since last seen (half-life), is
@@ -61,6 +66,7 @@ class SceneGraphParams:
     prune_confidence: float = 0.05
     min_position_sigma: float = 0.02   # floor so repeated sightings do not freeze a node
     evidence_cell: float = 0.25
+    view_bin_deg: float = 30.0         # viewpoints this far apart in bearing are independent
 
     @classmethod
     def from_config(cls, memory: Any) -> "SceneGraphParams":
@@ -89,6 +95,8 @@ class Node:
     votes: Dict[str, float] = field(default_factory=dict)
     kind: str = "object"
     conf_stamp: float = 0.0       # when `confidence` was last set (it decays from there)
+    # best observation sigma per viewpoint bin ("bearing bin:range bin")
+    view_sigma: Dict[str, float] = field(default_factory=dict)
 
     def describe(self) -> str:
         x, y, z = self.position
@@ -307,14 +315,14 @@ class SceneGraph:
                     continue
                 taken_nodes.add(r)
                 taken_obs.add(c)
-                self._fuse(self.nodes[ids[r]], observations[c], stamp)
+                self._fuse(self.nodes[ids[r]], observations[c], stamp, view)
                 if self._arr is not None:
                     self._arr[1][r] = self.nodes[ids[r]].position
                     self._arr[2][r] = self.nodes[ids[r]].embedding
                 report.matched.append((ids[r], int(c), float(sim[r, c])))
         for c, o in enumerate(observations):
             if c not in taken_obs:
-                report.added.append(self._add(o, stamp))
+                report.added.append(self._add(o, stamp, view))
                 self._arr = None
         if view is not None:
             seen_ids = {n for n, _, _ in report.matched} | set(report.added)
@@ -342,7 +350,14 @@ class SceneGraph:
             log.debug("scene graph: %s", report.explain())
         return report
 
-    def _add(self, o: ObjectObservation, stamp: float) -> int:
+    def _view_key(self, o: ObjectObservation, view: Optional[ViewCone]) -> Optional[str]:
+        if view is None:
+            return None
+        dx, dy = view.x - o.position[0], view.y - o.position[1]
+        b = int(math.floor(math.degrees(math.atan2(dy, dx)) / self.params.view_bin_deg))
+        return "%d:%d" % (b, int(math.hypot(dx, dy)))
+
+    def _add(self, o: ObjectObservation, stamp: float, view: Optional[ViewCone] = None) -> int:
         nid = self.next_id
         self.next_id += 1
         self.nodes[nid] = Node(
@@ -350,15 +365,27 @@ class SceneGraph:
             position=np.array(o.position, dtype=np.float64), box=tuple(o.box),
             confidence=float(o.score), variance=max(o.sigma, self.params.min_position_sigma) ** 2,
             count=1, first_seen=float(stamp), last_seen=float(stamp),
-            votes={o.label: float(o.score)}, conf_stamp=float(stamp))
+            votes={o.label: float(o.score)}, conf_stamp=float(stamp),
+            view_sigma={})
+        key = self._view_key(o, view)
+        if key is not None:
+            self.nodes[nid].view_sigma[key] = float(o.sigma)
         return nid
 
-    def _fuse(self, node: Node, o: ObjectObservation, stamp: float) -> None:
+    def _fuse(self, node: Node, o: ObjectObservation, stamp: float,
+              view: Optional[ViewCone] = None) -> None:
         var_o = max(o.sigma, self.params.min_position_sigma) ** 2
         z = np.array(o.position, dtype=np.float64)
         gain = node.variance / (node.variance + var_o)
         node.position = node.position + gain * (z - node.position)
-        node.variance = max(node.variance * var_o / (node.variance + var_o),
+        key = self._view_key(o, view)
+        floor = 0.0
+        if key is not None:
+            node.view_sigma[key] = min(node.view_sigma.get(key, math.inf), float(o.sigma))
+            # correlated views: no better than one (the best) observation per viewpoint
+            floor = 1.0 / sum(1.0 / max(v, self.params.min_position_sigma) ** 2
+                              for v in node.view_sigma.values())
+        node.variance = max(node.variance * var_o / (node.variance + var_o), floor,
                             self.params.min_position_sigma ** 2)
         node.embedding = _unit(node.embedding * node.count + self._embed(o.label))
         node.votes[o.label] = node.votes.get(o.label, 0.0) + float(o.score)
@@ -506,7 +533,7 @@ class SceneGraph:
                        "confidence": n.confidence, "variance": n.variance, "count": n.count,
                        "first_seen": n.first_seen, "last_seen": n.last_seen,
                        "misses": n.misses, "votes": dict(n.votes),
-                       "conf_stamp": n.conf_stamp}
+                       "conf_stamp": n.conf_stamp, "view_sigma": dict(n.view_sigma)}
                       for n in sorted(self.nodes.values(), key=lambda n: n.id)],
             "regions": [{"id": r.id, "type": r.type, "polygon": [list(v) for v in r.polygon]}
                         for r in self.regions.values()],
@@ -552,7 +579,9 @@ class SceneGraph:
                     first_seen=float(nd["first_seen"]), last_seen=float(nd["last_seen"]),
                     misses=int(nd["misses"]),
                     votes={str(a): float(b) for a, b in nd["votes"].items()},
-                    kind=str(nd.get("kind", "object")), conf_stamp=float(nd["conf_stamp"]))
+                    kind=str(nd.get("kind", "object")), conf_stamp=float(nd["conf_stamp"]),
+                    view_sigma={str(a): float(b)
+                                for a, b in nd.get("view_sigma", {}).items()})
         if node.id in self.nodes or node.id >= self.next_id:
             raise ValueError("id: got %d, expected a unique id below next_id %d"
                              % (node.id, self.next_id))
