@@ -18,7 +18,8 @@ Per frame (update):
      view_bin_deg of bearing from the node and 1 m of range; frames given without a view
      cannot be told apart and fuse as independent): twenty frames from one spot are worth
      one, and a better view (a lower sigma: closer, LiDAR-ranged) still pulls the node;
-  3. negative evidence: nodes inside the frame's view cone that were not detected lose
+  3. negative evidence: nodes the frame should have shown (ViewCone.expects: in 3-D,
+     inside both fields of view, within range, not occluded) that were not detected lose
      confidence (miss_factor), and the looked-at places are recorded per label;
   4. prune nodes whose confidence, decayed with the time since last seen (half-life), is
      below prune_confidence.
@@ -326,7 +327,8 @@ class SceneGraph:
                 self._arr = None
         if view is not None:
             seen_ids = {n for n, _, _ in report.matched} | set(report.added)
-            inview = view.contains(pos_n[:, 0], pos_n[:, 1]) if ids else np.zeros(0, bool)
+            inview = view.expects(pos_n, [self.nodes[i].label for i in ids]) if ids \
+                else np.zeros(0, bool)
             for nid, vis in zip(ids, inview.tolist()):
                 node = self.nodes[nid]
                 if nid in seen_ids:

@@ -6,14 +6,25 @@ at by a view when it lies inside the camera's field of view, within its trusted 
 Looks are counted on a coarse grid (default 0.25 m); a label's hits are counted on the cells
 within `hit_radius` of where it was detected. negative(label, p) = looks(p) - hits(label, p):
 the number of views of p in which the label was not seen near p.
+
+An object "should have been seen" (ViewCone.expects, what lowers a scene-graph node's
+confidence) is judged in 3-D: its extent at the estimated position (object_sizes.py)
+must project into the image (centre bearing inside the horizontal field of view, at least
+half its height inside the vertical one, a box of at least min_box_px), lie within range,
+and not be occluded: by what the LiDAR or the occupancy grid shows in front of it along
+its bearing, or, for an object standing on furniture above the camera, by that
+furniture's top edge once the camera is close (a low camera looks up at a table top).
+view_for_frame() builds the view of one frame from the settings and the robot pose.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, Iterable, List, Optional, Tuple
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
+
+from runtime.perception.object_sizes import prior
 
 Cell = Tuple[int, int]
 
@@ -36,6 +47,15 @@ class ViewCone:
     bearings: Optional[np.ndarray] = None
     ranges: Optional[np.ndarray] = None
     occlusion_margin: float = 0.15
+    # 3-D camera (None: a 2-D cone; expects() then falls back to contains())
+    z: Optional[float] = None           # camera height above the floor, m
+    pitch: float = 0.0                  # rad, positive looks down
+    vfov: float = 0.0                   # vertical field of view, rad
+    focal: float = 0.0                  # focal length, px (for the smallest box)
+    min_box_px: float = 10.0
+    edge_margin: float = math.radians(3.0)   # a centre this close to the edge may be cut
+    support_edge: float = 0.3           # typical object-to-support-edge distance, m
+    lidar_z: float = 0.18               # scan plane height, m
 
     def __post_init__(self) -> None:
         if not 0.0 < self.fov <= 2.0 * math.pi:
@@ -68,6 +88,67 @@ class ViewCone:
             free = np.where(np.isfinite(r[k]), r[k], self.max_range)
             ok &= dist <= free + self.occlusion_margin
         return ok
+
+    def _free_range(self, rel: np.ndarray) -> Optional[np.ndarray]:
+        if self.bearings is None or not len(self.bearings):
+            return None
+        b = np.asarray(self.bearings, dtype=np.float64)
+        r = np.asarray(self.ranges, dtype=np.float64)
+        if len(b) == 1:
+            k = np.zeros(rel.shape, np.int64)
+        else:
+            k = np.clip(np.searchsorted(b, rel), 1, len(b) - 1)
+            k = np.where(np.abs(b[k - 1] - rel) < np.abs(b[k] - rel), k - 1, k)
+        return np.where(np.isfinite(r[k]), r[k], np.inf)
+
+    def expects(self, positions: Any, labels: Sequence[str]) -> np.ndarray:
+        """Whether each object (world x, y, z of its centre; its label for the size)
+        should have been detected in this view (see the module doc)."""
+        pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        if self.z is None:
+            return self.contains(pos[:, 0], pos[:, 1])
+        dx, dy = pos[:, 0] - self.x, pos[:, 1] - self.y
+        dist = np.hypot(dx, dy)
+        rel = (np.arctan2(dy, dx) - self.theta + math.pi) % (2.0 * math.pi) - math.pi
+        free = self._free_range(rel)
+        out = np.zeros(len(pos), dtype=bool)
+        half_v = 0.5 * self.vfov
+        for i, label in enumerate(labels):
+            d = float(dist[i])
+            if not self.min_range <= d <= self.max_range or d < 1e-3:
+                continue
+            if abs(float(rel[i])) > 0.5 * self.fov - self.edge_margin:
+                continue
+            pr = prior(label)
+            h = pr.height
+            z_bot, z_top = float(pos[i, 2]) - 0.5 * h, float(pos[i, 2]) + 0.5 * h
+            near = max(d - pr.half_depth, 1e-3)
+            # vertical field of view: elevation angles of the extent against the image's
+            lo = math.atan2(z_bot - self.z, near) + self.pitch
+            hi = math.atan2(z_top - self.z, near) + self.pitch
+            inside = min(hi, half_v) - max(lo, -half_v)
+            if inside < 0.5 * (hi - lo):
+                continue
+            if self.focal > 0 and min(h, pr.width) * self.focal / near < self.min_box_px:
+                continue
+            above = z_bot > self.z + 0.05    # on furniture, above the camera
+            edge = max(near - self.support_edge, 0.0)
+            if free is not None:
+                margin = pr.half_depth + self.occlusion_margin
+                if free[i] < d - margin:
+                    # what the LiDAR sees in front hides it, unless it may be the
+                    # object's own support (just in front of an object above the plane),
+                    # whose top edge is then tested below
+                    if not (z_bot > self.lidar_z + 0.05 and free[i] >= d - margin - 1.0):
+                        continue
+                    edge = min(edge, float(free[i]))
+                    above = True
+            # the support's near top edge hides what stands on it once the camera is close
+            if above and h > 0:
+                if self.z + (z_top - self.z) * edge / near < z_bot:
+                    continue
+            out[i] = True
+        return out
 
 
 class NegativeEvidence:
@@ -189,19 +270,64 @@ class NegativeEvidence:
 
 
 def view_for_frame(settings: Any, pose: Any, scan: Any = None, grid: Any = None) -> ViewCone:
-    """The view of one camera frame taken with the robot at `pose` (world frame)."""
+    """The 3-D view of one camera frame, for SceneGraph.update / SymbolicLayer.observe.
+
+    settings: runtime.config.Settings (robot.camera intrinsics, mount and max_range,
+    hardware.camera size, hardware.lidar mount); pose: the robot's world Pose when the
+    frame was taken (the camera mount is applied here); scan: that moment's LiDAR Scan
+    (LiDAR frame), whose returns set the free range per bearing; grid: an occupancy grid
+    with resolution, origin and occupied() (runtime.mapping.grid.SemanticGrid), whose
+    occupied cells along each bearing also end the free range. Without scan and grid the
+    view has no occlusion information (only the field of view and range limit it).
+    """
     cam = settings.robot.camera
-    fov = 2.0 * math.atan(0.5 * settings.hardware.camera.width / cam.fx)
+    width, height = settings.hardware.camera.width, settings.hardware.camera.height
+    fov = 2.0 * math.atan(0.5 * width / cam.fx)
+    vfov = 2.0 * math.atan(0.5 * height / cam.fy)
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    cx = pose.x + cam.x * c - cam.y * s
+    cy = pose.y + cam.x * s + cam.y * c
     theta = pose.theta + math.radians(cam.yaw_deg)
-    cx = pose.x + cam.x * math.cos(pose.theta) - cam.y * math.sin(pose.theta)
-    cy = pose.y + cam.x * math.sin(pose.theta) + cam.y * math.cos(pose.theta)
     bearings = ranges = None
     if scan is not None:
         lid = settings.hardware.lidar
         a = np.asarray(scan.angles, np.float64) + math.radians(lid.mount_yaw_deg)
-        rel = (a + pose.theta - theta + math.pi) % (2 * math.pi) - math.pi
+        r = np.asarray(scan.ranges, np.float64)
+        ok = np.asarray(scan.quality) > 0
+        # LiDAR hits relative to the camera
+        lx = lid.mount_x + r * np.cos(a) - cam.x
+        ly = lid.mount_y + r * np.sin(a) - cam.y
+        rel = (np.arctan2(ly, lx) - math.radians(cam.yaw_deg) + math.pi) % (2 * math.pi) \
+            - math.pi
         order = np.argsort(rel)
         bearings = rel[order]
-        r = np.asarray(scan.ranges, np.float64)[order]
-        ranges = np.where(np.asarray(scan.quality)[order] > 0, r, np.inf)
-    return ViewCone(cx, cy, theta, fov, cam.max_range, bearings=bearings, ranges=ranges)
+        ranges = np.where(ok, np.hypot(lx, ly), np.inf)[order]
+    if grid is not None:
+        gb = np.linspace(-0.5 * fov, 0.5 * fov, 64) if bearings is None else bearings
+        gr = _grid_free_range(grid, cx, cy, theta, gb, cam.max_range)
+        if bearings is None:
+            bearings, ranges = gb, gr
+        else:
+            ranges = np.minimum(ranges, gr)
+    return ViewCone(cx, cy, theta, fov, cam.max_range, bearings=bearings, ranges=ranges,
+                    z=cam.z, pitch=math.radians(cam.pitch_deg), vfov=vfov, focal=cam.fy,
+                    lidar_z=settings.hardware.lidar.mount_z)
+
+
+def _grid_free_range(grid: Any, x: float, y: float, theta: float, rel: np.ndarray,
+                     max_range: float) -> np.ndarray:
+    """Distance to the first occupied cell along each bearing (inf when none)."""
+    res = float(grid.resolution)
+    occ = np.asarray(grid.occupied())
+    ox, oy = grid.origin
+    steps = np.arange(0.5 * res, max_range + res, 0.5 * res)
+    a = theta + np.asarray(rel, np.float64)
+    px = x + np.cos(a)[:, None] * steps[None, :]
+    py = y + np.sin(a)[:, None] * steps[None, :]
+    col = np.floor((px - ox) / res).astype(np.int64)
+    row = np.floor((py - oy) / res).astype(np.int64)
+    inb = (row >= 0) & (row < occ.shape[0]) & (col >= 0) & (col < occ.shape[1])
+    hit = np.zeros(px.shape, dtype=bool)
+    hit[inb] = occ[row[inb], col[inb]]
+    first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
+    return np.where(first >= 0, steps[np.maximum(first, 0)], np.inf)
