@@ -54,7 +54,7 @@ class ViewCone:
     focal: float = 0.0                  # focal length, px (for the smallest box)
     min_box_px: float = 10.0
     edge_margin: float = math.radians(3.0)   # a centre this close to the edge may be cut
-    support_edge: float = 0.3           # typical object-to-support-edge distance, m
+    support_edge: float = 0.6           # how far behind a support edge an object may sit, m
     lidar_z: float = 0.18               # scan plane height, m
 
     def __post_init__(self) -> None:
@@ -89,17 +89,19 @@ class ViewCone:
             ok &= dist <= free + self.occlusion_margin
         return ok
 
-    def _free_range(self, rel: np.ndarray) -> Optional[np.ndarray]:
+    def _free_in_span(self, lo: float, hi: float) -> float:
+        """Nearest LiDAR/grid return between relative bearings lo and hi (inf: none)."""
         if self.bearings is None or not len(self.bearings):
-            return None
+            return math.inf
         b = np.asarray(self.bearings, dtype=np.float64)
         r = np.asarray(self.ranges, dtype=np.float64)
-        if len(b) == 1:
-            k = np.zeros(rel.shape, np.int64)
-        else:
-            k = np.clip(np.searchsorted(b, rel), 1, len(b) - 1)
-            k = np.where(np.abs(b[k - 1] - rel) < np.abs(b[k] - rel), k - 1, k)
-        return np.where(np.isfinite(r[k]), r[k], np.inf)
+        i, j = int(np.searchsorted(b, lo)), int(np.searchsorted(b, hi, side="right"))
+        if j <= i:   # narrower than the beam spacing: the nearest beam
+            k = int(np.argmin(np.abs(b - 0.5 * (lo + hi))))
+            i, j = k, k + 1
+        seg = r[i:j]
+        seg = seg[np.isfinite(seg)]
+        return float(seg.min()) if seg.size else math.inf
 
     def expects(self, positions: Any, labels: Sequence[str]) -> np.ndarray:
         """Whether each object (world x, y, z of its centre; its label for the size)
@@ -110,43 +112,44 @@ class ViewCone:
         dx, dy = pos[:, 0] - self.x, pos[:, 1] - self.y
         dist = np.hypot(dx, dy)
         rel = (np.arctan2(dy, dx) - self.theta + math.pi) % (2.0 * math.pi) - math.pi
-        free = self._free_range(rel)
         out = np.zeros(len(pos), dtype=bool)
-        half_v = 0.5 * self.vfov
+        half_v, half_h = 0.5 * self.vfov, 0.5 * self.fov
         for i, label in enumerate(labels):
-            d = float(dist[i])
+            d, b = float(dist[i]), float(rel[i])
             if not self.min_range <= d <= self.max_range or d < 1e-3:
                 continue
-            if abs(float(rel[i])) > 0.5 * self.fov - self.edge_margin:
-                continue
             pr = prior(label)
+            near = max(d - pr.half_depth, 1e-3)
+            # horizontal: most of its width inside the image
+            ha = math.atan2(0.5 * pr.width, near)
+            left, right = b + ha, b - ha
+            if abs(b) > half_h - self.edge_margin or \
+                    min(left, half_h) - max(right, -half_h) < 0.6 * (left - right):
+                continue
             h = pr.height
             z_bot, z_top = float(pos[i, 2]) - 0.5 * h, float(pos[i, 2]) + 0.5 * h
-            near = max(d - pr.half_depth, 1e-3)
             # vertical field of view: elevation angles of the extent against the image's
             lo = math.atan2(z_bot - self.z, near) + self.pitch
             hi = math.atan2(z_top - self.z, near) + self.pitch
-            inside = min(hi, half_v) - max(lo, -half_v)
-            if inside < 0.5 * (hi - lo):
+            if min(hi, half_v) - max(lo, -half_v) < 0.7 * (hi - lo):
                 continue
             if self.focal > 0 and min(h, pr.width) * self.focal / near < self.min_box_px:
                 continue
             above = z_bot > self.z + 0.05    # on furniture, above the camera
             edge = max(near - self.support_edge, 0.0)
-            if free is not None:
-                margin = pr.half_depth + self.occlusion_margin
-                if free[i] < d - margin:
-                    # what the LiDAR sees in front hides it, unless it may be the
-                    # object's own support (just in front of an object above the plane),
-                    # whose top edge is then tested below
-                    if not (z_bot > self.lidar_z + 0.05 and free[i] >= d - margin - 1.0):
-                        continue
-                    edge = min(edge, float(free[i]))
-                    above = True
-            # the support's near top edge hides what stands on it once the camera is close
-            if above and h > 0:
-                if self.z + (z_top - self.z) * edge / near < z_bot:
+            # anything the LiDAR or the grid shows in front, across its width, may hide
+            # it (a chair's legs stand for its seat and back) unless it may be the
+            # object's own support (just in front of an object above the scan plane),
+            # whose top edge is then tested below
+            free = self._free_in_span(right, left)
+            if free < d - pr.half_depth - self.occlusion_margin:
+                if not (z_bot > self.lidar_z + 0.05 and free >= near - 1.0):
                     continue
+                edge = min(edge, free)
+                above = True
+            # the support's near top edge hides what stands on it once the camera is close
+            if above and self.z + (z_top - self.z) * edge / near < z_bot:
+                continue
             out[i] = True
         return out
 

@@ -48,6 +48,7 @@ log = logging.getLogger(__name__)
 # Slack of the vertical consistency check: the box is loose and the LiDAR plane not level.
 _VERTICAL_SLACK = 0.05       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
+_LEGS_BY_CAMERA = False
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
 
 
@@ -174,20 +175,24 @@ class Localiser:
         dist = np.hypot(dx, dy)
         rel = np.arctan2(dy, dx) - bearing
         rel = (rel + math.pi) % (2.0 * math.pi) - math.pi
-        lo, hi = box.rel_right, box.rel_left
-        inside = (rel >= lo) & (rel <= hi) & (dist > 1e-6)
+        inside = (rel >= box.rel_right) & (rel <= box.rel_left) & (dist > 1e-6)
         if np.count_nonzero(inside) < self.p.min_beams:
             return None
         order = np.argsort(rel[inside])
         side = rel[inside][order]
         depth = (dist[inside] * np.cos(rel[inside]))[order]
-        gap = np.maximum(self.p.cluster_gap, 0.05 * np.minimum(depth[1:], depth[:-1]))
-        breaks = np.flatnonzero(np.abs(np.diff(depth)) > gap) + 1
-        floor = next((e for e in cam_only if e.source == "floor"), None)
-        height = next((e for e in cam_only if e.source == "box"), None)
-        best: Optional[Tuple[float, _Estimate]] = None
+        # Occlusion only shrinks a box, so every camera-only range is an upper bound of the
+        # near face (exact when nothing hides the object): returns beyond it are background.
+        bound = math.inf
+        for e in cam_only:
+            bound = min(bound, e.rng - pr.half_depth + 2.5 * e.sd + 0.1)
+        groups = self._depth_groups(depth)
+        nearest = float(depth.min())
+        box_ang = box.rel_left - box.rel_right
+        cut_sides = box.left_cut or box.right_cut
+        cands = []
         support: Optional[float] = None
-        for idx in np.split(np.arange(depth.size), breaks):
+        for idx in groups:
             if idx.size < self.p.min_beams:
                 continue
             seg = depth[idx]
@@ -196,33 +201,60 @@ class Localiser:
             if where == "under":
                 support = face if support is None else min(support, face)
                 continue
-            if where != "cut":
+            if where != "cut" or face > bound:
                 continue
-            width = (float(side[idx[-1]] - side[idx[0]]) + box.beam_step) * face
-            if width > 1.25 * pr.width_max + 0.1:
+            ext = float(side[idx].max() - side[idx].min()) + box.beam_step
+            if ext * face > 1.25 * pr.width_max + 0.1:
                 continue   # wider than the object can be: a wall, a big piece of furniture
-            centre, half_sd = self._centre_from_face(face, width, box, side[idx], pr)
-            cost = 0.0
-            refs = [e for e in (floor, height) if e is not None]
-            for e in refs:
-                z = (centre - e.rng) / math.hypot(e.sd, 0.05 + 0.03 * face)
-                if e.source == "box" and (box.slope_bot > 0 or box.bottom_cut) and z < 0:
-                    z = 0.0   # the height range is only an upper bound there
-                cost += z * z
-            if floor is not None and centre < floor.rng - 3.0 * floor.sd - 0.1:
-                continue   # far nearer than the bottom edge on the floor: an occluder
-            if refs and cost > 9.0 * len(refs):
-                continue
+            # Nothing in front of the nearest returns can hide the object there, so its
+            # box would be at least as wide as its narrowest side: a narrower box means
+            # the object is farther, seen past these returns (door jambs, a table end).
+            # (not for legged things: a chair is often cut by a table top above the plane)
+            if pr.known and face <= nearest + self.p.cluster_gap:
+                if not cut_sides and box_ang < 0.6 * pr.width_min / face:
+                    continue
+                span = box.slope_top - box.slope_bot
+                if not (box.top_cut or box.bottom_cut) and \
+                        span * face < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
+                    continue
+            cover = min(1.0, ext / max(box_ang, 1e-6))
+            cands.append((cover, face, idx))
+        # the object's returns span most of its (visible-part) box; an occluder in front
+        # covers part of it; of the groups that span it, the nearest (a chair or a table
+        # shows the LiDAR its legs only: the nearest group). Without such a group, what
+        # the object stands on ranges it better than a partial occluder.
+        main = [c for c in cands if c[0] >= 0.5 or pr.shape == "legs"]
+        if not main and support is not None:
+            found = self._support_estimate(support, box, pr)
+            if found is not None:
+                return found
+        if cands:
+            ref = min(cam_only, key=lambda e: e.sd) if cam_only else None
+            if pr.shape == "legs" and ref is not None and _LEGS_BY_CAMERA:
+                # legs in front (a table's, another chair's) and the wall behind show
+                # between the legs too: the group the camera's own range agrees with
+                cover, face, idx = min(cands, key=lambda c: abs(c[1] + pr.half_depth - ref.rng))
+            elif main:
+                cover, face, idx = min(main, key=lambda c: c[1])
+            else:
+                cover, face, idx = max(cands, key=lambda c: (c[0], -c[1]))
+            seg = depth[idx]
+            centre, half_sd = self._centre_from_face(face, (cover * box_ang) * face, box,
+                                                     np.sort(side[idx]), pr)
             mad = float(np.median(np.abs(seg - np.median(seg)))) * 1.4826
-            e = _Estimate(centre, math.hypot(mad, half_sd), "lidar")
-            key = cost if refs else face
-            if best is None or key < best[0]:
-                best = (key, e)
-        if best is not None:
-            return best[1]
+            return _Estimate(centre, math.hypot(mad, half_sd), "lidar")
         if support is not None:
             return self._support_estimate(support, box, pr)
         return None
+
+    def _depth_groups(self, depth: np.ndarray) -> List[np.ndarray]:
+        """Indices of the returns grouped by depth: a group is the returns of one surface
+        or of several at one depth (a chair's legs)."""
+        order = np.argsort(depth)
+        d = depth[order]
+        gap = np.maximum(self.p.cluster_gap, 0.05 * d[:-1])
+        breaks = np.flatnonzero(np.diff(d) > gap) + 1
+        return [order[g] for g in np.split(np.arange(d.size), breaks)]
 
     def _vertical(self, rng: float, box: "_Box") -> str:
         """Where the scan plane meets the object's vertical extent at this range:

@@ -110,6 +110,7 @@ class Prior:
     mount: str            # support, floor or wall
     known: bool           # False: a generic guess (no size table entry)
     label: str = ""
+    shape: str = "box"
 
 
 def _mid(a: float, b: float) -> float:
@@ -140,7 +141,7 @@ def prior(label: str) -> Prior:
     else:
         face = 0.55 * (w + d)
         face_rel = max(0.15, (big - small) / (w + d) + (s.hi[0] - s.lo[0]) / (2.0 * w))
-    return Prior(h, rel, diag, narrow, face, face_rel, half, half_sd, s.mount, True, label)
+    return Prior(h, rel, diag, narrow, face, face_rel, half, half_sd, s.mount, True, label, s.shape)
 
 
 def typical_height(label: str) -> Tuple[float, float]:
