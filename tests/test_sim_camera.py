@@ -130,3 +130,51 @@ def test_detector_noise_is_drawn_per_observation_not_per_scene():
     # and successive frames at one pose are independent draws
     w = _world(scene, poses[0], noise=True, settings=s, seed=7)
     assert 0 < sum(len(w.detections(0.1 * k)) for k in range(40)) < 40
+
+
+def test_box_covers_the_visible_part_only():
+    """Issue 14: the simulated detector drew the full projected box of a partly hidden
+    object; a real detector boxes what it sees. A low cabinet hides the suitcase's bottom."""
+    cabinet = dict(name="cabinet", pos=(2.2, 1.5), size=(0.3, 1.2, 0.25))
+    scene = room_scene(depth=6.0, width=3.0, objects=[SUITCASE], furniture=[cabinet])
+    w = _world(scene, Pose(1.0, 1.5, 0.0))
+    (det,) = w.detections()
+    full = _world(room_scene(depth=6.0, width=3.0, objects=[SUITCASE]),
+                  Pose(1.0, 1.5, 0.0)).detections()[0]
+    assert det.box[1] == pytest.approx(full.box[1], abs=1e-6)      # same top
+    assert det.box[3] < full.box[3] - 20                            # bottom hidden
+    # the cabinet's top edge, seen from the 12 cm camera 1 m before it, is the limit (to
+    # the spacing of the surface points the visibility is sampled on)
+    from drivers.sim.detection_model import LATTICE
+    edge_v = 240 - 530 * (0.25 - 0.12) / (2.05 - 1.05)
+    step = (full.box[3] - full.box[1]) / (LATTICE - 1)
+    assert edge_v - step - 2 <= det.box[3] <= edge_v + 2
+
+
+def test_misses_grow_with_distance():
+    s = Settings()
+    s.sim.cam_miss_rate = 0.0
+    s.sim.cam_false_positive_rate = 0.0
+    s.sim.cam_confusion_rate = 0.0
+    s.sim.cam_far_miss = 0.5
+    scene = room_scene(depth=6.0, width=3.0, objects=[dict(SUITCASE, pos=(5.0, 1.5))])
+
+    def rate(x):
+        w = _world(scene, Pose(x, 1.5, 0.0), noise=True, settings=s)
+        return sum(len(w.detections(0.1 * k)) for k in range(300)) / 300.0
+    near, far = rate(4.0), rate(1.4)     # suitcase 0.9 m and 3.5 m from the camera
+    assert near > 0.9 and far < near - 0.2
+
+
+def test_noise_presets():
+    from drivers.sim.noise import apply_noise_preset
+    base = Settings()
+    clean = apply_noise_preset(base, "clean")
+    harsh = apply_noise_preset(base, "harsh")
+    assert clean.sim.noise is False and base.sim.noise is True   # a copy, not in place
+    assert harsh.sim.cam_box_jitter == pytest.approx(2 * base.sim.cam_box_jitter)
+    assert harsh.sim.cam_miss_rate == pytest.approx(2 * base.sim.cam_miss_rate)
+    assert harsh.sim.cam_far_miss <= 1.0
+    assert apply_noise_preset(base).sim.noise_preset == "realistic"
+    with pytest.raises(ValueError, match="noise preset 'loud'"):
+        apply_noise_preset(base, "loud")

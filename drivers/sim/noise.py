@@ -16,7 +16,7 @@ _HARSH: Dict[str, float] = {
     "forward_sigma": 2.0, "rotate_sigma_deg": 2.0, "slip_prob": 2.5,
     "lidar_range_sigma": 2.0, "lidar_dropout": 3.0, "gyro_noise_dps": 2.0,
     "accel_noise": 2.0, "cam_miss_rate": 2.0, "cam_false_positive_rate": 3.0,
-    "cam_confusion_rate": 2.0,
+    "cam_confusion_rate": 2.0, "cam_far_miss": 2.0, "cam_box_jitter": 2.0,
 }
 
 
@@ -35,6 +35,6 @@ def apply_noise_preset(settings: Any, name: Optional[str] = None) -> Any:
         base = SimConfig()
         for key, factor in _HARSH.items():
             setattr(sim, key, min(getattr(base, key) * factor, 1.0)
-                    if key.endswith(("_prob", "_rate", "dropout")) and
+                    if key.endswith(("_prob", "_rate", "dropout", "far_miss")) and
                     key != "cam_false_positive_rate" else getattr(base, key) * factor)
     return out
