@@ -2,7 +2,7 @@
 
 An object is a candidate when its 3D box projects into the image in front of the camera,
 within settings.robot.camera.max_range (planar distance to its centre), with a clipped
-box side >= sim.cam_min_box_px. A lattice of points on its surface (7 per axis) is tested
+box side >= sim.cam_min_box_px. A lattice of points on its surface (5 per axis) is tested
 for a clear 3D line of sight by the numba ray kernel against walls, furniture and other
 objects: the visible fraction is the share of clear points, and the box is the image
 bounding box of the clear points only (a table top hides the lower part of what stands on
