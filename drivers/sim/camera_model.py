@@ -59,6 +59,20 @@ def to_camera(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def to_pixel(x, y, z, R, t, fx, fy, cx, cy, near):
+    """(u, v, depth) of world point (x, y, z) for the camera at (R, t); a point closer
+    than the near plane is projected as if on it (its depth is returned unclamped)."""
+    px = x - t[0]
+    py = y - t[1]
+    pz = z - t[2]
+    xc = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz
+    yc = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz
+    zc = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz
+    zp = zc if zc > near else near
+    return fx * xc / zp + cx, fy * yc / zp + cy, zc
+
+
+@njit(cache=True)
 def project_boxes(corners, R, t, fx, fy, cx, cy, width, height, near, boxes, frac, ok):
     """Image boxes of 3D boxes given by their corners (n, 8, 3).
 
@@ -74,18 +88,10 @@ def project_boxes(corners, R, t, fx, fy, cx, cy, width, height, near, boxes, fra
         v1 = -np.inf
         zmax = -np.inf
         for k in range(corners.shape[1]):
-            px = corners[i, k, 0] - t[0]
-            py = corners[i, k, 1] - t[1]
-            pz = corners[i, k, 2] - t[2]
-            xc = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz
-            yc = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz
-            zc = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz
+            u, v, zc = to_pixel(corners[i, k, 0], corners[i, k, 1], corners[i, k, 2], R, t,
+                                fx, fy, cx, cy, near)
             if zc > zmax:
                 zmax = zc
-            if zc < near:
-                zc = near
-            u = fx * xc / zc + cx
-            v = fy * yc / zc + cy
             u0 = min(u0, u)
             u1 = max(u1, u)
             v0 = min(v0, v)

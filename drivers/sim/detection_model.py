@@ -23,7 +23,7 @@ from typing import Dict, List, Tuple
 import numpy as np
 from numba import njit
 
-from drivers.sim.camera_model import Intrinsics, camera_pose, project_boxes
+from drivers.sim.camera_model import Intrinsics, camera_pose, project_boxes, to_pixel
 from drivers.sim.coco import COCO_ID
 from drivers.sim.geometry import Geometry
 from drivers.sim.raycast import segment_blocked
@@ -70,16 +70,7 @@ def visible_box(ox, oy, oz, pts, R, t, fx, fy, cx, cy, near, boxes, box_owner, c
                            circles, circle_owner, skip):
             continue
         clear += 1
-        px = pts[i, 0] - t[0]
-        py = pts[i, 1] - t[1]
-        pz = pts[i, 2] - t[2]
-        xc = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz
-        yc = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz
-        zc = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz
-        if zc < near:
-            zc = near
-        u = fx * xc / zc + cx
-        v = fy * yc / zc + cy
+        u, v, _ = to_pixel(pts[i, 0], pts[i, 1], pts[i, 2], R, t, fx, fy, cx, cy, near)
         u0 = min(u0, u)
         u1 = max(u1, u)
         v0 = min(v0, v)
