@@ -4,17 +4,21 @@ Bearing: the angular midpoint of the box's left and right edge rays. Range, from
 geometry at hand, best first:
 
 1. LiDAR. The returns whose hit points, seen from the camera, fall inside the box's
-   bearing span are taken in bearing order and segmented at depth discontinuities (a jump
-   larger than perception.cluster_gap, or 5 % of the range). A segment is the object's
-   only if the box's vertical extent at that range contains the scan plane and it is
-   consistent with what the camera alone says: not far nearer than the box's bottom edge
-   on the floor (an occluder in front: a door jamb, a counter end), not much wider than
-   the object can be at that range (object_sizes.py), not far off the range its typical
-   height gives. Of the consistent segments the one closest to the camera-only estimates
-   wins (the nearest when there are none). The object's near face is the segment's lower
-   quartile depth; the centre lies the prior's half depth behind it along the ray (the
-   face's width tells which side is seen when the footprint is long).
-2. A segment under the object that the box's bottom clears (its support: a counter, a
+   bearing span are grouped by depth (jumps larger than perception.cluster_gap, or 5 % of
+   the range, separate surfaces; a chair's legs at one depth are one group). A group is
+   the object's only if the box's vertical extent at that range contains the scan plane,
+   it is not wider than the object can be (object_sizes.py), and it is not beyond the
+   camera-only ranges below: occlusion only shrinks a box, so those are upper bounds of
+   the near face (the wall seen past an object is rejected). The nearest group must also
+   fit the box's size: nothing in front of it can hide the object there, so a box far
+   narrower or shorter than the object at that range means the object is farther, seen
+   past these returns (door jambs, a counter end). Of the groups that span at least half
+   the box the nearest wins (an occluder in front spans part of it; for legged things
+   any group); without one, the object's support (2.) before a partial occluder. The
+   near face is the group's lower quartile depth; the centre lies the prior's half depth
+   behind it along the ray (the face's width tells which side is seen when the
+   footprint is long).
+2. A group under the object that the box's bottom clears (its support: a counter, a
    table, a nightstand) gives the support's edge height z_s = cam_z + r_s slope_bottom,
    since from a camera below the support top the visible part starts at that edge; the
    object's top then stands at z_s + H and the top edge ray ranges it.
@@ -48,7 +52,6 @@ log = logging.getLogger(__name__)
 # Slack of the vertical consistency check: the box is loose and the LiDAR plane not level.
 _VERTICAL_SLACK = 0.05       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
-_LEGS_BY_CAMERA = False
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
 
 
@@ -209,7 +212,6 @@ class Localiser:
             # Nothing in front of the nearest returns can hide the object there, so its
             # box would be at least as wide as its narrowest side: a narrower box means
             # the object is farther, seen past these returns (door jambs, a table end).
-            # (not for legged things: a chair is often cut by a table top above the plane)
             if pr.known and face <= nearest + self.p.cluster_gap:
                 if not cut_sides and box_ang < 0.6 * pr.width_min / face:
                     continue
@@ -229,12 +231,7 @@ class Localiser:
             if found is not None:
                 return found
         if cands:
-            ref = min(cam_only, key=lambda e: e.sd) if cam_only else None
-            if pr.shape == "legs" and ref is not None and _LEGS_BY_CAMERA:
-                # legs in front (a table's, another chair's) and the wall behind show
-                # between the legs too: the group the camera's own range agrees with
-                cover, face, idx = min(cands, key=lambda c: abs(c[1] + pr.half_depth - ref.rng))
-            elif main:
+            if main:
                 cover, face, idx = min(main, key=lambda c: c[1])
             else:
                 cover, face, idx = max(cands, key=lambda c: (c[0], -c[1]))
@@ -243,8 +240,6 @@ class Localiser:
                                                      np.sort(side[idx]), pr)
             mad = float(np.median(np.abs(seg - np.median(seg)))) * 1.4826
             return _Estimate(centre, math.hypot(mad, half_sd), "lidar")
-        if support is not None:
-            return self._support_estimate(support, box, pr)
         return None
 
     def _depth_groups(self, depth: np.ndarray) -> List[np.ndarray]:
