@@ -68,27 +68,28 @@ def band_of(d: float) -> str:
     return "?"
 
 
-def truth_boxes(world: SimWorld, pose: Pose):
-    dm = world._detector
-    R, t = camera_pose(world.settings, pose)
-    boxes, _, ok = dm.project_boxes(R, t, world.intrinsics)
-    return boxes, ok, t
+def truth(world: SimWorld, pose: Pose):
+    """The noise-free candidates at a pose: (object index, visible-part box), and the
+    camera position."""
+    _, t = camera_pose(world.settings, pose)
+    return [(i, box) for i, box, _, _ in world._detector.candidates(pose)], t
 
 
-def owner_of(det, objects, boxes, ok) -> Optional[int]:
-    """The true object a detection belongs to: its label, its box mostly inside."""
+def owner_of(det, objects, cands) -> Optional[int]:
+    """The true object a detection belongs to: its label, the best overlap (IoU >= 0.3)
+    with that object's visible-part box."""
     x1, y1, x2, y2 = det.box
-    area = max((x2 - x1) * (y2 - y1), 1e-9)
-    best, best_f = None, 0.5
-    for i, o in enumerate(objects):
-        if o.label != det.label or not ok[i]:
+    best, best_iou = None, 0.3
+    for i, b in cands:
+        if objects[i].label != det.label:
             continue
-        b = boxes[i]
         iw = min(x2, b[2]) - max(x1, b[0])
         ih = min(y2, b[3]) - max(y1, b[1])
-        f = max(iw, 0.0) * max(ih, 0.0) / area
-        if f > best_f:
-            best, best_f = i, f
+        inter = max(iw, 0.0) * max(ih, 0.0)
+        union = (x2 - x1) * (y2 - y1) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+        iou = inter / union if union > 0 else 0.0
+        if iou > best_iou:
+            best, best_iou = i, iou
     return best
 
 
@@ -127,7 +128,7 @@ def localisation(seeds, presets, n_poses, log) -> Dict[str, dict]:
                     stamp += 0.2
                     scan = world.lidar_scan(stamp)
                     dets = accept_detections(world.detections(stamp), s.perception)
-                    boxes, ok, cam = truth_boxes(world, p)
+                    cands, cam = truth(world, p)
                     robot_room = scene.room_at(p.x, p.y)
                     obs = []
                     for d in dets:
@@ -135,7 +136,7 @@ def localisation(seeds, presets, n_poses, log) -> Dict[str, dict]:
                         if o is None:
                             continue
                         obs.append(o)
-                        i = owner_of(d, objs, boxes, ok)
+                        i = owner_of(d, objs, cands)
                         if i is None or k % 2:
                             continue   # a false positive, or the repeat frame
                         ob = objs[i]
@@ -240,13 +241,8 @@ def approaches(seeds, presets, per_scene, log) -> Dict[str, dict]:
 
 
 def _sees(clean: SimWorld, pose: Pose, i: int) -> bool:
-    clean.set_pose(pose, check=False)
-    label = clean._detector.objects[i].label
-    boxes, ok, _ = truth_boxes(clean, pose)
-    for d in clean.detections(0.0):
-        if d.label == label and owner_of(d, clean._detector.objects, boxes, ok) == i:
-            return True
-    return False
+    """Whether the noise-free camera at `pose` could detect object i."""
+    return any(j == i for j, _, _, _ in clean._detector.candidates(pose))
 
 
 def _target_conf(graph: SceneGraph, ob) -> float:

@@ -123,54 +123,66 @@ class DetectionModel:
                       float(intr.width), float(intr.height), NEAR, boxes, frac, ok)
         return boxes, frac, ok
 
+    def candidates(self, pose: Pose) -> List[Tuple[int, np.ndarray, float, float]]:
+        """What the camera at `pose` could detect, noise-free: (object index, box of the
+        visible part, visible fraction, quality) per object, nearest first (also the
+        ground truth an evaluation matches detections against)."""
+        sim = self.settings.sim
+        intr = self.intr
+        out: List[Tuple[int, np.ndarray, float, float]] = []
+        if not len(self.objects):
+            return out
+        R, t = camera_pose(self.settings, pose)
+        boxes, frac, ok = self.project_boxes(R, t, intr)
+        dist = np.hypot(self.centres[:, 0] - t[0], self.centres[:, 1] - t[1])
+        sides = np.minimum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
+        max_range = self.settings.robot.camera.max_range
+        cand = np.flatnonzero(ok & (dist <= max_range) & (sides >= sim.cam_min_box_px)
+                              & (frac >= 0.3))
+        g = self.geom
+        vb = self._vb
+        for i in cand[np.argsort(dist[cand], kind="stable")]:
+            visible_box(t[0], t[1], t[2], self.lattice[i], R, t, intr.fx, intr.fy,
+                        intr.cx, intr.cy, NEAR, g.boxes, g.box_owner, g.circles,
+                        g.circle_owner, self.owner[i], vb)
+            vis = float(vb[4])
+            if vis < max(sim.cam_min_visible, 1e-9) or vb[0] > vb[2]:
+                continue
+            box = np.array([max(vb[0], 0.0), max(vb[1], 0.0), min(vb[2], intr.width),
+                            min(vb[3], intr.height)])
+            side = min(box[2] - box[0], box[3] - box[1])
+            if side < sim.cam_min_box_px:
+                continue
+            size_f = min(1.0, side / (3.0 * sim.cam_min_box_px))
+            far = 1.0 - sim.cam_far_miss * min(1.0, dist[i] / max_range) ** 2
+            quality = (0.5 + 0.5 * vis) * size_f * min(1.0, frac[i] / 0.6) * far
+            out.append((int(i), box, vis, float(quality)))
+        return out
+
     def detect(self, pose: Pose, rng: np.random.Generator, noise: bool) -> List[Detection]:
         sim = self.settings.sim
         intr = self.intr
         out: List[Detection] = []
-        if len(self.objects):
-            R, t = camera_pose(self.settings, pose)
-            boxes, frac, ok = self.project_boxes(R, t, intr)
-            dist = np.hypot(self.centres[:, 0] - t[0], self.centres[:, 1] - t[1])
-            sides = np.minimum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
-            cand = np.flatnonzero(ok & (dist <= self.settings.robot.camera.max_range)
-                                  & (sides >= sim.cam_min_box_px) & (frac >= 0.3))
-            g = self.geom
-            vb = self._vb
-            max_range = self.settings.robot.camera.max_range
-            for i in cand:
-                visible_box(t[0], t[1], t[2], self.lattice[i], R, t, intr.fx, intr.fy,
-                            intr.cx, intr.cy, NEAR, g.boxes, g.box_owner, g.circles,
-                            g.circle_owner, self.owner[i], vb)
-                vis = float(vb[4])
-                if vis < max(sim.cam_min_visible, 1e-9) or vb[0] > vb[2]:
+        for i, box, _, quality in self.candidates(pose):
+            label = self.objects[i].label
+            if noise:
+                if rng.random() < sim.cam_miss_rate + (1 - sim.cam_miss_rate) * (1 - quality):
                     continue
-                box = np.array([max(vb[0], 0.0), max(vb[1], 0.0), min(vb[2], intr.width),
-                                min(vb[3], intr.height)])
-                side = min(box[2] - box[0], box[3] - box[1])
-                if side < sim.cam_min_box_px:
-                    continue
-                size_f = min(1.0, side / (3.0 * sim.cam_min_box_px))
-                far = 1.0 - sim.cam_far_miss * min(1.0, dist[i] / max_range) ** 2
-                quality = (0.5 + 0.5 * vis) * size_f * min(1.0, frac[i] / 0.6) * far
-                label = self.objects[i].label
-                if noise:
-                    if rng.random() < sim.cam_miss_rate + (1 - sim.cam_miss_rate) * (1 - quality):
-                        continue
-                    bw, bh = box[2] - box[0], box[3] - box[1]
-                    box += rng.normal(0.0, sim.cam_box_jitter, 4) * np.array([bw, bh, bw, bh])
-                    if label in CONFUSIONS and rng.random() < sim.cam_confusion_rate:
-                        opts = CONFUSIONS[label]
-                        label = opts[int(rng.integers(len(opts)))]
-                    score = 0.3 + 0.65 * quality + rng.normal(0.0, 0.04)
-                else:
-                    score = 0.3 + 0.65 * quality
-                box[[0, 2]] = np.clip(box[[0, 2]], 0, intr.width)
-                box[[1, 3]] = np.clip(box[[1, 3]], 0, intr.height)
-                if box[2] - box[0] < 1 or box[3] - box[1] < 1:
-                    continue
-                out.append(Detection(label, float(min(0.99, max(0.05, score))),
-                                     (float(box[0]), float(box[1]), float(box[2]),
-                                      float(box[3])), COCO_ID[label]))
+                bw, bh = box[2] - box[0], box[3] - box[1]
+                box = box + rng.normal(0.0, sim.cam_box_jitter, 4) * np.array([bw, bh, bw, bh])
+                if label in CONFUSIONS and rng.random() < sim.cam_confusion_rate:
+                    opts = CONFUSIONS[label]
+                    label = opts[int(rng.integers(len(opts)))]
+                score = 0.3 + 0.65 * quality + rng.normal(0.0, 0.04)
+            else:
+                score = 0.3 + 0.65 * quality
+            box[[0, 2]] = np.clip(box[[0, 2]], 0, intr.width)
+            box[[1, 3]] = np.clip(box[[1, 3]], 0, intr.height)
+            if box[2] - box[0] < 1 or box[3] - box[1] < 1:
+                continue
+            out.append(Detection(label, float(min(0.99, max(0.05, score))),
+                                 (float(box[0]), float(box[1]), float(box[2]),
+                                  float(box[3])), COCO_ID[label]))
         if noise and sim.cam_false_positive_rate > 0:
             for _ in range(int(rng.poisson(sim.cam_false_positive_rate))):
                 label = FALSE_POSITIVE_LABELS[int(rng.integers(len(FALSE_POSITIVE_LABELS)))]
