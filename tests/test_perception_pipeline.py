@@ -53,7 +53,7 @@ def test_image_frame_is_detected_and_localised():
 async def test_simulated_detections_skip_the_detector_and_run_off_loop():
     s = settings()
     pipe = PerceptionPipeline(s)  # no detector: the sim camera brings detections
-    det = Detection("tv", 0.8, (300.0, 200.0, 340.0, 260.0), 62)
+    det = Detection("tv", 0.8, (198.0, 172.0, 442.0, 308.0), 62)   # 0.9 x 0.5 m at 2 m
     frame = Frame(1.0, None, seq=2, detections=(det,))
     seen = []
     real = pipe._localiser

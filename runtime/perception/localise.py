@@ -50,7 +50,7 @@ from runtime.types import Detection, ObjectObservation, Pose, Scan, wrap_angle
 log = logging.getLogger(__name__)
 
 # Slack of the vertical consistency check: the box is loose and the LiDAR plane not level.
-_VERTICAL_SLACK = 0.05       # m
+_VERTICAL_SLACK = 0.03       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
 
@@ -129,9 +129,9 @@ class Localiser:
         """Centre ranges from the box: its bottom on the floor, its height, its width."""
         cam = self.camera
         out: List[_Estimate] = []
-        # 3. the bottom edge on the floor (floor objects only: every support is above the
-        # camera, so a bottom below the horizon stands on the floor)
-        if not box.bottom_cut and box.slope_bot < -1e-4 and pr.mount != "wall":
+        # 3. the bottom edge on the floor (things that stand on the floor, per the size
+        # table, and whose bottom is below the horizon: every support is above the camera)
+        if not box.bottom_cut and box.slope_bot < -1e-4 and pr.mount == "floor":
             near = cam.z / -box.slope_bot
             # d(range)/d(slope) = range^2 / cam_z
             sd = near * near / max(cam.z, 1e-3) * box.dslope_bot
@@ -189,7 +189,7 @@ class Localiser:
         bound = math.inf
         for e in cam_only:
             bound = min(bound, e.rng - pr.half_depth + 2.5 * e.sd + 0.1)
-        groups = self._depth_groups(depth)
+        groups = self._depth_groups(depth, side, box.beam_step, pr.shape != "legs")
         nearest = float(depth.min())
         box_ang = box.rel_left - box.rel_right
         cut_sides = box.left_cut or box.right_cut
@@ -213,7 +213,7 @@ class Localiser:
             # box would be at least as wide as its narrowest side: a narrower box means
             # the object is farther, seen past these returns (door jambs, a table end).
             if pr.known and face <= nearest + self.p.cluster_gap:
-                if not cut_sides and box_ang < 0.6 * pr.width_min / face:
+                if not cut_sides and box_ang < 0.6 * pr.width_lo / face:
                     continue
                 span = box.slope_top - box.slope_bot
                 if not (box.top_cut or box.bottom_cut) and \
@@ -242,14 +242,24 @@ class Localiser:
             return _Estimate(centre, math.hypot(mad, half_sd), "lidar")
         return None
 
-    def _depth_groups(self, depth: np.ndarray) -> List[np.ndarray]:
-        """Indices of the returns grouped by depth: a group is the returns of one surface
-        or of several at one depth (a chair's legs)."""
+    def _depth_groups(self, depth: np.ndarray, side: np.ndarray, step: float,
+                      contiguous: bool) -> List[np.ndarray]:
+        """Indices of the returns grouped by depth: one surface, or several at one depth
+        (a chair's legs). With `contiguous` a group is also split where its bearings
+        leave a gap of more than three beams (two things that merely share a depth)."""
         order = np.argsort(depth)
         d = depth[order]
         gap = np.maximum(self.p.cluster_gap, 0.05 * d[:-1])
         breaks = np.flatnonzero(np.diff(d) > gap) + 1
-        return [order[g] for g in np.split(np.arange(d.size), breaks)]
+        out = []
+        for g in np.split(order, breaks):
+            if not contiguous or g.size < 2:
+                out.append(g)
+                continue
+            g = g[np.argsort(side[g])]
+            cuts = np.flatnonzero(np.diff(side[g]) > 3.0 * step) + 1
+            out.extend(np.split(g, cuts))
+        return out
 
     def _vertical(self, rng: float, box: "_Box") -> str:
         """Where the scan plane meets the object's vertical extent at this range:

@@ -105,6 +105,7 @@ class Prior:
     width_min: float      # narrowest horizontal extent from any side
     width: float          # typical width of the face a camera sees
     width_rel_sd: float
+    width_lo: float       # narrowest face a camera plausibly boxes (a tv's front, not its edge)
     half_depth: float     # expected distance from the near face to the centre along a ray
     half_depth_sd: float
     mount: str            # support, floor or wall
@@ -122,7 +123,8 @@ def prior(label: str) -> Prior:
     s = SIZES.get(label)
     if s is None:
         h, rel = TYPICAL_HEIGHT.get(label, DEFAULT)
-        return Prior(h, rel, 2.5 * h, 0.0, h, 0.6, 0.25 * h, 0.25 * h, "floor", False, label)
+        return Prior(h, rel, 2.5 * h, 0.0, h, 0.6, 0.0, 0.25 * h, 0.25 * h, "floor", False,
+                     label)
     w, d, h = (_mid(a, b) for a, b in zip(s.lo, s.hi))
     rel = max(_MIN_REL_SPREAD, (s.hi[2] - s.lo[2]) / (2.0 * h) if h > 0 else 1.0)
     diag = math.hypot(s.hi[0], s.hi[1])
@@ -138,10 +140,13 @@ def prior(label: str) -> Prior:
     if big > 2.0 * small:   # a flat thing (a tv, a book) is seen by its wide face
         i = 0 if w >= d else 1
         face, face_rel = big, max(0.15, (s.hi[i] - s.lo[i]) / (2.0 * big))
+        face_lo = s.lo[i]
     else:
         face = 0.55 * (w + d)
         face_rel = max(0.15, (big - small) / (w + d) + (s.hi[0] - s.lo[0]) / (2.0 * w))
-    return Prior(h, rel, diag, narrow, face, face_rel, half, half_sd, s.mount, True, label, s.shape)
+        face_lo = narrow
+    return Prior(h, rel, diag, narrow, face, face_rel, face_lo, half, half_sd, s.mount, True,
+                 label, s.shape)
 
 
 def typical_height(label: str) -> Tuple[float, float]:
