@@ -236,8 +236,14 @@ class Localiser:
             else:
                 cover, face, idx = max(cands, key=lambda c: (c[0], -c[1]))
             seg = depth[idx]
+            # something nearer just past a box edge (a door jamb) may hide part of the
+            # face: its width then says nothing about which side is seen
+            near_edge = (dist < face - self.p.cluster_gap) & (
+                ((rel > box.rel_left) & (rel <= box.rel_left + 3.0 * box.beam_step)) |
+                ((rel < box.rel_right) & (rel >= box.rel_right - 3.0 * box.beam_step)))
             centre, half_sd = self._centre_from_face(face, (cover * box_ang) * face, box,
-                                                     np.sort(side[idx]), pr)
+                                                     np.sort(side[idx]), pr,
+                                                     bool(np.any(near_edge)))
             mad = float(np.median(np.abs(seg - np.median(seg)))) * 1.4826
             return _Estimate(centre, math.hypot(mad, half_sd), "lidar")
         return None
@@ -275,7 +281,7 @@ class Localiser:
         return "cut"
 
     def _centre_from_face(self, face: float, width: float, box: "_Box", side: np.ndarray,
-                          pr: Prior) -> Tuple[float, float]:
+                          pr: Prior, hidden_side: bool = False) -> Tuple[float, float]:
         """Range of the centre behind a near face of this width, and its sigma."""
         s = SIZES.get(pr.label)
         if s is not None and s.shape == "box":
@@ -285,7 +291,7 @@ class Localiser:
             # the face is cut by the box edges only when the segment reaches them
             whole = side[0] > box.rel_right + box.beam_step and \
                 side[-1] < box.rel_left - box.beam_step
-            if big - small > 0.2 and whole:
+            if big - small > 0.2 and whole and not hidden_side:
                 if width > 0.5 * (big + small):
                     return face + 0.5 * small, 0.1 * small + 0.05
                 return face + 0.5 * big, 0.15 * big + 0.05
