@@ -85,3 +85,11 @@ def test_an_approached_target_keeps_its_confidence():
     for k in range(3):
         g.update([], 20.0 + k, view_for_frame(S, Pose(-1.0, 0.0, 0.0)))
     assert n.misses == 3
+
+
+def test_a_3d_view_needs_a_vertical_field_of_view():
+    with pytest.raises(ValueError, match="vfov"):
+        ViewCone(0.0, 0.0, 0.0, 1.0, 4.0, z=0.12)
+    # a 2-D cone (no camera height) keeps the old planar test
+    v = ViewCone(0.0, 0.0, 0.0, math.radians(60), 4.0)
+    assert v.expects([(0.3, 0.0, 0.2)], ["backpack"]).tolist() == [True]

@@ -9,11 +9,14 @@ the number of views of p in which the label was not seen near p.
 
 An object "should have been seen" (ViewCone.expects, what lowers a scene-graph node's
 confidence) is judged in 3-D: its extent at the estimated position (object_sizes.py)
-must project into the image (centre bearing inside the horizontal field of view, at least
-half its height inside the vertical one, a box of at least min_box_px), lie within range,
-and not be occluded: by what the LiDAR or the occupancy grid shows in front of it along
-its bearing, or, for an object standing on furniture above the camera, by that
-furniture's top edge once the camera is close (a low camera looks up at a table top).
+must project into the image (60 % of its width inside the horizontal field of view, 70 %
+of its height inside the vertical one, a box of at least min_box_px), lie within range,
+and not be occluded: by anything the LiDAR or the occupancy grid shows in front of it
+across its width (a chair's legs stand for its seat), or, for an object standing on
+furniture above the camera, by that furniture's top edge once the camera is close (a low
+camera looks up at a table top; the object may sit up to support_edge behind the edge).
+Conservative on purpose: a missed "should have seen" only delays forgetting a moved
+object, a wrong one drops a target the robot is driving to.
 view_for_frame() builds the view of one frame from the settings and the robot pose.
 """
 from __future__ import annotations
@@ -69,6 +72,9 @@ class ViewCone:
         if self.bearings is not None and len(self.bearings) != len(self.ranges):
             raise ValueError("ViewCone: %d bearings but %d ranges"
                              % (len(self.bearings), len(self.ranges)))
+        if self.z is not None and not 0.0 < self.vfov < math.pi:
+            raise ValueError("ViewCone.vfov: got %r, expected a value in (0, pi) rad for a "
+                             "3-D view" % (self.vfov,))
 
     def contains(self, px: Any, py: Any) -> np.ndarray:
         px = np.asarray(px, dtype=np.float64)
