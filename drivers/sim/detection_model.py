@@ -11,7 +11,8 @@ boxes what it sees, not the whole object). Below sim.cam_min_visible it is occlu
 Otherwise it is missed with probability cam_miss_rate + (1 - cam_miss_rate) x (1 - q), where
 the quality q = (0.5 + 0.5 visible) x size factor x in-frame factor x (1 - cam_far_miss x
 (distance / max_range)^2) falls with occlusion, small boxes, the image border and range.
-The score grows with q; the box edges are jittered by cam_box_jitter of the box size; with
+The score grows with q; the box edges are jittered by cam_box_jitter of the box size (an
+edge on the image border stays there, as a truncated object's box does); with
 probability cam_confusion_rate the label is a look-alike COCO class. Poisson(
 cam_false_positive_rate) false positives per frame add boxes of commonly hallucinated
 classes with scores uniform in 0.25-0.5 (the detector's threshold keeps the upper part).
@@ -169,7 +170,12 @@ class DetectionModel:
                 if rng.random() < sim.cam_miss_rate + (1 - sim.cam_miss_rate) * (1 - quality):
                     continue
                 bw, bh = box[2] - box[0], box[3] - box[1]
-                box = box + rng.normal(0.0, sim.cam_box_jitter, 4) * np.array([bw, bh, bw, bh])
+                # an edge on the image border stays there: a truncated object's box ends
+                # at the border in a real detector too
+                border = np.array([box[0] <= 0.0, box[1] <= 0.0, box[2] >= intr.width,
+                                   box[3] >= intr.height])
+                jit = rng.normal(0.0, sim.cam_box_jitter, 4) * np.array([bw, bh, bw, bh])
+                box = box + np.where(border, 0.0, jit)
                 if label in CONFUSIONS and rng.random() < sim.cam_confusion_rate:
                     opts = CONFUSIONS[label]
                     label = opts[int(rng.integers(len(opts)))]
