@@ -72,7 +72,7 @@ def truth(world: SimWorld, pose: Pose):
     """The noise-free candidates at a pose: (object index, visible-part box), and the
     camera position."""
     _, t = camera_pose(world.settings, pose)
-    return [(i, box) for i, box, _, _ in world._detector.candidates(pose)], t
+    return [(i, box) for i, box, _, _ in world.detector.candidates(pose)], t
 
 
 def owner_of(det, objects, cands) -> Optional[int]:
@@ -118,7 +118,7 @@ def localisation(seeds, presets, n_poses, log) -> Dict[str, dict]:
             scene = generate_scene(seed)
             world = SimWorld(scene, rng_seed=seed, noise=s.sim.noise, settings=s)
             poses = world.ground_truth().sample_start_poses(n_poses, seed=seed + 17)
-            objs = world._detector.objects
+            objs = world.detector.objects
             stamp = 0.0
             for pose in poses:
                 graph = SceneGraph(vocab, SceneGraphParams(half_life_s=0.0))
@@ -191,7 +191,7 @@ def approaches(seeds, presets, per_scene, log) -> Dict[str, dict]:
             clean = SimWorld(scene, rng_seed=seed, noise=False, settings=s)
             gt = world.ground_truth()
             rng = np.random.default_rng(seed)
-            objs = world._detector.objects
+            objs = world.detector.objects
             done, tries = 0, 0
             stamp = 0.0
             while done < per_scene and tries < 60 * per_scene:
@@ -242,7 +242,7 @@ def approaches(seeds, presets, per_scene, log) -> Dict[str, dict]:
 
 def _sees(clean: SimWorld, pose: Pose, i: int) -> bool:
     """Whether the noise-free camera at `pose` could detect object i."""
-    return any(j == i for j, _, _, _ in clean._detector.candidates(pose))
+    return any(j == i for j, _, _, _ in clean.detector.candidates(pose))
 
 
 def _target_conf(graph: SceneGraph, ob) -> float:

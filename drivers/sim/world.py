@@ -299,6 +299,11 @@ class SimWorld:
         self._frames += 1
         return self._detector.detect(self._pose, self.observation_rng(stamp), self.noise)
 
+    @property
+    def detector(self) -> DetectionModel:
+        """The camera model (its candidates() are the ground truth of what is visible)."""
+        return self._detector
+
     def observation_rng(self, stamp: float) -> np.random.Generator:
         """The detector noise stream of the next observation (see detections())."""
         p = self._pose
