@@ -231,6 +231,13 @@ class Localiser:
             if found is not None:
                 return found
         if cands:
+            floor = [e for e in cam_only if e.source == "floor"]
+            if pr.shape == "legs" and floor and len(main) > 1:
+                # legs in front (a table's, another chair's) show at their own depth: of
+                # the groups, the nearest that the box's floor line agrees with
+                e = floor[0]
+                ok = [c for c in main if abs(c[1] + pr.half_depth - e.rng) <= 1.0 * e.sd]
+                main = ok or main
             if main:
                 cover, face, idx = min(main, key=lambda c: c[1])
             else:
