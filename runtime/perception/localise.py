@@ -194,7 +194,7 @@ class Localiser:
         box_ang = box.rel_left - box.rel_right
         cut_sides = box.left_cut or box.right_cut
         cands = []
-        support: Optional[float] = None
+        supports: List[float] = []
         for idx in groups:
             if idx.size < self.p.min_beams:
                 continue
@@ -202,7 +202,7 @@ class Localiser:
             face = float(np.percentile(seg, 25))
             where = self._vertical(face, box)
             if where == "under":
-                support = face if support is None else min(support, face)
+                supports.append(face)
                 continue
             if where != "cut" or face > bound:
                 continue
@@ -226,10 +226,13 @@ class Localiser:
         # shows the LiDAR its legs only: the nearest group). Without such a group, what
         # the object stands on ranges it better than a partial occluder.
         main = [c for c in cands if c[0] >= 0.5 or pr.shape == "legs"]
-        if not main and support is not None:
-            found = self._support_estimate(support, box, pr)
-            if found is not None:
-                return found
+        if not main and supports:
+            # the object stands on the farthest of them that agrees (what is nearer is
+            # furniture in front of its support, e.g. a coffee table before a tv stand)
+            for face in sorted(supports, reverse=True):
+                found = self._support_estimate(face, box, pr)
+                if found is not None:
+                    return found
         if cands:
             floor = [e for e in cam_only if e.source == "floor"]
             if pr.shape == "legs" and floor and len(main) > 1:
