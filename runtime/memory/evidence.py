@@ -6,14 +6,28 @@ at by a view when it lies inside the camera's field of view, within its trusted 
 Looks are counted on a coarse grid (default 0.25 m); a label's hits are counted on the cells
 within `hit_radius` of where it was detected. negative(label, p) = looks(p) - hits(label, p):
 the number of views of p in which the label was not seen near p.
+
+An object "should have been seen" (ViewCone.expects, what lowers a scene-graph node's
+confidence) is judged in 3-D: its extent at the estimated position (object_sizes.py)
+must project into the image (60 % of its width inside the horizontal field of view, 70 %
+of its height inside the vertical one, a box of at least min_box_px), lie within range,
+and not be occluded: by anything the LiDAR or the occupancy grid shows in front of it
+across its width (a chair's legs stand for its seat), or, for an object standing on
+furniture above the camera, by that furniture's top edge once the camera is close (a low
+camera looks up at a table top; the object may sit up to support_edge behind the edge).
+Conservative on purpose: a missed "should have seen" only delays forgetting a moved
+object, a wrong one drops a target the robot is driving to.
+view_for_frame() builds the view of one frame from the settings and the robot pose.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, Iterable, List, Optional, Tuple
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
+
+from runtime.perception.object_sizes import prior
 
 Cell = Tuple[int, int]
 
@@ -36,6 +50,15 @@ class ViewCone:
     bearings: Optional[np.ndarray] = None
     ranges: Optional[np.ndarray] = None
     occlusion_margin: float = 0.15
+    # 3-D camera (None: a 2-D cone; expects() then falls back to contains())
+    z: Optional[float] = None           # camera height above the floor, m
+    pitch: float = 0.0                  # rad, positive looks down
+    vfov: float = 0.0                   # vertical field of view, rad
+    focal: float = 0.0                  # focal length, px (for the smallest box)
+    min_box_px: float = 10.0
+    edge_margin: float = math.radians(3.0)   # a centre this close to the edge may be cut
+    support_edge: float = 0.6           # how far behind a support edge an object may sit, m
+    lidar_z: float = 0.18               # scan plane height, m
 
     def __post_init__(self) -> None:
         if not 0.0 < self.fov <= 2.0 * math.pi:
@@ -49,6 +72,9 @@ class ViewCone:
         if self.bearings is not None and len(self.bearings) != len(self.ranges):
             raise ValueError("ViewCone: %d bearings but %d ranges"
                              % (len(self.bearings), len(self.ranges)))
+        if self.z is not None and not 0.0 < self.vfov < math.pi:
+            raise ValueError("ViewCone.vfov: got %r, expected a value in (0, pi) rad for a "
+                             "3-D view" % (self.vfov,))
 
     def contains(self, px: Any, py: Any) -> np.ndarray:
         px = np.asarray(px, dtype=np.float64)
@@ -68,6 +94,70 @@ class ViewCone:
             free = np.where(np.isfinite(r[k]), r[k], self.max_range)
             ok &= dist <= free + self.occlusion_margin
         return ok
+
+    def _free_in_span(self, lo: float, hi: float) -> float:
+        """Nearest LiDAR/grid return between relative bearings lo and hi (inf: none)."""
+        if self.bearings is None or not len(self.bearings):
+            return math.inf
+        b = np.asarray(self.bearings, dtype=np.float64)
+        r = np.asarray(self.ranges, dtype=np.float64)
+        i, j = int(np.searchsorted(b, lo)), int(np.searchsorted(b, hi, side="right"))
+        if j <= i:   # narrower than the beam spacing: the nearest beam
+            k = int(np.argmin(np.abs(b - 0.5 * (lo + hi))))
+            i, j = k, k + 1
+        seg = r[i:j]
+        seg = seg[np.isfinite(seg)]
+        return float(seg.min()) if seg.size else math.inf
+
+    def expects(self, positions: Any, labels: Sequence[str]) -> np.ndarray:
+        """Whether each object (world x, y, z of its centre; its label for the size)
+        should have been detected in this view (see the module doc)."""
+        pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        if self.z is None:
+            return self.contains(pos[:, 0], pos[:, 1])
+        dx, dy = pos[:, 0] - self.x, pos[:, 1] - self.y
+        dist = np.hypot(dx, dy)
+        rel = (np.arctan2(dy, dx) - self.theta + math.pi) % (2.0 * math.pi) - math.pi
+        out = np.zeros(len(pos), dtype=bool)
+        half_v, half_h = 0.5 * self.vfov, 0.5 * self.fov
+        for i, label in enumerate(labels):
+            d, b = float(dist[i]), float(rel[i])
+            if not self.min_range <= d <= self.max_range or d < 1e-3:
+                continue
+            pr = prior(label)
+            near = max(d - pr.half_depth, 1e-3)
+            # horizontal: most of its width inside the image
+            ha = math.atan2(0.5 * pr.width, near)
+            left, right = b + ha, b - ha
+            if abs(b) > half_h - self.edge_margin or \
+                    min(left, half_h) - max(right, -half_h) < 0.6 * (left - right):
+                continue
+            h = pr.height
+            z_bot, z_top = float(pos[i, 2]) - 0.5 * h, float(pos[i, 2]) + 0.5 * h
+            # vertical field of view: elevation angles of the extent against the image's
+            lo = math.atan2(z_bot - self.z, near) + self.pitch
+            hi = math.atan2(z_top - self.z, near) + self.pitch
+            if min(hi, half_v) - max(lo, -half_v) < 0.7 * (hi - lo):
+                continue
+            if self.focal > 0 and min(h, pr.width) * self.focal / near < self.min_box_px:
+                continue
+            above = z_bot > self.z + 0.05    # on furniture, above the camera
+            edge = max(near - self.support_edge, 0.0)
+            # anything the LiDAR or the grid shows in front, across its width, may hide
+            # it (a chair's legs stand for its seat and back) unless it may be the
+            # object's own support (just in front of an object above the scan plane),
+            # whose top edge is then tested below
+            free = self._free_in_span(right, left)
+            if free < d - pr.half_depth - self.occlusion_margin:
+                if not (z_bot > self.lidar_z + 0.05 and free >= near - 1.0):
+                    continue
+                edge = min(edge, free)
+                above = True
+            # the support's near top edge hides what stands on it once the camera is close
+            if above and self.z + (z_top - self.z) * edge / near < z_bot:
+                continue
+            out[i] = True
+        return out
 
 
 class NegativeEvidence:
@@ -186,3 +276,67 @@ class NegativeEvidence:
                 a[r - e._r0, c - e._c0] = n
             e.hits[l] = a
         return e
+
+
+def view_for_frame(settings: Any, pose: Any, scan: Any = None, grid: Any = None) -> ViewCone:
+    """The 3-D view of one camera frame, for SceneGraph.update / SymbolicLayer.observe.
+
+    settings: runtime.config.Settings (robot.camera intrinsics, mount and max_range,
+    hardware.camera size, hardware.lidar mount); pose: the robot's world Pose when the
+    frame was taken (the camera mount is applied here); scan: that moment's LiDAR Scan
+    (LiDAR frame), whose returns set the free range per bearing; grid: an occupancy grid
+    with resolution, origin and occupied() (runtime.mapping.grid.SemanticGrid), whose
+    occupied cells along each bearing also end the free range. Without scan and grid the
+    view has no occlusion information (only the field of view and range limit it).
+    """
+    cam = settings.robot.camera
+    width, height = settings.hardware.camera.width, settings.hardware.camera.height
+    fov = 2.0 * math.atan(0.5 * width / cam.fx)
+    vfov = 2.0 * math.atan(0.5 * height / cam.fy)
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    cx = pose.x + cam.x * c - cam.y * s
+    cy = pose.y + cam.x * s + cam.y * c
+    theta = pose.theta + math.radians(cam.yaw_deg)
+    bearings = ranges = None
+    if scan is not None:
+        lid = settings.hardware.lidar
+        a = np.asarray(scan.angles, np.float64) + math.radians(lid.mount_yaw_deg)
+        r = np.asarray(scan.ranges, np.float64)
+        ok = np.asarray(scan.quality) > 0
+        # LiDAR hits relative to the camera
+        lx = lid.mount_x + r * np.cos(a) - cam.x
+        ly = lid.mount_y + r * np.sin(a) - cam.y
+        rel = (np.arctan2(ly, lx) - math.radians(cam.yaw_deg) + math.pi) % (2 * math.pi) \
+            - math.pi
+        order = np.argsort(rel)
+        bearings = rel[order]
+        ranges = np.where(ok, np.hypot(lx, ly), np.inf)[order]
+    if grid is not None:
+        gb = np.linspace(-0.5 * fov, 0.5 * fov, 64) if bearings is None else bearings
+        gr = _grid_free_range(grid, cx, cy, theta, gb, cam.max_range)
+        if bearings is None:
+            bearings, ranges = gb, gr
+        else:
+            ranges = np.minimum(ranges, gr)
+    return ViewCone(cx, cy, theta, fov, cam.max_range, bearings=bearings, ranges=ranges,
+                    z=cam.z, pitch=math.radians(cam.pitch_deg), vfov=vfov, focal=cam.fy,
+                    lidar_z=settings.hardware.lidar.mount_z)
+
+
+def _grid_free_range(grid: Any, x: float, y: float, theta: float, rel: np.ndarray,
+                     max_range: float) -> np.ndarray:
+    """Distance to the first occupied cell along each bearing (inf when none)."""
+    res = float(grid.resolution)
+    occ = np.asarray(grid.occupied())
+    ox, oy = grid.origin
+    steps = np.arange(0.5 * res, max_range + res, 0.5 * res)
+    a = theta + np.asarray(rel, np.float64)
+    px = x + np.cos(a)[:, None] * steps[None, :]
+    py = y + np.sin(a)[:, None] * steps[None, :]
+    col = np.floor((px - ox) / res).astype(np.int64)
+    row = np.floor((py - oy) / res).astype(np.int64)
+    inb = (row >= 0) & (row < occ.shape[0]) & (col >= 0) & (col < occ.shape[1])
+    hit = np.zeros(px.shape, dtype=bool)
+    hit[inb] = occ[row[inb], col[inb]]
+    first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
+    return np.where(first >= 0, steps[np.maximum(first, 0)], np.inf)
