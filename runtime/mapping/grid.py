@@ -91,15 +91,39 @@ class SemanticGrid:
         self._sem_tref: List[float] = []
         self._l_occ = _logit(settings.occupied_threshold)
         self._l_free = _logit(settings.free_threshold)
-        self.version = 0            # bumps on every change of content
+        self._version = 0           # bumps on every change of content (see `version`)
+        self.occupancy_version = 0  # bumps when log-odds change: geometry caches key on it
+        self.semantic_version = 0   # bumps when a semantic layer changes
         self.geometry_version = 0   # bumps when origin or shape change (indices shift)
         self._cost_cache: Optional[Tuple[int, np.ndarray]] = None
         self._reach_cache = None   # ((version, start cell), reachable mask)
-        self._match_field = None   # scan_match's likelihood field, keyed by version
+        self._match_field = None   # scan_match's likelihood field, keyed by occupancy
         self._warned_cap = False
         self.last_stamp = 0.0
         for label in labels or ():
             self._layer(label)
+
+    # --- versions ----------------------------------------------------------------------
+
+    @property
+    def version(self) -> int:
+        """Bumps on every change of content, occupancy or semantic."""
+        return self._version
+
+    @version.setter
+    def version(self, value: int) -> None:
+        # Code that writes `logodds` directly bumps `version` to say so (the benchmarks
+        # do): treat it as an occupancy change so no geometry cache outlives it.
+        self._version = int(value)
+        self.occupancy_version += 1
+
+    def _occupancy_changed(self) -> None:
+        self._version += 1
+        self.occupancy_version += 1
+
+    def _semantics_changed(self) -> None:
+        self._version += 1
+        self.semantic_version += 1
 
     # --- geometry ----------------------------------------------------------------------
 
@@ -188,7 +212,8 @@ class SemanticGrid:
         self._origin = (self._origin[0] - left * self.resolution,
                         self._origin[1] - top * self.resolution)
         self.geometry_version += 1
-        self.version += 1
+        self._occupancy_changed()
+        self._semantics_changed()
         log.info("grid grew to %d x %d cells (%.1f x %.1f m), origin (%.2f, %.2f)", nh, nw,
                  nh * self.resolution, nw * self.resolution, *self._origin)
 
@@ -249,7 +274,7 @@ class SemanticGrid:
             float(self.cfg.decay_half_life_s), self.footprint_radius / self.resolution,
             open_ok, nr_clear)
         self.last_stamp = max(self.last_stamp, t)
-        self.version += 1
+        self._occupancy_changed()
         return int(n)
 
     def _layer(self, label: str) -> int:
@@ -292,7 +317,7 @@ class SemanticGrid:
         disc = (rr + 0.5 - cr) ** 2 + (cc_ + 0.5 - cc) ** 2 <= rc * rc
         layer = self._semantic[i, r0:r1, c0:c1]
         layer[disc] = 1.0 - (1.0 - layer[disc]) * (1.0 - np.float32(obs.score))
-        self.version += 1
+        self._semantics_changed()  # occupancy untouched: geometry caches stay valid
         return int(disc.sum())
 
     def _decay_layer(self, i: int, stamp: float) -> None:
@@ -312,7 +337,8 @@ class SemanticGrid:
             _decay_kernel(self.logodds, self._tref, stamp, float(self.cfg.decay_half_life_s))
             for i in range(len(self._sem_tref)):
                 self._decay_layer(i, stamp)
-            self.version += 1
+            self._occupancy_changed()
+            self.semantic_version += 1
         self.last_stamp = max(self.last_stamp, stamp)
 
     # --- queries -----------------------------------------------------------------------
@@ -365,7 +391,7 @@ class SemanticGrid:
 
     def traversability(self) -> np.ndarray:
         """Inflated cost grid for the planners (cached until the map changes)."""
-        if self._cost_cache is not None and self._cost_cache[0] == self.version:
+        if self._cost_cache is not None and self._cost_cache[0] == self.occupancy_version:
             return self._cost_cache[1]
         res = self.resolution
         occ = self.occupied()
@@ -382,7 +408,7 @@ class SemanticGrid:
             cost[unk] = np.maximum(cost[unk], self.cfg.unknown_cost)
         cost[dist <= self.cfg.inflation_radius] = np.inf
         cost.flags.writeable = False
-        self._cost_cache = (self.version, cost)
+        self._cost_cache = (self.occupancy_version, cost)
         return cost
 
     inflated_cost = traversability
@@ -415,7 +441,7 @@ class SemanticGrid:
         if not self.in_bounds(start):
             return None
         cost = self.traversability()
-        key = (self.version, start)
+        key = (self.occupancy_version, start)
         cache = self._reach_cache
         if cache is None or cache[0] != key:
             cache = (key, reachable_mask(cost, start))

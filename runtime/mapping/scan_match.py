@@ -168,7 +168,7 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
     if int(occ.sum()) < MIN_POINTS:
         return MatchResult(prior_pose, 0.0, False, 0.0, int(r.size),
                            "map has too little structure to match against")
-    key = (grid.version, grid.geometry_version, sig)
+    key = (grid.occupancy_version, grid.geometry_version, sig)
     cache = grid._match_field
     if cache is None or cache[0] != key:
         cache = (key, likelihood_field(occ, grid.resolution, sig))
