@@ -19,7 +19,7 @@ def test_add_observation_keeps_the_geometry_caches():
     g.reachable_cell((1.0, 0.0), 0.3, (0.0, 0.0))
     reach = g._reach_cache
     match_scan(g, cast(room_with_furniture(), 0.02, 0.0, 0.0), Pose(0.02, 0.0, 0.0))
-    field = g._match_field
+    layers, epoch = g._layers, g._layers_epoch
     occ, sem, ver = g.occupancy_version, g.semantic_version, g.version
     g.add_observation(ObjectObservation("cup", 0.8, (1.0, 0.5, 0.7), 0.1, 0.0))
     assert g.occupancy_version == occ and g.semantic_version == sem + 1
@@ -27,6 +27,19 @@ def test_add_observation_keeps_the_geometry_caches():
     assert g.traversability() is cost
     g.reachable_cell((1.0, 0.0), 0.3, (0.0, 0.0))
     assert g._reach_cache is reach
+    match_scan(g, cast(room_with_furniture(), 0.02, 0.0, 0.0), Pose(0.02, 0.0, 0.0))
+    assert g._layers is layers and g._layers_epoch == epoch and g._layers.seq == 0
+
+
+def test_add_observation_keeps_the_reference_caches_too():
+    g = SemanticGrid(MappingConfig(size=8.0, decay_half_life_s=0.0), incremental=False)
+    for _ in range(3):
+        g.integrate_scan(cast(room_with_furniture(), 0.0, 0.0, 0.0), Pose())
+    cost = g.traversability()
+    match_scan(g, cast(room_with_furniture(), 0.02, 0.0, 0.0), Pose(0.02, 0.0, 0.0))
+    field = g._match_field
+    g.add_observation(ObjectObservation("cup", 0.8, (1.0, 0.5, 0.7), 0.1, 0.0))
+    assert g.traversability() is cost
     match_scan(g, cast(room_with_furniture(), 0.02, 0.0, 0.0), Pose(0.02, 0.0, 0.0))
     assert g._match_field is field
 

@@ -41,8 +41,10 @@ from runtime.config import MappingConfig
 from runtime.atomicio import atomic_open
 from runtime.mapping.distance import distance_to_occupied
 from runtime.mapping.frontiers import FREE, OCCUPIED, UNKNOWN, FrontierRegion, extract_frontiers
+from runtime.mapping.layers import Box, GeometryLayers, union
 from runtime.mapping.raycast import integrate_scan_kernel, open_no_return_beams
-from runtime.mapping.reachability import nearest_in_disc, reachable_mask
+from runtime.mapping.reachability import (disc_window, flood_tagged, nearest_in_disc,
+                                          nearest_in_window, reachable_mask)
 from runtime.types import ObjectObservation, Pose, Scan
 
 log = logging.getLogger(__name__)
@@ -67,13 +69,31 @@ def _decay_kernel(logodds, tref, stamp, half_life):
                 tref[r, c] = stamp
 
 
+def _quality(q) -> np.ndarray:
+    """Scan quality as int64, refusing what a cast would silently change (0.5 -> 0)."""
+    a = np.asarray(q)
+    if a.dtype.kind in "iub":
+        return np.ascontiguousarray(a, dtype=np.int64)
+    if a.dtype.kind != "f":
+        raise ValueError("scan quality must be whole numbers 0..63, got dtype %s" % a.dtype)
+    bad = ~(np.isfinite(a) & (a == np.floor(a)) & (a >= 0))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError("scan quality must be whole numbers 0..63 (0 = no return), got %r "
+                         "at beam %d" % (float(a[i]), i))
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
 class SemanticGrid:
     """Occupancy + semantic layers, with inflation, frontiers and Reachable(o)."""
 
     def __init__(self, settings: MappingConfig, labels: Optional[Sequence[str]] = None,
-                 origin: Optional[Tuple[float, float]] = None, footprint_radius: float = 0.10
-                 ) -> None:
+                 origin: Optional[Tuple[float, float]] = None, footprint_radius: float = 0.10,
+                 incremental: bool = True) -> None:
         self.cfg = settings
+        # False: every query recomputes over the whole grid (the reference the property
+        # tests and bench/bench_step.py compare the incremental layers with)
+        self.incremental = bool(incremental)
         self.resolution = float(settings.resolution)
         if not (self.resolution > 0):
             raise ValueError("mapping.resolution must be > 0, got %r" % self.resolution)
@@ -98,6 +118,11 @@ class SemanticGrid:
         self._cost_cache: Optional[Tuple[int, np.ndarray]] = None
         self._reach_cache = None   # ((version, start cell), reachable mask)
         self._match_field = None   # scan_match's likelihood field, keyed by occupancy
+        self._layers: Optional[GeometryLayers] = None   # incremental derived layers
+        self._layers_epoch = 0     # bumps when the layers are rebuilt from scratch
+        self._layers_version = -1  # occupancy_version the layers reflect
+        self._dirty: Optional[Box] = None   # cells changed since, when known
+        self._dirty_all = True     # a change with no known box: rebuild
         self._warned_cap = False
         self.last_stamp = 0.0
         for label in labels or ():
@@ -116,10 +141,16 @@ class SemanticGrid:
         # do): treat it as an occupancy change so no geometry cache outlives it.
         self._version = int(value)
         self.occupancy_version += 1
+        self._dirty_all = True
 
-    def _occupancy_changed(self) -> None:
+    def _occupancy_changed(self, box: Optional[Box] = None) -> None:
+        """Log-odds changed, only inside `box` (rows r0:r1, cols c0:c1) when given."""
         self._version += 1
         self.occupancy_version += 1
+        if box is None:
+            self._dirty_all = True
+        else:
+            self._dirty = union(self._dirty, box)
 
     def _semantics_changed(self) -> None:
         self._version += 1
@@ -232,9 +263,14 @@ class SemanticGrid:
             raise ValueError("lidar pose must be finite, got %r" % (lidar_pose,))
         if not math.isfinite(t):
             raise ValueError("scan stamp must be finite, got %r" % t)
+        for name in ("angles", "ranges", "quality"):
+            if np.ma.isMaskedArray(getattr(scan, name)):
+                raise ValueError("scan %s is a masked array; its mask would be lost: mark "
+                                 "masked beams as no return (range inf, quality 0) instead"
+                                 % name)
         angles = np.ascontiguousarray(scan.angles, dtype=np.float64)
         ranges = np.ascontiguousarray(scan.ranges, dtype=np.float64)
-        quality = np.ascontiguousarray(scan.quality, dtype=np.int64)
+        quality = _quality(scan.quality)
         if np.isnan(ranges).any() or not np.isfinite(angles).all():
             raise ValueError("scan has NaN ranges or non-finite angles; expected metres "
                              "(inf for no return) and finite radians")
@@ -252,15 +288,16 @@ class SemanticGrid:
         reach = np.where(returned, np.where(closed, ranges, clear),
                          np.where(open_ok != 0, nr_clear, 0.0))
         reach = np.where(returned & (ranges < rmin), 0.0, reach)
+        m = self.resolution
         if reach.size:
             a = lidar_pose.theta + angles
             xs = lidar_pose.x + reach * np.cos(a)
             ys = lidar_pose.y + reach * np.sin(a)
-            m = self.resolution
-            self.ensure_contains(min(xs.min(), lidar_pose.x) - m, min(ys.min(), lidar_pose.y) - m,
-                                 max(xs.max(), lidar_pose.x) + m, max(ys.max(), lidar_pose.y) + m)
+            box = (min(xs.min(), lidar_pose.x) - m, min(ys.min(), lidar_pose.y) - m,
+                   max(xs.max(), lidar_pose.x) + m, max(ys.max(), lidar_pose.y) + m)
         else:
-            self.ensure_contains(lidar_pose.x, lidar_pose.y, lidar_pose.x, lidar_pose.y)
+            box = (lidar_pose.x, lidar_pose.y, lidar_pose.x, lidar_pose.y)
+        self.ensure_contains(*box)
         self._scan_tag += 2
         if self._scan_tag > 2 ** 30:
             self._mark.fill(0)
@@ -274,7 +311,14 @@ class SemanticGrid:
             float(self.cfg.decay_half_life_s), self.footprint_radius / self.resolution,
             open_ok, nr_clear)
         self.last_stamp = max(self.last_stamp, t)
-        self._occupancy_changed()
+        # every cell the kernel may touch: the beams' extent and the footprint around them
+        pad = max(m, self.footprint_radius) + m
+        r0, c0 = self.world_to_cell(min(box[0], lidar_pose.x) - pad,
+                                    min(box[1], lidar_pose.y) - pad)
+        r1, c1 = self.world_to_cell(max(box[2], lidar_pose.x) + pad,
+                                    max(box[3], lidar_pose.y) + pad)
+        h, w = self.shape
+        self._occupancy_changed((max(0, r0), min(h, r1 + 1), max(0, c0), min(w, c1 + 1)))
         return int(n)
 
     def _layer(self, label: str) -> int:
@@ -337,7 +381,10 @@ class SemanticGrid:
             _decay_kernel(self.logodds, self._tref, stamp, float(self.cfg.decay_half_life_s))
             for i in range(len(self._sem_tref)):
                 self._decay_layer(i, stamp)
-            self._occupancy_changed()
+            # only non-zero log-odds fade: the cells ever touched since the layers' build
+            layers = self._layers if self._layers_version >= 0 else None
+            known = None if layers is None else union(layers.known, self._dirty)
+            self._occupancy_changed(known if known is not None else (0, 0, 0, 0))
             self.semantic_version += 1
         self.last_stamp = max(self.last_stamp, stamp)
 
@@ -389,8 +436,54 @@ class SemanticGrid:
             out[..., 2 + j] = self._semantic[self._labels[label]] >= threshold
         return out
 
+    def _geometry(self) -> GeometryLayers:
+        """The derived layers (runtime.mapping.layers), brought up to date: rebuilt after
+        a change of shape or an unannounced write, else updated in the changed box."""
+        layers = self._layers
+        if layers is not None and self._layers_version == self.occupancy_version:
+            return layers
+        if self._dirty_all or layers is None or layers.shape != self.shape:
+            layers = GeometryLayers(self.logodds, self.cfg, self.resolution, self._l_free,
+                                    self._l_occ)
+            self._layers = layers
+            self._layers_epoch += 1
+        elif self._dirty is not None:
+            layers.update(self.logodds, self._dirty)
+        self._dirty = None
+        self._dirty_all = False
+        self._layers_version = self.occupancy_version
+        return layers
+
+    def cost_token(self) -> Tuple[int, int]:
+        """Where the cost grid is now, for cost_changes_since (incremental planners)."""
+        layers = self._geometry()
+        return (self._layers_epoch, layers.seq)
+
+    def cost_changes_since(self, token: Tuple[int, int]) -> Optional[np.ndarray]:
+        """(K, 2) (row, col) cells, row-major, whose cost changed since cost_token()
+        returned `token`; None when that is unknown (grid rebuilt or grew, journal too
+        short, or incremental=False): then diff the whole cost grid."""
+        if not self.incremental:
+            return None
+        layers = self._geometry()
+        if token[0] != self._layers_epoch:
+            return None
+        flat = layers.changes_since(token[1])
+        if flat is None:
+            return None
+        w = self.shape[1]
+        return np.stack([flat // w, flat % w], axis=1)
+
     def traversability(self) -> np.ndarray:
-        """Inflated cost grid for the planners (cached until the map changes)."""
+        """Inflated cost grid for the planners (read-only). Incremental mode returns the
+        grid's live cost layer: it changes with the map, so copy it to keep a snapshot."""
+        if self.incremental:
+            return self._geometry().cost
+        return self._traversability_full()
+
+    def _traversability_full(self) -> np.ndarray:
+        """The cost grid computed over the whole grid (the incremental layer's reference;
+        cached until occupancy changes)."""
         if self._cost_cache is not None and self._cost_cache[0] == self.occupancy_version:
             return self._cost_cache[1]
         res = self.resolution
@@ -417,7 +510,20 @@ class SemanticGrid:
         """Frontier regions (free cells 4-adjacent to unknown ones), largest first."""
         k = self.cfg.frontier_min_cells if min_cells is None else int(min_cells)
         out = []
-        for cells, _ in extract_frontiers(self.state(), k):
+        if self.incremental:
+            # every free cell lies in the box of cells ever touched; one more ring of
+            # (unknown) cells around it is all the 4-neighbour test reads
+            layers = self._geometry()
+            if layers.known is None:
+                return out
+            h, w = self.shape
+            r0, r1, c0, c1 = layers.known
+            r0, r1, c0, c1 = max(0, r0 - 1), min(h, r1 + 1), max(0, c0 - 1), min(w, c1 + 1)
+            found = [(cells + np.array([r0, c0]), i) for cells, i in
+                     extract_frontiers(layers.state[r0:r1, c0:c1], k)]
+        else:
+            found = extract_frontiers(self.state(), k)
+        for cells, _ in found:
             mean = cells.mean(axis=0)
             j = int(np.argmin(((cells - mean) ** 2).sum(axis=1)))
             cx = self._origin[0] + (mean[1] + 0.5) * self.resolution
@@ -440,16 +546,48 @@ class SemanticGrid:
         start = self.world_to_cell(rx, ry)
         if not self.in_bounds(start):
             return None
-        cost = self.traversability()
+        cr = (py - self._origin[1]) / self.resolution
+        cc = (px - self._origin[0]) / self.resolution
+        if self.incremental:
+            return self._reachable_incremental(start, cr, cc, epsilon / self.resolution)
+        cost = self._traversability_full()
         key = (self.occupancy_version, start)
         cache = self._reach_cache
         if cache is None or cache[0] != key:
             cache = (key, reachable_mask(cost, start))
             self._reach_cache = cache
         ok = cache[1] & self.free() & np.isfinite(cost)
-        cr = (py - self._origin[1]) / self.resolution
-        cc = (px - self._origin[0]) / self.resolution
         return nearest_in_disc(ok, (cr, cc), epsilon / self.resolution)
+
+    def _reachable_incremental(self, start: Cell, cr: float, cc: float, radius: float
+                               ) -> Optional[Cell]:
+        """reachable_cell on the live layers: the flood from the robot is reused while no
+        cell changed passability and the robot stays inside it (a finite-cost start's
+        flood is its connected component, the same from any of its cells); only the
+        disc around the point is read."""
+        layers = self._geometry()
+        cost = layers.cost
+        key = layers.reach_key
+        finite = bool(cost[start] < math.inf)
+        if not (key is not None and key[0] == layers.passability_seq and
+                (key[1] == start or (key[2] and finite
+                                     and layers.reach_stamp[start] == layers.reach_tag))):
+            if layers.reach_queue is None:
+                layers.reach_queue = np.empty(cost.size, np.int64)
+            layers.reach_tag += 1
+            if layers.reach_tag >= 2 ** 31 - 1:
+                layers.reach_stamp.fill(0)
+                layers.reach_tag = 1
+            flood_tagged(cost, start[0], start[1], layers.reach_stamp, layers.reach_tag,
+                         layers.reach_queue)
+            layers.reach_key = (layers.passability_seq, start, finite)
+        win = disc_window(self.shape, (cr, cc), radius)
+        if win is None:
+            return None
+        r0, r1, c0, c1 = win
+        ok = ((layers.reach_stamp[r0:r1, c0:c1] == layers.reach_tag)
+              & (layers.state[r0:r1, c0:c1] == FREE) & np.isfinite(cost[r0:r1, c0:c1]))
+        return nearest_in_window(ok, r0, c0, (cr, cc), radius)
 
     def reachable(self, point_xy: Tuple[float, float], epsilon: float,
                   robot_xy: Tuple[float, float]) -> bool:

@@ -31,6 +31,11 @@ MIN_POINTS = 20
 # AMBIGUITY_MARGIN of it, the scan does not pin the pose down (long corridor, one wall)
 AMBIGUITY_MARGIN = 0.03
 AMBIGUOUS_SPREAD = 0.15
+# ... and if headings this far (rad) from the best do (a round or symmetric room)
+AMBIGUOUS_HEADING = math.radians(5.0)
+# Search windows beyond these are refused: the lattice grows with their square
+MAX_WINDOW_XY = 2.0
+MAX_WINDOW_THETA = math.pi / 2
 
 
 @dataclass(frozen=True)
@@ -102,19 +107,96 @@ def _score_bilinear(field, xs, ys, ox, oy, res, px, py, th):
 
 
 @njit(cache=True, _nrt=False)
-def _fine(field, xs, ys, ox, oy, res, px, py, pth, dxy, nxy, dth, nth, best):
+def _coarse_shifted(field, xs, ys, ox, oy, res, px, py, pth, thetas, nxy, scores):
+    """_coarse with the beams rotated once per heading: every lattice translation is a
+    whole number of cells, so a beam's cell is shifted, not recomputed, and each beam adds
+    one (2 nxy + 1)^2 block of the field to the scores (same summation order per pose)."""
+    h, w = field.shape
+    n = xs.shape[0]
+    side = 2 * nxy + 1
+    bx = (px - ox) / res
+    by = (py - oy) / res
+    for ti in range(thetas.shape[0]):
+        th = pth + thetas[ti]
+        c = math.cos(th)
+        s = math.sin(th)
+        for a in range(side):
+            for b in range(side):
+                scores[ti, a, b] = 0.0
+        for i in range(n):
+            c0 = int(math.floor(bx + (c * xs[i] - s * ys[i]) / res)) - nxy
+            r0 = int(math.floor(by + (s * xs[i] + c * ys[i]) / res)) - nxy
+            if r0 >= 0 and r0 + side <= h and c0 >= 0 and c0 + side <= w:
+                for a in range(side):
+                    for b in range(side):
+                        scores[ti, a, b] += field[r0 + a, c0 + b]
+            else:
+                for a in range(side):
+                    if 0 <= r0 + a < h:
+                        for b in range(side):
+                            if 0 <= c0 + b < w:
+                                scores[ti, a, b] += field[r0 + a, c0 + b]
+        for a in range(side):
+            for b in range(side):
+                scores[ti, a, b] = scores[ti, a, b] / n
+
+
+@njit(cache=True, _nrt=False)
+def _fine_bounded(field, xs, ys, rx, ry, ox, oy, res, px, py, pth, dxy, nxy, dth, nth,
+                  lo, hi, best):
+    """Fine search around the best coarse pose: (2 nxy + 1)^2 translations of dxy and
+    2 nth + 1 headings of dth, scored with bilinear interpolation; beams rotated once per
+    heading (rx, ry: scratch of len(xs)); only candidates inside the search window
+    (lo/hi = [x, y, theta] bounds) count, so a heading outside it is never returned."""
+    h, w = field.shape
+    n = xs.shape[0]
     best[0] = -1.0
     for ti in range(-nth, nth + 1):
         th = pth + ti * dth
+        if th < lo[2] or th > hi[2]:
+            continue
+        c = math.cos(th)
+        s = math.sin(th)
+        for i in range(n):
+            rx[i] = c * xs[i] - s * ys[i]
+            ry[i] = s * xs[i] + c * ys[i]
         for dyi in range(-nxy, nxy + 1):
+            y = py + dyi * dxy
+            if y < lo[1] or y > hi[1]:
+                continue
             for dxi in range(-nxy, nxy + 1):
-                sc = _score_bilinear(field, xs, ys, ox, oy, res, px + dxi * dxy,
-                                     py + dyi * dxy, th)
+                x = px + dxi * dxy
+                if x < lo[0] or x > hi[0]:
+                    continue
+                acc = 0.0
+                for i in range(n):
+                    cx = (x + rx[i] - ox) / res - 0.5
+                    cy = (y + ry[i] - oy) / res - 0.5
+                    c0 = int(math.floor(cx))
+                    r0 = int(math.floor(cy))
+                    if r0 < 0 or c0 < 0 or r0 + 1 >= h or c0 + 1 >= w:
+                        continue
+                    fx = cx - c0
+                    fy = cy - r0
+                    acc += ((1 - fx) * (1 - fy) * field[r0, c0]
+                            + fx * (1 - fy) * field[r0, c0 + 1]
+                            + (1 - fx) * fy * field[r0 + 1, c0]
+                            + fx * fy * field[r0 + 1, c0 + 1])
+                sc = acc / n
                 if sc > best[0]:
                     best[0] = sc
-                    best[1] = px + dxi * dxy
-                    best[2] = py + dyi * dxy
+                    best[1] = x
+                    best[2] = y
                     best[3] = th
+
+
+def _heading_spread(scores: np.ndarray, thetas: np.ndarray, best: np.ndarray) -> float:
+    """Largest heading difference (rad) from the best to a lattice pose, at any
+    position, scoring within AMBIGUITY_MARGIN of the best."""
+    near = np.flatnonzero((scores >= best[0] - AMBIGUITY_MARGIN).any(axis=(1, 2)))
+    if near.size == 0:
+        return 0.0
+    return float(np.abs(thetas[near] - best[3]).max())
 
 
 def _ambiguity(scores: np.ndarray, thetas: np.ndarray, best: np.ndarray, nxy: int) -> float:
@@ -147,9 +229,16 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
     wth = math.radians(cfg.match_window_deg) if window_theta is None else float(window_theta)
     smin = cfg.match_min_score if min_score is None else float(min_score)
     sig = cfg.match_sigma if sigma is None else float(sigma)
-    if not (wxy >= 0 and wth >= 0 and sig > 0):
-        raise ValueError("match windows must be >= 0 and sigma > 0, got window_xy=%r "
-                         "window_theta=%r sigma=%r" % (wxy, wth, sig))
+    if not (0 <= wxy <= MAX_WINDOW_XY):
+        raise ValueError("match window_xy must be a finite distance in 0..%g m, got %r"
+                         % (MAX_WINDOW_XY, wxy))
+    if not (0 <= wth <= MAX_WINDOW_THETA):
+        raise ValueError("match window_theta must be a finite angle in 0..%g rad, got %r"
+                         % (MAX_WINDOW_THETA, wth))
+    if not (0 < sig < math.inf):
+        raise ValueError("match sigma must be a finite distance > 0, got %r" % (sig,))
+    if not (0 <= smin <= 1):
+        raise ValueError("match min_score must be in 0..1, got %r" % (smin,))
     if not (math.isfinite(prior_pose.x) and math.isfinite(prior_pose.y)
             and math.isfinite(prior_pose.theta)):
         raise ValueError("prior pose must be finite, got %r" % (prior_pose,))
@@ -164,16 +253,23 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
     if r.size < MIN_POINTS:
         return MatchResult(prior_pose, 0.0, False, 0.0, int(r.size),
                            "only %d returns (need %d)" % (r.size, MIN_POINTS))
-    occ = grid.occupied()
-    if int(occ.sum()) < MIN_POINTS:
+    incremental = getattr(grid, "incremental", False) and sig == cfg.match_sigma
+    if incremental:   # the grid's live field, truncated at 5 sigma (mapping.layers)
+        layers = grid._geometry()
+        n_occ, field = layers.n_occupied, layers.field
+    else:
+        occ = grid.occupied()
+        n_occ = int(occ.sum())
+    if n_occ < MIN_POINTS:
         return MatchResult(prior_pose, 0.0, False, 0.0, int(r.size),
                            "map has too little structure to match against")
-    key = (grid.occupancy_version, grid.geometry_version, sig)
-    cache = grid._match_field
-    if cache is None or cache[0] != key:
-        cache = (key, likelihood_field(occ, grid.resolution, sig))
-        grid._match_field = cache
-    field = cache[1]
+    if not incremental:
+        key = (grid.occupancy_version, grid.geometry_version, sig)
+        cache = grid._match_field
+        if cache is None or cache[0] != key:
+            cache = (key, likelihood_field(occ, grid.resolution, sig))
+            grid._match_field = cache
+        field = cache[1]
     ox, oy = grid.origin
     res = grid.resolution
     prior_score = float(_score_bilinear(field, xs, ys, ox, oy, res, prior_pose.x,
@@ -183,14 +279,26 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
     thetas = np.linspace(-wth, wth, 2 * nth + 1) if nth > 0 else np.zeros(1)
     best = np.empty(4)
     scores = np.empty((thetas.size, 2 * nxy + 1, 2 * nxy + 1))
-    _coarse(field, xs, ys, ox, oy, res, prior_pose.x, prior_pose.y, prior_pose.theta,
-            thetas, nxy, best, scores)
+    if incremental:
+        _coarse_shifted(field, xs, ys, ox, oy, res, prior_pose.x, prior_pose.y,
+                        prior_pose.theta, thetas, nxy, scores)
+        ti, dyi, dxi = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        best[:] = (scores[ti, dyi, dxi], dxi - nxy, dyi - nxy, thetas[ti])
+    else:
+        _coarse(field, xs, ys, ox, oy, res, prior_pose.x, prior_pose.y, prior_pose.theta,
+                thetas, nxy, best, scores)
     spread = _ambiguity(scores, thetas, best, nxy) * res
+    turn_spread = _heading_spread(scores, thetas, best)
     cx = prior_pose.x + best[1] * res
     cy = prior_pose.y + best[2] * res
     cth = prior_pose.theta + best[3]
     dth_coarse = (thetas[1] - thetas[0]) if thetas.size > 1 else math.radians(1.0)
-    _fine(field, xs, ys, ox, oy, res, cx, cy, cth, res / 4.0, 4, dth_coarse / 4.0, 4, best)
+    # the fine pass stays inside the searched window (the lattice's extent, +-wth)
+    ext = nxy * res + 1e-9
+    lo = np.array([prior_pose.x - ext, prior_pose.y - ext, prior_pose.theta - wth - 1e-12])
+    hi = np.array([prior_pose.x + ext, prior_pose.y + ext, prior_pose.theta + wth + 1e-12])
+    _fine_bounded(field, xs, ys, np.empty_like(xs), np.empty_like(ys), ox, oy, res, cx, cy,
+                  cth, res / 4.0, 4, dth_coarse / 4.0, 4, lo, hi, best)
     score = float(best[0])
     pose = Pose(float(best[1]), float(best[2]), wrap_angle(float(best[3])))
     if score < smin:
@@ -200,6 +308,11 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
         return MatchResult(prior_pose, score, False, prior_score, int(r.size),
                            "ambiguous: poses %.2f m apart score within %.2f of the best "
                            "(a corridor or a bare wall)" % (spread, AMBIGUITY_MARGIN))
+    if turn_spread > AMBIGUOUS_HEADING:
+        return MatchResult(prior_pose, score, False, prior_score, int(r.size),
+                           "ambiguous: headings %.1f deg apart score within %.2f of the "
+                           "best (a round or symmetric room)"
+                           % (math.degrees(turn_spread), AMBIGUITY_MARGIN))
     if score < prior_score:  # the search includes the prior's neighbourhood; keep the prior
         pose, score = prior_pose, prior_score
     return MatchResult(pose, score, True, prior_score, int(r.size), "")

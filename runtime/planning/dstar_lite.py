@@ -330,6 +330,10 @@ class DStarLite:
 
         Returns how many cells actually changed. Costs follow graph_rules (>= 1 or inf).
         """
+        for name, v in (("cells", cells), ("new_costs", new_costs)):
+            if np.ma.isMaskedArray(v):
+                raise ValueError("%s is a masked array; its mask would be ignored: pass only "
+                                 "the cells to change" % name)
         idx = np.asarray(cells)
         if idx.size == 0:
             return 0

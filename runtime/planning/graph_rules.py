@@ -92,6 +92,9 @@ def offsets(padded_width: int) -> np.ndarray:
 
 def validate_cost_grid(cost: np.ndarray) -> np.ndarray:
     """The cost grid as a C-contiguous float64 array, or ValueError saying what is wrong."""
+    if np.ma.isMaskedArray(cost):
+        raise ValueError("cost grid is a masked array; its mask would be ignored: fill the "
+                         "masked cells first, e.g. np.ma.filled(cost, np.inf) for impassable")
     a = np.asarray(cost)
     if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] < 1:
         raise ValueError("cost grid must be a non-empty 2-D array (rows, cols), got shape %s"
