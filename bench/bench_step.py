@@ -83,11 +83,12 @@ def make(size: float, start: Pose, incremental: bool):
     return g, p
 
 
-def run(scans, truth, priors, target, size, incremental):
+def run(scans, truth, priors, target, size, incremental, at_truth=False):
     g, planner = make(size, truth[0], incremental)
-    times: Dict[str, List[float]] = {k: [] for k in OPS + ("step",)}
+    times: Dict[str, List[float]] = {k: [] for k in OPS + ("step", "cpu")}
     err, oks, paths = [], 0, []
     for k, (scan, lp, prior) in enumerate(zip(scans, truth, priors)):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         if k == 0:
             pose, ok = lp, False   # the first scan defines the map frame
@@ -95,6 +96,9 @@ def run(scans, truth, priors, target, size, incremental):
             m = match_scan(g, scan, prior)
             pose, ok = m.pose, m.ok
         t1 = time.perf_counter()
+        matched = pose
+        if at_truth:
+            pose = lp
         g.integrate_scan(scan, pose)
         t2 = time.perf_counter()
         g.traversability()
@@ -103,14 +107,18 @@ def run(scans, truth, priors, target, size, incremental):
         t4 = time.perf_counter()
         fr = g.frontiers()
         t5 = time.perf_counter()
+        here = g.world_to_cell(pose.x, pose.y)
         goal = cell if cell is not None else (fr[0].centroid_cell if fr else None)
-        res = planner.plan_cells(g, g.world_to_cell(pose.x, pose.y), goal) if goal else None
+        if goal is None and k == 0:
+            goal = here   # allocate the planner with the map (step 0), not mid-run
+        res = planner.plan_cells(g, here, goal) if goal else None
         t6 = time.perf_counter()
+        times["cpu"].append(time.process_time() - c0)
         for name, a, b in zip(OPS, (t0, t1, t2, t3, t4, t5), (t1, t2, t3, t4, t5, t6)):
             times[name].append(b - a)
         times["step"].append(t6 - t0)
         if k > 0:
-            err.append(math.hypot(pose.x - lp.x, pose.y - lp.y))
+            err.append(math.hypot(matched.x - lp.x, matched.y - lp.y))
             oks += ok
         paths.append(None if res is None else (res.reachable, round(res.cost, 9)))
     return times, err, oks, paths
@@ -136,6 +144,9 @@ def main() -> None:
     ap.add_argument("--modes", default="old,new")
     ap.add_argument("--repeat", type=int, default=1, help="runs per (scene, size, mode)")
     ap.add_argument("--warm", type=int, default=12, help="untimed warm-up steps")
+    ap.add_argument("--at-truth", action="store_true",
+                    help="integrate at the true pose (not the matched one), so both modes "
+                    "build the same map and their plans can be compared step by step")
     a = ap.parse_args()
     if a.steps < 2 or a.repeat < 1:
         ap.error("--steps must be >= 2 and --repeat >= 1")
@@ -147,30 +158,36 @@ def main() -> None:
         sc, tr, pr, tg = next(iter(seqs.values()))
         run(sc[:a.warm], tr[:a.warm], pr[:a.warm], tg, 20.0, m == "new")
     print(load())
-    print("%d steps x %d scenes x %d repeats per row (ms; step excludes detector inference)"
-          % (a.steps, len(seqs), a.repeat))
-    hdr = ("size", "mode") + tuple("%s med" % o for o in OPS) + ("step med", "step p99",
+    print("%d steps x %d scenes x %d repeats per row (ms; step excludes detector inference;"
+          " step 0 builds the map's layers and the planner's arrays and is not in the"
+          " other columns)" % (a.steps, len(seqs), a.repeat))
+    hdr = ("size", "mode") + tuple("%s med" % o for o in OPS) + ("step 0", "step med",
+                                                                  "step p99", "cpu med",
+                                                                  "cpu p99",
                                                                   "match err med", "ok")
     print(" | ".join(hdr))
     summary = {}
     for size in sizes:
         for m in modes:
-            allt: Dict[str, List[float]] = {k: [] for k in OPS + ("step",)}
-            errs, oks, n = [], 0, 0
+            allt: Dict[str, List[float]] = {k: [] for k in OPS + ("step", "cpu")}
+            errs, oks, n, first = [], 0, 0, []
             for seed, (sc, tr, pr, tg) in seqs.items():
                 for _ in range(a.repeat):
-                    t, e, ok, paths = run(sc, tr, pr, tg, size, m == "new")
-                    for k in allt:
+                    t, e, ok, paths = run(sc, tr, pr, tg, size, m == "new", a.at_truth)
+                    for k in t:
                         allt[k] += t[k][1:]
+                    first.append(t["step"][0])
                     errs += e
                     oks += ok
                     n += len(e)
                     summary[(seed, size, m)] = paths
             row = ["%g m" % size, m] + ["%.2f" % pct(allt[o], 50) for o in OPS]
+            row += ["%.1f" % pct(first, 50)]
             row += ["%.2f" % pct(allt["step"], 50), "%.2f" % pct(allt["step"], 99),
+                    "%.2f" % pct(allt["cpu"], 50), "%.2f" % pct(allt["cpu"], 99),
                     "%.2f cm" % (100 * statistics.median(errs)), "%d/%d" % (oks, n)]
             print(" | ".join(row))
-    if "old" in modes and "new" in modes:
+    if "old" in modes and "new" in modes and a.at_truth:
         same = all(summary[(s, z, "old")] == summary[(s, z, "new")]
                    for s in seqs for z in sizes)
         print("plans (reachable, cost) identical old vs new on every step: %s" % same)

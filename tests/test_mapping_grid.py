@@ -323,3 +323,21 @@ def test_save_and_load_round_trip(tmp_path):
     assert not any(n.startswith(".grid-") for n in __import__("os").listdir(tmp_path))
     with pytest.raises(ValueError, match="resolution"):
         SemanticGrid.load(str(p), cfg(resolution=0.1))
+
+
+def test_float_quality_is_not_truncated_to_no_return():
+    g = SemanticGrid(MappingConfig(size=4.0))
+    s = Scan(0.0, np.array([0.0, 0.5]), np.array([1.0, 1.0]), np.array([0.5, 30.0]))
+    with pytest.raises(ValueError, match="quality must be whole numbers.*0.5 at beam 0"):
+        g.integrate_scan(s, Pose())
+    assert not g.logodds.any()    # nothing written
+    whole = Scan(0.0, np.array([0.0, 0.5]), np.array([1.0, 1.0]), np.array([47.0, 30.0]))
+    assert g.integrate_scan(whole, Pose()) > 0   # whole floats are fine
+
+
+def test_masked_scan_arrays_are_refused_not_unmasked():
+    g = SemanticGrid(MappingConfig(size=4.0))
+    r = np.ma.array([1.0, 0.7], mask=[False, True])
+    with pytest.raises(ValueError, match="ranges is a masked array"):
+        g.integrate_scan(Scan(0.0, np.array([0.0, 0.5]), r, np.array([30, 30])), Pose())
+    assert not g.logodds.any()

@@ -77,3 +77,51 @@ def test_a_featureless_corridor_is_reported_ambiguous():
     prior = Pose(0.4, 0.05, 0.03)
     res = match_scan(g, cast(walls, 0.3, 0.0, 0.0), prior)
     assert not res.ok and res.pose == prior and "ambiguous" in res.reason
+
+
+@pytest.mark.parametrize("window", [math.inf, math.nan, 1e4, -0.1])
+def test_window_xy_must_be_finite_and_bounded(mapped_room, window):
+    g, segs = mapped_room
+    with pytest.raises(ValueError, match="window_xy"):
+        match_scan(g, cast(segs, 0, 0, 0), Pose(0, 0, 0), window_xy=window)
+
+
+@pytest.mark.parametrize("window", [math.inf, 4.0])
+def test_window_theta_must_be_finite_and_bounded(mapped_room, window):
+    g, segs = mapped_room
+    with pytest.raises(ValueError, match="window_theta"):
+        match_scan(g, cast(segs, 0, 0, 0), Pose(0, 0, 0), window_theta=window)
+
+
+def _round_room(radius=1.6, sides=180):
+    a = [2 * math.pi * k / sides for k in range(sides + 1)]
+    return [((radius * math.cos(a[k]), radius * math.sin(a[k])),
+             (radius * math.cos(a[k + 1]), radius * math.sin(a[k + 1]))) for k in range(sides)]
+
+
+@pytest.mark.parametrize("incremental", [True, False])
+def test_a_round_room_does_not_pin_the_heading(incremental):
+    """Every heading fits a round room equally: the match must say it is ambiguous, and
+    never answer a heading outside the window it searched."""
+    walls = _round_room()
+    g = SemanticGrid(MappingConfig(size=6.0, decay_half_life_s=0.0), incremental=incremental)
+    for k in range(3):
+        g.integrate_scan(cast(walls, 0.0, 0.0, 0.0, stamp=k), Pose(0.0, 0.0, 0.0))
+    window = math.radians(4.0)
+    prior = Pose(0.0, 0.0, 0.3)
+    res = match_scan(g, cast(walls, 0.0, 0.0, 0.3), prior, window_theta=window)
+    assert abs(res.pose.theta - prior.theta) <= window + 1e-9
+    assert not res.ok and "heading" in res.reason
+
+
+@pytest.mark.parametrize("incremental", [True, False])
+def test_the_fine_pass_stays_inside_the_heading_window(mapped_room, incremental):
+    """Asked not to turn at all (window_theta 0), the matcher keeps the prior's heading
+    even though the true one is 0.8 deg away."""
+    _, segs = mapped_room
+    g = SemanticGrid(MappingConfig(size=8.0, decay_half_life_s=0.0), incremental=incremental)
+    for k in range(3):
+        g.integrate_scan(cast(segs, 0.0, 0.0, 0.0, stamp=k), Pose(0.0, 0.0, 0.0))
+    prior = Pose(0.0, 0.0, math.radians(0.8))
+    res = match_scan(g, cast(segs, 0.0, 0.0, 0.0), prior, window_theta=0.0)
+    assert res.pose.theta == pytest.approx(prior.theta, abs=1e-12)

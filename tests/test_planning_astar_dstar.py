@@ -186,3 +186,19 @@ def test_bad_cells_are_rejected():
         p.update_cells([(9, 9)], [2.0])
     with pytest.raises(ValueError, match="multiplier"):
         p.update_cells([(1, 1)], [0.0])
+
+
+def test_masked_cost_grids_and_updates_are_refused():
+    from runtime.planning.astar import astar
+    from runtime.planning.dstar_lite import DStarLite
+    cost = np.ones((5, 5))
+    masked = np.ma.array(cost, mask=np.zeros((5, 5), bool))
+    masked.mask[2, :] = True      # a masked wall must not become free floor
+    with pytest.raises(ValueError, match="masked"):
+        DStarLite(masked)
+    with pytest.raises(ValueError, match="masked"):
+        astar(masked, (0, 0), (4, 4))
+    d = DStarLite(cost)
+    with pytest.raises(ValueError, match="new_costs is a masked array"):
+        d.update_cells([[2, 2]], np.ma.array([np.inf], mask=[True]))
+    assert d.cost[2, 2] == 1.0

@@ -79,3 +79,41 @@ def test_exploration_step_from_scans_to_primitives():
     tx, ty = g.cell_to_world(*target)
     # the nearest usable lattice node: within 7.1 cm in the open, a step near obstacles
     assert math.hypot(end.x - tx, end.y - ty) <= 0.10
+
+
+@pytest.mark.parametrize("bad", [(math.nan, 0.0), (math.inf, 0.0), (0.0, -math.inf)])
+@pytest.mark.parametrize("kind", ["dstar", "astar"])
+def test_non_finite_world_points_get_a_plan_result_like_out_of_bounds(bad, kind):
+    g = open_grid()
+    planner = GridPlanner(PlanningConfig(planner=kind))
+    for start, goal in ((bad, (1.0, 0.0)), ((-1.0, 0.0), bad)):
+        res = planner.plan(g, start, goal)
+        assert not res.reachable and res.path == [] and "not finite" in res.reason
+    outside = planner.plan(g, (-1.0, 0.0), (50.0, 0.0))
+    assert not outside.reachable and "outside" in outside.reason
+
+
+def test_a_point_that_is_not_two_numbers_is_a_clear_error():
+    g = open_grid()
+    with pytest.raises(ValueError, match="goal point must be"):
+        GridPlanner(PlanningConfig(planner="dstar")).plan(g, (0.0, 0.0), "north")
+
+
+def test_the_journal_fed_planner_plans_like_the_diffing_one_across_goals_and_scans():
+    """Alternating goals (each a restart) and map changes between plans: the journal-fed
+    D* Lite and the whole-grid-diff one return the same paths."""
+    import numpy as np
+    from mapping_scenes import box, cast
+    from runtime.types import Pose
+    segs = box(-1.9, -1.4, 1.9, 1.4) + box(-0.3, -0.5, 0.2, 0.4)
+    cfg = MappingConfig(size=5.0, decay_half_life_s=0.0)
+    grids = [SemanticGrid(cfg), SemanticGrid(cfg, incremental=False)]
+    planners = [GridPlanner("dstar"), GridPlanner("dstar", incremental=False)]
+    rng = np.random.default_rng(4)
+    goals = [(1.5, 1.0), (-1.5, -1.0), (1.5, -1.1)]
+    for k in range(9):
+        p = Pose(rng.uniform(-1.5, -0.8), rng.uniform(-1.0, 1.0), rng.uniform(-3, 3))
+        for g in grids:
+            g.integrate_scan(cast(segs, p.x, p.y, p.theta, n=360), p)
+        a, b = (pl.plan(g, (p.x, p.y), goals[k % 3]) for pl, g in zip(planners, grids))
+        assert (a.reachable, a.path, a.cost) == (b.reachable, b.path, b.cost)

@@ -36,6 +36,7 @@ AMBIGUOUS_HEADING = math.radians(5.0)
 # Search windows beyond these are refused: the lattice grows with their square
 MAX_WINDOW_XY = 2.0
 MAX_WINDOW_THETA = math.pi / 2
+FINE_ROUNDS = 3   # heading / translation alternations of the fine pass (at most)
 
 
 @dataclass(frozen=True)
@@ -190,6 +191,86 @@ def _fine_bounded(field, xs, ys, rx, ry, ox, oy, res, px, py, pth, dxy, nxy, dth
                     best[3] = th
 
 
+@njit(cache=True, _nrt=False)
+def _score_rotated(field, rx, ry, ox, oy, res, x, y):
+    """Mean bilinear likelihood of beams already rotated (rx, ry), translated by (x, y)."""
+    h, w = field.shape
+    n = rx.shape[0]
+    acc = 0.0
+    for i in range(n):
+        cx = (x + rx[i] - ox) / res - 0.5
+        cy = (y + ry[i] - oy) / res - 0.5
+        c0 = int(math.floor(cx))
+        r0 = int(math.floor(cy))
+        if r0 < 0 or c0 < 0 or r0 + 1 >= h or c0 + 1 >= w:
+            continue
+        fx = cx - c0
+        fy = cy - r0
+        acc += ((1 - fx) * (1 - fy) * field[r0, c0] + fx * (1 - fy) * field[r0, c0 + 1]
+                + (1 - fx) * fy * field[r0 + 1, c0] + fx * fy * field[r0 + 1, c0 + 1])
+    return acc / n
+
+
+@njit(cache=True, _nrt=False)
+def _rotate(xs, ys, th, rx, ry):
+    c = math.cos(th)
+    s = math.sin(th)
+    for i in range(xs.shape[0]):
+        rx[i] = c * xs[i] - s * ys[i]
+        ry[i] = s * xs[i] + c * ys[i]
+
+
+@njit(cache=True, _nrt=False)
+def _fine_coordinate(field, xs, ys, rx, ry, ox, oy, res, px, py, pth, dxy, nxy, dth, nth,
+                     lo, hi, rounds, best):
+    """_fine_bounded's lattice searched one coordinate block at a time: all headings at
+    the current translation, then all translations at the best heading, `rounds` times
+    (stopping early once a round moves nothing). The score is smooth at this scale
+    (quarter cells, quarter degrees), so this lands on the exhaustive optimum or next to
+    it at a quarter of the cost."""
+    bt = 0
+    bx = 0
+    by = 0
+    best[0] = -1.0
+    for _ in range(rounds):
+        moved = False
+        x = px + bx * dxy
+        y = py + by * dxy
+        for ti in range(-nth, nth + 1):
+            th = pth + ti * dth
+            if th < lo[2] or th > hi[2]:
+                continue
+            _rotate(xs, ys, th, rx, ry)
+            sc = _score_rotated(field, rx, ry, ox, oy, res, x, y)
+            if sc > best[0]:
+                best[0] = sc
+                if ti != bt:
+                    moved = True
+                bt = ti
+        th = pth + bt * dth
+        _rotate(xs, ys, th, rx, ry)
+        for dyi in range(-nxy, nxy + 1):
+            y = py + dyi * dxy
+            if y < lo[1] or y > hi[1]:
+                continue
+            for dxi in range(-nxy, nxy + 1):
+                x = px + dxi * dxy
+                if x < lo[0] or x > hi[0]:
+                    continue
+                sc = _score_rotated(field, rx, ry, ox, oy, res, x, y)
+                if sc > best[0]:
+                    best[0] = sc
+                    if dxi != bx or dyi != by:
+                        moved = True
+                    bx = dxi
+                    by = dyi
+        if not moved:
+            break
+    best[1] = px + bx * dxy
+    best[2] = py + by * dxy
+    best[3] = pth + bt * dth
+
+
 def _heading_spread(scores: np.ndarray, thetas: np.ndarray, best: np.ndarray) -> float:
     """Largest heading difference (rad) from the best to a lattice pose, at any
     position, scoring within AMBIGUITY_MARGIN of the best."""
@@ -297,8 +378,13 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
     ext = nxy * res + 1e-9
     lo = np.array([prior_pose.x - ext, prior_pose.y - ext, prior_pose.theta - wth - 1e-12])
     hi = np.array([prior_pose.x + ext, prior_pose.y + ext, prior_pose.theta + wth + 1e-12])
-    _fine_bounded(field, xs, ys, np.empty_like(xs), np.empty_like(ys), ox, oy, res, cx, cy,
-                  cth, res / 4.0, 4, dth_coarse / 4.0, 4, lo, hi, best)
+    rx, ry = np.empty_like(xs), np.empty_like(ys)
+    if incremental:
+        _fine_coordinate(field, xs, ys, rx, ry, ox, oy, res, cx, cy, cth, res / 4.0, 4,
+                         dth_coarse / 4.0, 4, lo, hi, FINE_ROUNDS, best)
+    else:
+        _fine_bounded(field, xs, ys, rx, ry, ox, oy, res, cx, cy, cth, res / 4.0, 4,
+                      dth_coarse / 4.0, 4, lo, hi, best)
     score = float(best[0])
     pose = Pose(float(best[1]), float(best[2]), wrap_angle(float(best[3])))
     if score < smin:

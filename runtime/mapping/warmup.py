@@ -31,14 +31,22 @@ def warm_up() -> float:
     angles = np.linspace(-np.pi, np.pi, n, endpoint=False)
     ranges = 1.0 / np.maximum(np.abs(np.cos(angles)), np.abs(np.sin(angles)))  # a square room
     scan = Scan(0.0, angles, ranges, np.full(n, 40))
-    for _ in range(3):
+    g.integrate_scan(scan, Pose())
+    g.traversability()   # builds the incremental layers (mapping.layers) ...
+    for _ in range(2):
         g.integrate_scan(scan, Pose())
     g.add_observation(ObjectObservation("warmup", 0.5, (0.5, 0.0, 0.0), 0.1, 0.0))
     g.decay(1.0)
-    g.frontiers()
+    g.frontiers()        # ... and updates them in the changed box
     g.reachable((0.5, 0.0), 0.3, (0.0, 0.0))
     match_scan(g, scan, Pose(0.02, 0.0, 0.0))
     cost = g.traversability()
+    # the whole-grid reference path (incremental=False: benches, property tests)
+    ref = SemanticGrid(MappingConfig(size=3.0), incremental=False)
+    for _ in range(3):
+        ref.integrate_scan(scan, Pose())
+    ref.reachable((0.5, 0.0), 0.3, (0.0, 0.0))
+    match_scan(ref, scan, Pose(0.02, 0.0, 0.0))
     s, t = g.world_to_cell(0.0, 0.0), g.world_to_cell(0.6, 0.6)
     astar(cost, s, t)
     d = DStarLite(cost)

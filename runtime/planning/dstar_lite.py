@@ -280,6 +280,18 @@ class DStarLite:
         self._last: Optional[Cell] = None
         self._km = 0.0
         self.last_expansions = 0
+        # Box (r0, r1, c0, c1) of every cell that had a finite cost since allocation: only
+        # vertices next to one (or the goal) ever get a finite g or rhs, so a new goal
+        # resets that box, not the whole grid (a 60 m map is 1.44M vertices).
+        fin = np.isfinite(cost)
+        rows, cols = np.flatnonzero(fin.any(axis=1)), np.flatnonzero(fin.any(axis=0))
+        self._finite_box: Optional[Tuple[int, int, int, int]] = None if rows.size == 0 else (
+            int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
+
+    def _grow_finite_box(self, r0: int, r1: int, c0: int, c1: int) -> None:
+        b = self._finite_box
+        self._finite_box = (r0, r1, c0, c1) if b is None else (
+            min(b[0], r0), max(b[1], r1), min(b[2], c0), max(b[3], c1))
 
     @property
     def cost(self) -> np.ndarray:
@@ -304,7 +316,13 @@ class DStarLite:
         return self._start
 
     def _reset(self, goal: Cell, start: Cell) -> None:
-        self._gr.fill(np.inf)
+        if self._goal is not None:
+            self._grow_finite_box(self._goal[0], self._goal[0] + 1, self._goal[1],
+                                  self._goal[1] + 1)
+        b = self._finite_box
+        if b is not None:  # padded rows/cols b[0] .. b[1] + 1 cover the box and its ring
+            g3 = self._gr.reshape(self._cp2.shape[0], self._wp, 2)
+            g3[b[0]:b[1] + 2, b[2]:b[3] + 2].fill(np.inf)
         hq.clear(self._heap, self._pos, self._size)
         self._km = 0.0
         self._goal = goal
@@ -356,6 +374,11 @@ class DStarLite:
         if code == 2:
             raise ValueError("new cost %r for cell %r: expected a multiplier >= 1.0 or inf"
                              % (float(vals[i]), tuple(idx[i])))
+        fin = np.isfinite(vals)
+        if fin.any():
+            r, c = idx[fin, 0], idx[fin, 1]
+            self._grow_finite_box(int(r.min()), int(r.max()) + 1, int(c.min()),
+                                  int(c.max()) + 1)
         active = self._goal is not None
         si = self._index(self._start) if active else 0
         gi = self._index(self._goal) if active else -1
