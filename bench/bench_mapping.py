@@ -206,8 +206,9 @@ def main():
     for scene, sc, ps in (("apartment", scans, poses), ("hall", hall_scans, hall_poses)):
         integration(scene, sc, ps, cfg, repeat)
 
-    # the rest of the per-cycle work on a mapped apartment
-    g = SemanticGrid(cfg, origin=(0.0, 0.0))
+    # the rest of the per-cycle work on a mapped apartment, recomputed over the whole
+    # grid each time (incremental=False; bench_step.py times the incremental layers)
+    g = SemanticGrid(cfg, origin=(0.0, 0.0), incremental=False)
     for s, p in zip(scans, poses):
         for _ in range(3):
             g.integrate_scan(s, p)

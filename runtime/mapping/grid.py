@@ -25,8 +25,22 @@ of width cost_falloff whose multiplier falls linearly from 1 + cost_scale to 1, 
 keep clear of walls when they can; 1 elsewhere in free space; unknown cells are inf, or
 unknown_cost when plan_through_unknown.
 
-Not thread-safe: the navigation loop owns the grid; hand planners a traversability()
-array (read-only, cached per version) when planning in an executor.
+Versions: `occupancy_version` bumps when log-odds change (scans, decay, growth),
+`semantic_version` when a semantic layer does (detections, decay), `version` on either.
+Geometry caches key on the occupancy version only, so a detection costs no rebuild.
+
+Incremental layers (the default; runtime.mapping.layers): state, truncated distance,
+cost and the scan matcher's likelihood field are updated in the box the last scans
+touched, the cells whose cost changed are journaled for D* Lite (cost_changes_since),
+Reachable(o) reuses its flood while passability holds, and frontiers are searched in the
+box of cells ever touched, so a step costs what the sensor reached, not the map's area.
+incremental=False recomputes everything over the whole grid per query: the reference
+the property tests and bench/bench_step.py compare against. Code that writes `logodds`
+directly must bump `version` (as before); that triggers a full rebuild of the layers.
+
+Not thread-safe: the navigation loop owns the grid. traversability() is the grid's live
+cost layer (read-only, updated in place as the map changes): copy it to plan in an
+executor while scans keep arriving.
 """
 from __future__ import annotations
 

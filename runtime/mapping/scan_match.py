@@ -2,13 +2,21 @@
 
 The map's occupied cells are turned into a likelihood field L = exp(-d^2 / 2 sigma^2),
 d the distance to the nearest occupied cell. A pose's score is the mean of L over the
-scan's end points placed from that pose (0..1; 1 = every return on a wall). The search is
-exhaustive: a coarse pass on the cell lattice over the whole window (every 1 deg in
-heading), then a fine pass around the best coarse pose at a quarter cell and 0.25 deg
-with bilinear interpolation. When the best score is below match_min_score, too few beams
-returned, the map has too little structure, or the match is ambiguous (poses far apart
-score nearly as well: a long corridor, a single wall), the prior is returned with
-ok=False: a wrong correction is worse than drift the next scans can still fix.
+scan's end points placed from that pose (0..1; 1 = every return on a wall). The search:
+a coarse pass on the cell lattice over the whole window (every 1 deg in heading), then a
+fine pass around the best coarse pose at a quarter cell and 0.25 deg with bilinear
+interpolation, never leaving the window. When the best score is below match_min_score,
+too few beams returned, the map has too little structure, or the match is ambiguous
+(poses far apart, or headings far apart, score nearly as well: a long corridor, a single
+wall, a round room), the prior is returned with ok=False: a wrong correction is worse
+than drift the next scans can still fix.
+
+On an incremental grid (the default) the field is the grid's live layer (truncated at
+5 sigma, updated where the map changed: runtime.mapping.layers), the coarse pass shifts
+each rotated beam by whole cells, and the fine pass alternates heading and translation
+blocks instead of trying all 729 combinations; the reference grid (incremental=False)
+keeps the whole-grid field and the exhaustive passes. bench/bench_step.py compares both
+on the simulator (accuracy and time: BENCHMARKS.md).
 """
 from __future__ import annotations
 
