@@ -22,7 +22,6 @@ is reported per mode too. Times are wall clock on a shared machine: see the load
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import os
 import statistics

@@ -5,7 +5,6 @@ in): after every scan the incremental grid and a reference grid (incremental=Fal
 today's whole-grid recomputation) must agree on occupancy, traversability, Reachable(o),
 frontiers and the D* Lite plans (journal-fed against whole-grid diff).
 """
-import dataclasses
 import math
 
 import numpy as np

@@ -110,10 +110,17 @@ def test_the_journal_fed_planner_plans_like_the_diffing_one_across_goals_and_sca
     grids = [SemanticGrid(cfg), SemanticGrid(cfg, incremental=False)]
     planners = [GridPlanner("dstar"), GridPlanner("dstar", incremental=False)]
     rng = np.random.default_rng(4)
-    goals = [(1.5, 1.0), (-1.5, -1.0), (1.5, -1.1)]
+    goals = [(1.5, 1.0), (-1.5, -1.0), (1.2, -0.8)]
     for k in range(9):
         p = Pose(rng.uniform(-1.5, -0.8), rng.uniform(-1.0, 1.0), rng.uniform(-3, 3))
         for g in grids:
             g.integrate_scan(cast(segs, p.x, p.y, p.theta, n=360), p)
         a, b = (pl.plan(g, (p.x, p.y), goals[k % 3]) for pl, g in zip(planners, grids))
         assert (a.reachable, a.path, a.cost) == (b.reachable, b.path, b.cost)
+        # and both are optimal (an independent scipy reference, after goal restarts that
+        # reset only the box of once-passable cells)
+        g = grids[0]
+        s, t = g.world_to_cell(p.x, p.y), g.world_to_cell(*goals[k % 3])
+        want = optimal_cost(g.traversability(), s, t)
+        assert a.cost == pytest.approx(want, rel=1e-9) if math.isfinite(want) \
+            else not a.reachable
