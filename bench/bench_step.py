@@ -166,25 +166,31 @@ def main() -> None:
                                                                   "match err med", "ok")
     print(" | ".join(hdr))
     summary = {}
-    for size in sizes:
-        for m in modes:
-            allt: Dict[str, List[float]] = {k: [] for k in OPS + ("step", "cpu")}
-            errs, oks, n, first = [], 0, 0, []
-            for seed, (sc, tr, pr, tg) in seqs.items():
-                for _ in range(a.repeat):
+    acc = {(z, m): ({k: [] for k in OPS + ("step", "cpu")}, [], [0], [])
+           for z in sizes for m in modes}
+    # rows interleaved (repeat, scene, size, mode), so a change in the machine's load
+    # spreads over every row instead of landing on one
+    for _ in range(a.repeat):
+        for seed, (sc, tr, pr, tg) in seqs.items():
+            for size in sizes:
+                for m in modes:
+                    allt, errs, oks, first = acc[(size, m)]
                     t, e, ok, paths = run(sc, tr, pr, tg, size, m == "new", a.at_truth)
                     for k in t:
                         allt[k] += t[k][1:]
                     first.append(t["step"][0])
                     errs += e
-                    oks += ok
-                    n += len(e)
+                    oks[0] += ok
                     summary[(seed, size, m)] = paths
+    for size in sizes:
+        for m in modes:
+            allt, errs, oks, first = acc[(size, m)]
             row = ["%g m" % size, m] + ["%.2f" % pct(allt[o], 50) for o in OPS]
             row += ["%.1f" % pct(first, 50)]
             row += ["%.2f" % pct(allt["step"], 50), "%.2f" % pct(allt["step"], 99),
                     "%.2f" % pct(allt["cpu"], 50), "%.2f" % pct(allt["cpu"], 99),
-                    "%.2f cm" % (100 * statistics.median(errs)), "%d/%d" % (oks, n)]
+                    "%.2f cm" % (100 * statistics.median(errs)),
+                    "%d/%d" % (oks[0], len(errs))]
             print(" | ".join(row))
     if "old" in modes and "new" in modes and a.at_truth:
         same = all(summary[(s, z, "old")] == summary[(s, z, "new")]
