@@ -110,3 +110,19 @@ def test_the_truncated_likelihood_field_agrees_with_the_full_one():
     assert math.hypot(a.pose.x - b.pose.x, a.pose.y - b.pose.y) < 0.01
     assert abs(a.pose.theta - b.pose.theta) < math.radians(0.5)
     assert math.hypot(a.pose.x - 0.22, a.pose.y - 0.05) < 0.03
+
+
+def test_frontier_centroids_are_each_regions_mean_and_nearest_member():
+    segs, w, h = _world(np.random.default_rng(11))
+    g = SemanticGrid(MappingConfig(size=8.0, decay_half_life_s=0.0))
+    for k in range(3):
+        g.integrate_scan(cast(segs, 0.2 * k, 0.1, 0.7 * k, n=180, range_max=2.5),
+                         Pose(0.2 * k, 0.1, 0.7 * k))
+    regions = g.frontiers(min_cells=1)
+    assert len(regions) > 3
+    for r in regions:
+        mean = r.cells.mean(axis=0)
+        j = int(np.argmin(((r.cells - mean) ** 2).sum(axis=1)))
+        assert r.centroid_cell == tuple(int(v) for v in r.cells[j])
+        assert r.centroid == (g.origin[0] + (mean[1] + 0.5) * g.resolution,
+                              g.origin[1] + (mean[0] + 0.5) * g.resolution)

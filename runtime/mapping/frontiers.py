@@ -94,8 +94,10 @@ def extract_frontiers(state: np.ndarray, min_cells: int = 1) -> List[Tuple[np.nd
     lab = labels[idx[:, 0], idx[:, 1]]
     order = np.argsort(lab, kind="stable")
     idx, lab = idx[order], lab[order]
-    splits = np.flatnonzero(np.diff(lab)) + 1
-    groups = [(g, int(l[0])) for g, l in zip(np.split(idx, splits), np.split(lab, splits))
-              if len(g) >= min_cells]
+    bounds = np.concatenate(([0], np.flatnonzero(np.diff(lab)) + 1, [lab.size])).tolist()
+    ids = lab[bounds[:-1]].tolist()
+    # slices, not np.split (whose per-piece overhead dominated with hundreds of regions)
+    groups = [(idx[a:b], i) for a, b, i in zip(bounds[:-1], bounds[1:], ids)
+              if b - a >= min_cells]
     groups.sort(key=lambda gl: -len(gl[0]))
     return groups

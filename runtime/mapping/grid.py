@@ -537,12 +537,23 @@ class SemanticGrid:
                      extract_frontiers(layers.state[r0:r1, c0:c1], k)]
         else:
             found = extract_frontiers(self.state(), k)
-        for cells, _ in found:
-            mean = cells.mean(axis=0)
-            j = int(np.argmin(((cells - mean) ** 2).sum(axis=1)))
-            cx = self._origin[0] + (mean[1] + 0.5) * self.resolution
-            cy = self._origin[1] + (mean[0] + 0.5) * self.resolution
-            out.append(FrontierRegion(cells, (float(cx), float(cy)),
+        if not found:
+            return out
+        # every region's mean and its member nearest the mean, for all regions at once
+        # (sums of integer indices are exact, so this is the per-region mean bit for bit)
+        sizes = np.array([len(c) for c, _ in found])
+        starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+        allc = np.concatenate([c for c, _ in found]).astype(np.float64)
+        means = np.add.reduceat(allc, starts, axis=0) / sizes[:, None]
+        d2 = ((allc - np.repeat(means, sizes, axis=0)) ** 2).sum(axis=1)
+        hit = np.flatnonzero(d2 == np.repeat(np.minimum.reduceat(d2, starts), sizes))
+        _, first = np.unique(np.searchsorted(starts, hit, side="right") - 1,
+                             return_index=True)
+        nearest = hit[first] - starts
+        res, (ox, oy) = self.resolution, self._origin
+        for (cells, _), mean, j in zip(found, means.tolist(), nearest.tolist()):
+            out.append(FrontierRegion(cells, (float(ox + (mean[1] + 0.5) * res),
+                                              float(oy + (mean[0] + 0.5) * res)),
                                       (int(cells[j, 0]), int(cells[j, 1])), int(len(cells))))
         return out
 

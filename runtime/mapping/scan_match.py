@@ -44,7 +44,7 @@ AMBIGUOUS_HEADING = math.radians(5.0)
 # Search windows beyond these are refused: the lattice grows with their square
 MAX_WINDOW_XY = 2.0
 MAX_WINDOW_THETA = math.pi / 2
-FINE_ROUNDS = 3   # heading / translation alternations of the fine pass (at most)
+FINE_ROUNDS = 6   # heading / translation alternations of the fine pass (at most)
 
 
 @dataclass(frozen=True)
@@ -232,15 +232,16 @@ def _rotate(xs, ys, th, rx, ry):
 def _fine_coordinate(field, xs, ys, rx, ry, ox, oy, res, px, py, pth, dxy, nxy, dth, nth,
                      lo, hi, rounds, best):
     """_fine_bounded's lattice searched one coordinate block at a time: all headings at
-    the current translation, then all translations at the best heading, `rounds` times
-    (stopping early once a round moves nothing). The score is smooth at this scale
-    (quarter cells, quarter degrees), so this lands on the exhaustive optimum or next to
-    it at a quarter of the cost."""
+    the current translation, then the translations at the best heading (all of them in
+    the first round, the 3 x 3 around the current one after), until a round moves
+    nothing or `rounds` are done. The score is smooth at this scale (quarter cells,
+    quarter degrees), so this lands on the exhaustive optimum or next to it at a fraction
+    of the cost."""
     bt = 0
     bx = 0
     by = 0
     best[0] = -1.0
-    for _ in range(rounds):
+    for rnd in range(rounds):
         moved = False
         x = px + bx * dxy
         y = py + by * dxy
@@ -257,13 +258,20 @@ def _fine_coordinate(field, xs, ys, rx, ry, ox, oy, res, px, py, pth, dxy, nxy, 
                 bt = ti
         th = pth + bt * dth
         _rotate(xs, ys, th, rx, ry)
-        for dyi in range(-nxy, nxy + 1):
+        if rnd == 0:
+            y0, y1, x0, x1 = -nxy, nxy, -nxy, nxy
+        else:
+            y0, y1 = max(-nxy, by - 1), min(nxy, by + 1)
+            x0, x1 = max(-nxy, bx - 1), min(nxy, bx + 1)
+        cx = bx
+        cy = by
+        for dyi in range(y0, y1 + 1):
             y = py + dyi * dxy
             if y < lo[1] or y > hi[1]:
                 continue
-            for dxi in range(-nxy, nxy + 1):
+            for dxi in range(x0, x1 + 1):
                 x = px + dxi * dxy
-                if x < lo[0] or x > hi[0]:
+                if x < lo[0] or x > hi[0] or (dxi == cx and dyi == cy and rnd > 0):
                     continue
                 sc = _score_rotated(field, rx, ry, ox, oy, res, x, y)
                 if sc > best[0]:
@@ -272,7 +280,7 @@ def _fine_coordinate(field, xs, ys, rx, ry, ox, oy, res, px, py, pth, dxy, nxy, 
                         moved = True
                     bx = dxi
                     by = dyi
-        if not moved:
+        if not moved and rnd > 0:
             break
     best[1] = px + bx * dxy
     best[2] = py + by * dxy
