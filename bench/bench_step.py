@@ -2,7 +2,7 @@
 (incremental), on the same scan sequence at 20 m, 40 m and 60 m grids.
 
     nice -n 10 python bench/bench_step.py [--steps 150] [--scenes 2003,2011] [--sizes 20,40,60]
-                                          [--modes old,new] [--repeat 1]
+                                          [--modes old,new] [--repeat 1] [--at-truth]
 
 A step is what the navigation loop does between two primitives, less the detector's
 inference: scan match (against the map so far, prior = truth plus odometry-like noise),
@@ -16,8 +16,12 @@ on the start, so its size, not the apartment, is what changes between rows.
 GridPlanner(..., incremental=False): every query rebuilds the whole-grid distance
 transform, likelihood field, cost grid and flood; the planner diffs the whole cost grid).
 "new" maintains them in the region the scan changed. Both modes see the same scans and
-priors. Scan-match accuracy (error of the pose the step uses against the true LiDAR pose)
-is reported per mode too. Times are wall clock on a shared machine: see the load line.
+priors; rows are interleaved (repeat, scene, size, mode) so a change of the machine's
+load spreads over all of them. Scan-match accuracy (error of the matched pose against the
+true LiDAR pose) is reported per mode too. Per-operation and "step" times are wall clock;
+"cpu" is the process's own CPU time for the step (time.process_time), which the sharing
+of the machine does not inflate: see the load lines. With --at-truth both modes
+integrate at the true pose, build the same map, and their plans are compared per step.
 """
 from __future__ import annotations
 
