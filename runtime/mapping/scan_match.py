@@ -94,28 +94,6 @@ def _coarse(field, xs, ys, ox, oy, res, px, py, pth, thetas, nxy, best, scores):
 
 
 @njit(cache=True, _nrt=False)
-def _score_bilinear(field, xs, ys, ox, oy, res, px, py, th):
-    h, w = field.shape
-    n = xs.shape[0]
-    c = math.cos(th)
-    s = math.sin(th)
-    acc = 0.0
-    for i in range(n):
-        # field values sit at cell centres
-        cx = (px + c * xs[i] - s * ys[i] - ox) / res - 0.5
-        cy = (py + s * xs[i] + c * ys[i] - oy) / res - 0.5
-        c0 = int(math.floor(cx))
-        r0 = int(math.floor(cy))
-        if r0 < 0 or c0 < 0 or r0 + 1 >= h or c0 + 1 >= w:
-            continue
-        fx = cx - c0
-        fy = cy - r0
-        acc += ((1 - fx) * (1 - fy) * field[r0, c0] + fx * (1 - fy) * field[r0, c0 + 1]
-                + (1 - fx) * fy * field[r0 + 1, c0] + fx * fy * field[r0 + 1, c0 + 1])
-    return acc / n
-
-
-@njit(cache=True, _nrt=False)
 def _coarse_shifted(field, xs, ys, ox, oy, res, px, py, pth, thetas, nxy, scores):
     """_coarse with the beams rotated once per heading: every lattice translation is a
     whole number of cells, so a beam's cell is shifted, not recomputed, and each beam adds
@@ -151,57 +129,9 @@ def _coarse_shifted(field, xs, ys, ox, oy, res, px, py, pth, thetas, nxy, scores
 
 
 @njit(cache=True, _nrt=False)
-def _fine_bounded(field, xs, ys, rx, ry, ox, oy, res, px, py, pth, dxy, nxy, dth, nth,
-                  lo, hi, best):
-    """Fine search around the best coarse pose: (2 nxy + 1)^2 translations of dxy and
-    2 nth + 1 headings of dth, scored with bilinear interpolation; beams rotated once per
-    heading (rx, ry: scratch of len(xs)); only candidates inside the search window
-    (lo/hi = [x, y, theta] bounds) count, so a heading outside it is never returned."""
-    h, w = field.shape
-    n = xs.shape[0]
-    best[0] = -1.0
-    for ti in range(-nth, nth + 1):
-        th = pth + ti * dth
-        if th < lo[2] or th > hi[2]:
-            continue
-        c = math.cos(th)
-        s = math.sin(th)
-        for i in range(n):
-            rx[i] = c * xs[i] - s * ys[i]
-            ry[i] = s * xs[i] + c * ys[i]
-        for dyi in range(-nxy, nxy + 1):
-            y = py + dyi * dxy
-            if y < lo[1] or y > hi[1]:
-                continue
-            for dxi in range(-nxy, nxy + 1):
-                x = px + dxi * dxy
-                if x < lo[0] or x > hi[0]:
-                    continue
-                acc = 0.0
-                for i in range(n):
-                    cx = (x + rx[i] - ox) / res - 0.5
-                    cy = (y + ry[i] - oy) / res - 0.5
-                    c0 = int(math.floor(cx))
-                    r0 = int(math.floor(cy))
-                    if r0 < 0 or c0 < 0 or r0 + 1 >= h or c0 + 1 >= w:
-                        continue
-                    fx = cx - c0
-                    fy = cy - r0
-                    acc += ((1 - fx) * (1 - fy) * field[r0, c0]
-                            + fx * (1 - fy) * field[r0, c0 + 1]
-                            + (1 - fx) * fy * field[r0 + 1, c0]
-                            + fx * fy * field[r0 + 1, c0 + 1])
-                sc = acc / n
-                if sc > best[0]:
-                    best[0] = sc
-                    best[1] = x
-                    best[2] = y
-                    best[3] = th
-
-
-@njit(cache=True, _nrt=False)
 def _score_rotated(field, rx, ry, ox, oy, res, x, y):
-    """Mean bilinear likelihood of beams already rotated (rx, ry), translated by (x, y)."""
+    """Mean bilinear likelihood of beams already rotated (rx, ry), translated by (x, y)
+    (field values sit at cell centres)."""
     h, w = field.shape
     n = rx.shape[0]
     acc = 0.0
@@ -226,6 +156,35 @@ def _rotate(xs, ys, th, rx, ry):
     for i in range(xs.shape[0]):
         rx[i] = c * xs[i] - s * ys[i]
         ry[i] = s * xs[i] + c * ys[i]
+
+
+@njit(cache=True, _nrt=False)
+def _fine_bounded(field, xs, ys, rx, ry, ox, oy, res, px, py, pth, dxy, nxy, dth, nth,
+                  lo, hi, best):
+    """Fine search around the best coarse pose: (2 nxy + 1)^2 translations of dxy and
+    2 nth + 1 headings of dth, scored with bilinear interpolation; beams rotated once per
+    heading (rx, ry: scratch of len(xs)); only candidates inside the search window
+    (lo/hi = [x, y, theta] bounds) count, so a heading outside it is never returned."""
+    best[0] = -1.0
+    for ti in range(-nth, nth + 1):
+        th = pth + ti * dth
+        if th < lo[2] or th > hi[2]:
+            continue
+        _rotate(xs, ys, th, rx, ry)
+        for dyi in range(-nxy, nxy + 1):
+            y = py + dyi * dxy
+            if y < lo[1] or y > hi[1]:
+                continue
+            for dxi in range(-nxy, nxy + 1):
+                x = px + dxi * dxy
+                if x < lo[0] or x > hi[0]:
+                    continue
+                sc = _score_rotated(field, rx, ry, ox, oy, res, x, y)
+                if sc > best[0]:
+                    best[0] = sc
+                    best[1] = x
+                    best[2] = y
+                    best[3] = th
 
 
 @njit(cache=True, _nrt=False)
@@ -369,8 +328,10 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
         field = cache[1]
     ox, oy = grid.origin
     res = grid.resolution
-    prior_score = float(_score_bilinear(field, xs, ys, ox, oy, res, prior_pose.x,
-                                        prior_pose.y, prior_pose.theta))
+    rx, ry = np.empty_like(xs), np.empty_like(ys)
+    _rotate(xs, ys, prior_pose.theta, rx, ry)
+    prior_score = float(_score_rotated(field, rx, ry, ox, oy, res, prior_pose.x,
+                                       prior_pose.y))
     nxy = int(math.ceil(wxy / res))
     nth = int(math.ceil(math.degrees(wth)))
     thetas = np.linspace(-wth, wth, 2 * nth + 1) if nth > 0 else np.zeros(1)
@@ -394,7 +355,6 @@ def match_scan(grid, scan: Scan, prior_pose: Pose, window_xy: Optional[float] = 
     ext = nxy * res + 1e-9
     lo = np.array([prior_pose.x - ext, prior_pose.y - ext, prior_pose.theta - wth - 1e-12])
     hi = np.array([prior_pose.x + ext, prior_pose.y + ext, prior_pose.theta + wth + 1e-12])
-    rx, ry = np.empty_like(xs), np.empty_like(ys)
     if incremental:
         _fine_coordinate(field, xs, ys, rx, ry, ox, oy, res, cx, cy, cth, res / 4.0, 4,
                          dth_coarse / 4.0, 4, lo, hi, FINE_ROUNDS, best)
