@@ -126,3 +126,44 @@ def test_frontier_centroids_are_each_regions_mean_and_nearest_member():
         assert r.centroid_cell == tuple(int(v) for v in r.cells[j])
         assert r.centroid == (g.origin[0] + (mean[1] + 0.5) * g.resolution,
                               g.origin[1] + (mean[0] + 0.5) * g.resolution)
+
+
+def test_reachability_reused_while_the_robot_moves_inside_its_component():
+    segs, w, h = _world(np.random.default_rng(21))
+    cfg = MappingConfig(size=8.0, decay_half_life_s=0.0)
+    new, ref = SemanticGrid(cfg), SemanticGrid(cfg, incremental=False)
+    for k in range(4):
+        p = Pose(0.1 * k - 0.2, 0.05 * k, 1.3 * k)
+        for g in (new, ref):
+            g.integrate_scan(cast(segs, p.x, p.y, p.theta, n=360), p)
+    rng = np.random.default_rng(2)
+    floods = 0
+    for _ in range(40):   # no scans in between: passability holds, the robot wanders
+        robot = (rng.uniform(-w / 2, w / 2), rng.uniform(-h / 2, h / 2))
+        goal = (rng.uniform(-w / 2, w / 2), rng.uniform(-h / 2, h / 2))
+        tag = new._geometry().reach_tag
+        assert new.reachable_cell(goal, 0.4, robot) == ref.reachable_cell(goal, 0.4, robot)
+        floods += new._geometry().reach_tag != tag
+    assert floods < 40    # some queries reused the flood
+
+
+def test_a_planner_behind_a_short_journal_falls_back_to_the_whole_grid_diff(monkeypatch):
+    import runtime.mapping.layers as layers
+    monkeypatch.setattr(layers, "JOURNAL_LENGTH", 2)
+    segs, _, _ = _world(np.random.default_rng(8))
+    cfg = MappingConfig(size=8.0, decay_half_life_s=0.0)
+    new, ref = SemanticGrid(cfg), SemanticGrid(cfg, incremental=False)
+    pn, pr = GridPlanner("dstar"), GridPlanner("dstar", incremental=False)
+    poses = [Pose(0.3 * k - 0.6, 0.1 * k - 0.2, 0.9 * k) for k in range(6)]
+    goal = (0.9, 0.5)
+    for k, p in enumerate(poses):
+        for g in (new, ref):
+            g.integrate_scan(cast(segs, p.x, p.y, p.theta, n=360), p)
+        new.traversability()          # a sync per scan: the journal overflows
+        if k == 0:
+            token = new.cost_token()
+            pn.plan(new, (p.x, p.y), goal)
+            pr.plan(ref, (p.x, p.y), goal)
+    assert new.cost_changes_since(token) is None
+    a, b = pn.plan(new, (p.x, p.y), goal), pr.plan(ref, (p.x, p.y), goal)
+    assert (a.reachable, a.path, a.cost) == (b.reachable, b.path, b.cost)
