@@ -337,6 +337,47 @@ class IntrospectionConfig:
 class ShellConfig:
     socket_path: str = _f("/run/grip/shell.sock", "Unix socket of the debug shell")
     enabled: bool = _f(True, "serve the debug shell")
+    socket_group: str = _f("", "group owning the socket (mode 0660); '' = the service's "
+                           "primary group")
+    max_clients: int = _f(8, "shell clients served at once (more are refused)", lo=1, hi=256)
+    max_line: int = _f(4096, "longest command line accepted", lo=64, hi=1048576, unit="bytes")
+    tcp_port: int = _f(0, "also serve the shell on TCP 127.0.0.1:port (0 = no TCP; there is "
+                       "no authentication on it)", lo=0, hi=65535)
+    history_path: str = _f("~/.grip_shell_history", "interactive `grip shell` history file "
+                           "('' = none)")
+
+
+@dataclass
+class ServiceConfig:
+    """`grip run`: lifecycle, systemd watchdog, persistence, health bounds."""
+
+    state_dir: str = _f("/var/lib/grip", "where the map, scene graph and goal are kept "
+                        "($STATE_DIRECTORY from systemd wins)")
+    persist_period_s: float = _f(30.0, "period of the state snapshot (and one at shutdown; "
+                                 "0 = only at shutdown)", lo=0.0, hi=86400.0, unit="s")
+    resume: str = _f("auto", "reload the saved state at start: auto (when the first scan "
+                     "matches the saved map at its origin, i.e. the robot starts where the "
+                     "saved map started), always, never",
+                     choices=("auto", "always", "never"))
+    resume_min_score: float = _f(0.5, "scan-match score against the saved map that counts "
+                                 "as the same start pose (resume = auto)", lo=0.0, hi=1.0)
+    watchdog_interval_s: float = _f(0.0, "WATCHDOG=1 period when systemd gives no "
+                                    "WATCHDOG_USEC (0 = off; with it, half of WatchdogSec)",
+                                    lo=0.0, hi=600.0, unit="s")
+    health_period_s: float = _f(0.5, "health monitor period", lo=0.05, hi=60.0, unit="s")
+    lidar_stale_s: float = _f(3.0, "no LiDAR scan for this long is unhealthy", lo=0.1,
+                              hi=600.0, unit="s")
+    camera_stale_s: float = _f(5.0, "no camera frame for this long is unhealthy", lo=0.1,
+                               hi=600.0, unit="s")
+    imu_stale_s: float = _f(2.0, "no IMU sample for this long is unhealthy (ignored when "
+                            "the IMU is absent)", lo=0.1, hi=600.0, unit="s")
+    loop_stall_s: float = _f(2.0, "an event loop late by this much is stuck", lo=0.05,
+                             hi=600.0, unit="s")
+    shutdown_timeout_s: float = _f(10.0, "longest a stop (motors, persist, close) may take "
+                                   "before the process exits anyway", lo=1.0, hi=300.0,
+                                   unit="s")
+    trace_keep: int = _f(2000, "trace events kept in memory for `grip shell trace`",
+                         lo=10, hi=1000000)
 
 
 @dataclass
@@ -407,6 +448,7 @@ class Settings:
     nav: NavConfig = _section(NavConfig, "navigation loop and budgets")
     introspection: IntrospectionConfig = _section(IntrospectionConfig, "plan repair")
     shell: ShellConfig = _section(ShellConfig, "debug shell")
+    service: ServiceConfig = _section(ServiceConfig, "the robot service (grip run)")
     logging: LoggingConfig = _section(LoggingConfig, "logging")
     sim: SimConfig = _section(SimConfig, "simulated apartment (backend sim, grip sim, eval)")
 
