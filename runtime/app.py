@@ -285,7 +285,7 @@ class App:
         # seconds, which would starve the drivers' reader threads (LiDAR bytes overflow).
         self.state = WARMING
         self._set_status("warming up kernels and the detector")
-        warm = loop.run_in_executor(None, warm_up, self.settings)
+        warm = _in_daemon_thread(warm_up, self.settings)
         if await self._until_stop(warm):
             return 0
         self.warmup_report = {k: (round(v, 2) if isinstance(v, float) else v)
@@ -633,6 +633,33 @@ class App:
                 await self.save_now()
             except Exception as exc:  # a full disk is reported, never fatal
                 log.error("periodic snapshot failed: %s", exc)
+
+
+def _in_daemon_thread(fn: Any, *args: Any) -> "asyncio.Future":
+    """Run fn in a daemon thread: a stop during a long warm-up must not wait for it (an
+    executor's worker would hold the process past its shutdown bound)."""
+    import threading
+    loop = asyncio.get_running_loop()
+    fut: asyncio.Future = loop.create_future()
+
+    def done(ok: bool, value: Any) -> None:
+        if not fut.done():
+            (fut.set_result if ok else fut.set_exception)(value)
+
+    def body() -> None:
+        try:
+            r = fn(*args)
+        except BaseException as exc:  # handed to the awaiting coroutine
+            r, ok = exc, False
+        else:
+            ok = True
+        try:
+            loop.call_soon_threadsafe(done, ok, r)
+        except RuntimeError:   # the loop is gone: nobody is waiting any more
+            pass
+
+    threading.Thread(target=body, name="grip-warmup", daemon=True).start()
+    return fut
 
 
 class _GraphSnapshot:
