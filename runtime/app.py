@@ -352,9 +352,10 @@ class App:
         bound = self.cfg.shutdown_timeout_s
         if self.robot.inner is not None and getattr(self.robot.inner, "started", True):
             stopped = await self.robot.stop_now(min(2.0, bound / 3))
-            log.info("motors %s (%.2f s after the stop request)",
+            still = await self._wheels_at_rest(min(2.0, bound / 4)) if stopped else False
+            log.info("motors %s (%.2f s after the stop request)%s",
                      "stopped" if stopped else "left to the firmware watchdog",
-                     time.monotonic() - t0)
+                     time.monotonic() - t0, ", wheels at rest" if still else "")
         task = self._motion_task
         if task is not None and not task.done():
             task.cancel()
@@ -381,6 +382,27 @@ class App:
             log.error("closing the devices failed: %s", exc)
         self.notifier.close()
         log.info("stopped in %.2f s", time.monotonic() - t0)
+
+    async def _wheels_at_rest(self, timeout: float) -> bool:
+        """After STOP the wheels coast a little: wait (bounded) until the firmware's
+        encoder counts stop changing, so the process never ends with the robot rolling."""
+        link = getattr(self.robot.inner, "link", None)
+        if link is None or not hasattr(link, "query_status"):
+            return False
+        t_end = time.monotonic() + timeout
+        last = None
+        while time.monotonic() < t_end:
+            try:
+                st = await asyncio.wait_for(link.query_status(), max(0.05, t_end -
+                                                                      time.monotonic()))
+            except Exception:   # the link is going: the firmware watchdog has the motors
+                return False
+            ticks = (st.get("tl"), st.get("tr"), st.get("st"))
+            if ticks == last and ticks[2] != "moving":
+                return True
+            last = ticks
+            await asyncio.sleep(0.05)
+        return False
 
     # --- state: resume or start clean ---------------------------------------------------
 

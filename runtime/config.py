@@ -339,7 +339,7 @@ class ShellConfig:
     enabled: bool = _f(True, "serve the debug shell")
     socket_group: str = _f("", "group owning the socket (mode 0660); '' = the service's "
                            "primary group")
-    max_clients: int = _f(8, "shell clients served at once (more are refused)", lo=1, hi=256)
+    max_clients: int = _f(32, "shell clients served at once (more are refused)", lo=1, hi=256)
     max_line: int = _f(4096, "longest command line accepted", lo=64, hi=1048576, unit="bytes")
     tcp_port: int = _f(0, "also serve the shell on TCP 127.0.0.1:port (0 = no TCP; there is "
                        "no authentication on it)", lo=0, hi=65535)
