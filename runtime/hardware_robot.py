@@ -34,6 +34,10 @@ from runtime.types import Frame, ImuSample, Outcome, Primitive, PrimitiveKind, \
 log = logging.getLogger(__name__)
 
 
+# Longest RPLIDAR A1 revolution at its slowest usable motor speed (~4 Hz).
+_REVOLUTION_MAX_S = 0.25
+
+
 class HardwareRobot(Robot):
     def __init__(self, settings: Settings, clock: Clock, *, rig: Any = None) -> None:
         self.settings = settings
@@ -50,6 +54,7 @@ class HardwareRobot(Robot):
         self.closed = False
         self.errors: Dict[str, str] = {}
         self.limits = PrimitiveLimits.from_nav(settings.nav)   # the same as SimRobot's
+        self._last_scan_end: Optional[float] = None  # completion of the last scan handed out
 
     @property
     def time_scale(self) -> float:
@@ -224,15 +229,35 @@ class HardwareRobot(Robot):
 
     # --- sensors -----------------------------------------------------------------------
 
-    async def next_scan(self, timeout: Optional[float] = None) -> Scan:
+    async def next_scan(self, timeout: Optional[float] = None,
+                        since: Optional[float] = None) -> Scan:
         if self.lidar is None:
             raise RobotError("no LiDAR: robot not started")
-        return await self.lidar.next_scan(timeout)
+        if since is None:
+            return await self.lidar.next_scan(timeout)
+        # A revolution started when the previous one completed (the driver stamps the
+        # completion); skip those that began before `since` (they saw the motion).
+        deadline = None if timeout is None else self.clock.now() + timeout
+        while True:
+            left = None if deadline is None else max(0.0, deadline - self.clock.now())
+            scan = await self.lidar.next_scan(left)
+            started = self._last_scan_end
+            self._last_scan_end = scan.stamp
+            if started is None or scan.stamp - started > _REVOLUTION_MAX_S:
+                started = scan.stamp - _REVOLUTION_MAX_S  # not the one before: assume slow
+            if started >= since:
+                return scan
 
-    async def next_frame(self, timeout: Optional[float] = None) -> Frame:
+    async def next_frame(self, timeout: Optional[float] = None,
+                         since: Optional[float] = None) -> Frame:
         if self.camera is None:
             raise RobotError("no camera: robot not started")
-        return await self.camera.next_frame(timeout)
+        deadline = None if timeout is None else self.clock.now() + timeout
+        while True:
+            left = None if deadline is None else max(0.0, deadline - self.clock.now())
+            frame = await self.camera.next_frame(left)
+            if since is None or frame.stamp >= since:
+                return frame
 
     def imu_since(self, stamp: float) -> List[ImuSample]:
         if self.imu_reader is None:

@@ -51,15 +51,21 @@ class Robot(abc.ABC):
         """Stop the motors now (aborts a running primitive)."""
 
     @abc.abstractmethod
-    async def next_scan(self, timeout: Optional[float] = None) -> Scan:
+    async def next_scan(self, timeout: Optional[float] = None,
+                        since: Optional[float] = None) -> Scan:
         """The next full LiDAR revolution completed after this call.
 
-        Raises asyncio.TimeoutError after `timeout` seconds of clock time.
+        With `since` (a clock stamp), the first revolution that STARTED at or after it:
+        stop-and-go sensing passes the end of a primitive so the scan is not skewed by
+        the motion. Raises asyncio.TimeoutError after `timeout` seconds of clock time.
         """
 
     @abc.abstractmethod
-    async def next_frame(self, timeout: Optional[float] = None) -> Frame:
-        """The newest camera frame captured after this call (older ones are dropped)."""
+    async def next_frame(self, timeout: Optional[float] = None,
+                         since: Optional[float] = None) -> Frame:
+        """The newest camera frame captured after this call (older ones are dropped).
+
+        With `since`, the first frame captured at or after that clock stamp."""
 
     @abc.abstractmethod
     def imu_since(self, stamp: float) -> List[ImuSample]:

@@ -9,8 +9,13 @@ samples at hardware.imu.rate_hz into a bounded buffer. ``next_scan`` / ``next_fr
 wait on the clock for the next completion, so with the default ``VirtualClock(auto=True)``
 an episode runs as fast as the CPU allows and concurrent tasks share one time line.
 
-The world is moved when a primitive ends (observers during the motion see the start
-pose); ``stop()`` aborts a running primitive: the robot then travels the part of the
+The world is moved when a primitive ends; a sensor reading taken while it moves is not
+hidden from the motion: a frame captured during a primitive sees the pose along the
+profile at its stamp, and a LiDAR revolution that overlaps a primitive is swept (each
+eighth of the revolution cast from the pose at its time), as a real spinning LiDAR on a
+moving robot is. ``next_scan(since=t)`` / ``next_frame(since=t)`` wait for a revolution
+that started (a frame captured) at or after t, so stop-and-go sensing sees none of that.
+``stop()`` aborts a running primitive: the robot then travels the part of the
 profile that elapsed and the result is ABORTED. Frames carry the camera model's
 detections; images are rendered only with ``render=True`` (the fast path skips them).
 """
@@ -42,6 +47,7 @@ STALL_DETECT_S = 0.25    # firmware's stall detection after the wheels stop turn
 FORWARD_ACCEL = 0.6      # m/s^2 (firmware ramp)
 TURN_ACCEL = 6.0         # rad/s^2 of the body
 IMU_BUFFER = 4096
+SWEEP_CHUNKS = 8         # a revolution overlapping a motion is cast from 8 poses
 
 
 class _Trapezoid:
@@ -143,6 +149,9 @@ class SimRobot(Robot):
         self._imu_n = 0            # samples written in total (ring index = n % size)
         self._imu_next = 0         # index k of the next sample, stamp k * imu_period
         self._fwd = _Trapezoid(s.nav.forward_step, s.sim.forward_speed, FORWARD_ACCEL)
+        # The last (or running) motion: (t_move_start, t_move_end, start, end, profile,
+        # fraction), for sensor readings taken while the robot moved.
+        self._motion: Optional[tuple] = None
 
     # --- lifecycle -------------------------------------------------------------------
 
@@ -223,6 +232,8 @@ class SimRobot(Robot):
         self._moving = True
         self._abort = False
         self._motion_t0 = t0
+        t_stop = prof.time_at(frac * prof.total) if blocked else prof.duration
+        self._motion = (t0 + LATENCY_S, t0 + LATENCY_S + t_stop, start, planned, prof, frac)
         outcome = Outcome.BLOCKED if blocked else Outcome.DONE
         try:
             self._sleep_task = asyncio.ensure_future(self.clock.sleep(duration))
@@ -245,6 +256,8 @@ class SimRobot(Robot):
                 outcome = Outcome.ABORTED
                 duration = elapsed
                 frac = f
+                self._motion = (t0 + LATENCY_S, t0 + max(elapsed, LATENCY_S), start,
+                                planned, prof, f)
             world.set_pose(planned, check=False)
             world.bumps += 1 if blocked else 0
             world.hold()
@@ -378,27 +391,98 @@ class SimRobot(Robot):
             raise asyncio.TimeoutError()
         await self.clock.sleep(wait)
 
-    async def next_scan(self, timeout: Optional[float] = None) -> Scan:
+    def _pose_at(self, t: float) -> Pose:
+        """The true pose at clock time t (along the last motion's profile)."""
+        m = self._motion
+        if m is None or not (self._moving or self._overlaps_motion(t - 1e-9, t + 1e-9)):
+            return self.world.pose
+        ms, me, start, end, prof, frac = m
+        if t <= ms:
+            return start
+        if t >= me:
+            return end
+        total = max(frac * prof.total, 1e-12)
+        f = float(prof.position(np.array([t - ms]))[0]) / total
+        f = min(max(f, 0.0), 1.0)
+        dth = wrap_angle(end.theta - start.theta)
+        return Pose(start.x + f * (end.x - start.x), start.y + f * (end.y - start.y),
+                    wrap_angle(start.theta + f * dth))
+
+    def _overlaps_motion(self, t0: float, t1: float) -> bool:
+        m = self._motion
+        return m is not None and t0 < m[1] and t1 > m[0] and m[2] != m[3]
+
+    def _in_sweep(self, t: float) -> Pose:
+        """Pose at t for a beam of a revolution known to overlap the last motion."""
+        ms, me, start, end = self._motion[:4]
+        if t <= ms:
+            return start
+        if t >= me:
+            return end
+        return self._pose_at(t)
+
+    def _cast_from(self, pose: Pose, stamp: float) -> Scan:
+        world = self.world
+        saved = world._pose  # a sensor reading, not a teleport: keep the motion state
+        world._pose = pose
+        try:
+            return world.lidar_scan(stamp)
+        finally:
+            world._pose = saved
+
+    def _swept_scan(self, t: float) -> Scan:
+        """A revolution ending at t that overlapped a motion: each angular sector is cast
+        from the pose at the time the beam swept it."""
+        period = self.scan_period
+        parts = []
+        first = None
+        for j in range(SWEEP_CHUNKS):
+            tj = t - period + (j + 0.5) * period / SWEEP_CHUNKS
+            sc = self._cast_from(self._in_sweep(tj), t)
+            first = first or sc
+            lo, hi = 2.0 * math.pi * j / SWEEP_CHUNKS, 2.0 * math.pi * (j + 1) / SWEEP_CHUNKS
+            sel = (sc.angles >= lo) & (sc.angles < hi)
+            parts.append((sc.angles[sel], sc.ranges[sel], sc.quality[sel]))
+        return Scan(stamp=t, angles=np.concatenate([p[0] for p in parts]),
+                    ranges=np.concatenate([p[1] for p in parts]),
+                    quality=np.concatenate([p[2] for p in parts]),
+                    range_min=first.range_min, range_max=first.range_max)
+
+    async def next_scan(self, timeout: Optional[float] = None,
+                        since: Optional[float] = None) -> Scan:
         self._check_open()
         now = self.clock.now()
         k = math.floor(now / self.scan_period + 1e-9) + 1
+        if since is not None:  # the revolution (k - 1) * period .. k * period starts >= since
+            k = max(k, int(math.ceil(float(since) / self.scan_period - 1e-9)) + 1)
         t = k * self.scan_period
         await self._wait_until(t, timeout)
         self._check_open()
         self._scans += 1
-        return self.world.lidar_scan(t)
+        if self._overlaps_motion(t - self.scan_period, t):
+            return self._swept_scan(t)
+        return self._cast_from(self._pose_at(t), t)
 
-    async def next_frame(self, timeout: Optional[float] = None) -> Frame:
+    async def next_frame(self, timeout: Optional[float] = None,
+                         since: Optional[float] = None) -> Frame:
         self._check_open()
         now = self.clock.now()
         k = math.floor(now / self.frame_period + 1e-9) + 1
+        if since is not None:
+            k = max(k, int(math.ceil(float(since) / self.frame_period - 1e-9)))
         t = k * self.frame_period
         await self._wait_until(t, timeout)
         self._check_open()
         self._frame_seq += 1
-        image = self.world.render_frame() if self.render else None
-        return Frame(stamp=t, image=image, seq=self._frame_seq,
-                     detections=tuple(self.world.detections(t)))
+        world = self.world
+        saved = world._pose
+        world._pose = self._pose_at(t)  # mid-motion frames see the pose at their stamp
+        try:
+            image = world.render_frame() if self.render else None
+            dets = tuple(world.detections(t))
+        finally:
+            world._pose = saved
+        return Frame(stamp=t, image=image, seq=self._frame_seq, detections=dets)
 
     def health(self) -> dict:
         w = self.world

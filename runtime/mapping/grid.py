@@ -464,3 +464,55 @@ class SemanticGrid:
         g._labels = {str(l): i for i, l in enumerate(data["labels"])}
         g.last_stamp = float(data.get("last_stamp", 0.0))
         return g
+
+    # --- obstacles the LiDAR cannot see (bumps, stalls; used by runtime/nav) ------------
+
+    def mark_blocked(self, x: float, y: float, radius: float, stamp: float) -> int:
+        """Mark the disc of `radius` m around world (x, y) occupied: a bump or a stall
+        found an obstacle there that the scan plane misses (too low, or overhanging).
+        The mark is re-asserted after every scan (reassert_marks) so free-space beams
+        passing over the obstacle do not erase it. Returns the cells marked."""
+        for v in (x, y, radius, stamp):
+            if not math.isfinite(float(v)):
+                raise ValueError("mark_blocked needs finite x, y, radius and stamp, got %r"
+                                 % ((x, y, radius, stamp),))
+        if radius <= 0:
+            raise ValueError("mark_blocked radius must be > 0 m, got %r" % (radius,))
+        marks = self.__dict__.setdefault("_blocked_marks", [])
+        marks.append((float(x), float(y), float(radius), float(stamp)))
+        return self._assert_mark(float(x), float(y), float(radius))
+
+    def _assert_mark(self, x: float, y: float, radius: float) -> int:
+        self.ensure_contains(x - radius, y - radius, x + radius, y + radius)
+        cr = (y - self._origin[1]) / self.resolution
+        cc = (x - self._origin[0]) / self.resolution
+        rc = max(radius / self.resolution, 0.5)
+        h, w = self.shape
+        r0, r1 = max(0, int(math.floor(cr - rc))), min(h, int(math.ceil(cr + rc)) + 1)
+        c0, c1 = max(0, int(math.floor(cc - rc))), min(w, int(math.ceil(cc + rc)) + 1)
+        if r0 >= r1 or c0 >= c1:
+            return 0
+        rr, kk = np.mgrid[r0:r1, c0:c1]
+        disc = (rr + 0.5 - cr) ** 2 + (kk + 0.5 - cc) ** 2 <= rc * rc
+        sub = self.logodds[r0:r1, c0:c1]
+        changed = disc & (sub < np.float32(self.cfg.l_max))
+        sub[disc] = np.float32(self.cfg.l_max)
+        if changed.any():
+            self.version += 1
+        return int(disc.sum())
+
+    def reassert_marks(self, stamp: float, hold_s: float) -> int:
+        """Re-mark every blocked disc younger than `hold_s` seconds at `stamp`; older
+        marks are forgotten (the obstacle may have been moved away: the next scans and
+        bumps decide). Returns the marks still held."""
+        marks = self.__dict__.get("_blocked_marks", [])
+        keep = [m for m in marks if stamp - m[3] <= hold_s]
+        self.__dict__["_blocked_marks"] = keep
+        for x, y, r, _ in keep:
+            self._assert_mark(x, y, r)
+        return len(keep)
+
+    @property
+    def blocked_marks(self) -> List[Tuple[float, float, float, float]]:
+        """(x, y, radius, stamp) of the bump / stall marks held."""
+        return list(self.__dict__.get("_blocked_marks", []))

@@ -18,3 +18,9 @@ robot's declaration; the evaluation judges it afterwards. Variants are settings,
 nav.relay_policy, nav.explore_policy, nav.dynamic_replan, introspection.enabled (see
 runtime/config.py NavConfig).
 """
+
+from runtime.nav.episode import NavEpisode, warm_up  # noqa: E402
+from runtime.nav.result import EpisodeResult  # noqa: E402
+from runtime.nav.trace import TraceWriter  # noqa: E402
+
+__all__ = ["NavEpisode", "EpisodeResult", "TraceWriter", "warm_up"]

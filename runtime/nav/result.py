@@ -32,3 +32,9 @@ class EpisodeResult:
     detail: str = ""                       # one line: why it ended
     wall_s: Dict[str, float] = field(default_factory=dict)  # CPU time per component
     steps: int = 0                         # loop iterations (decisions)
+    # Added by the loop (runtime/nav/episode.py); robot-side figures for the evaluation.
+    pose_sigma: float = 0.0                # PoseTracker's final sigma_xy (m)
+    slips: int = 0                         # primitives whose gyro disagreed (slip caught)
+    bumps: int = 0                         # blocked / stalled primitives
+    dstar_repairs: int = 0                 # D* Lite plans repaired (not rebuilt) after a map change
+    scan_matches: int = 0                  # accepted scan-match corrections

@@ -1,0 +1,138 @@
+"""Camera coverage: which mapped cells the camera has really looked at.
+
+The LiDAR maps a room in one revolution, but the detector only finds the goal where the
+camera looked, close enough for the object to be a usable box. A cell counts as looked at
+by a frame when it lies inside the camera's horizontal field of view, within the look
+range, and not behind the first LiDAR return along its bearing. Exploration chases
+free cells nobody looked at yet, not only the LiDAR's unknown frontier.
+
+The array is aligned with the SemanticGrid and follows it when the grid grows.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Optional, Tuple
+
+import numpy as np
+
+from runtime.types import Pose, Scan
+
+
+class CameraCoverage:
+    def __init__(self, grid: Any, hfov: float, look_range: float, min_range: float = 0.2,
+                 lidar_yaw: float = math.pi) -> None:
+        self.grid = grid
+        self.hfov = float(hfov)
+        self.look_range = float(look_range)
+        self.min_range = float(min_range)
+        self.lidar_yaw = float(lidar_yaw)
+        self._origin = grid.origin
+        self.looked = np.zeros(grid.shape, np.uint16)
+
+    def _follow(self) -> None:
+        """Re-align after the grid grew (its origin moved by whole cells)."""
+        g = self.grid
+        if g.shape == self.looked.shape and g.origin == self._origin:
+            return
+        res = g.resolution
+        dc = int(round((self._origin[0] - g.origin[0]) / res))
+        dr = int(round((self._origin[1] - g.origin[1]) / res))
+        out = np.zeros(g.shape, np.uint16)
+        h, w = self.looked.shape
+        out[dr:dr + h, dc:dc + w] = self.looked
+        self.looked = out
+        self._origin = g.origin
+
+    def array(self) -> np.ndarray:
+        self._follow()
+        return self.looked
+
+    def record(self, camera_pose: Pose, scan: Optional[Scan],
+               lidar_pose: Optional[Pose] = None) -> int:
+        """Count the cells the frame taken from camera_pose looked at; returns them."""
+        w = self._wedge(camera_pose, scan, lidar_pose)
+        if w is None:
+            return 0
+        r0, c0, ok = w
+        sub = self.looked[r0:r0 + ok.shape[0], c0:c0 + ok.shape[1]]
+        sub[ok] = np.minimum(sub[ok] + 1, 60000)
+        return int(ok.sum())
+
+    def unlooked_in_view(self, camera_pose: Pose, scan: Optional[Scan],
+                         lidar_pose: Optional[Pose] = None) -> float:
+        """m^2 of free floor nobody looked at that a frame from camera_pose would cover."""
+        w = self._wedge(camera_pose, scan, lidar_pose)
+        if w is None:
+            return 0.0
+        r0, c0, ok = w
+        hh, ww = ok.shape
+        new = ok & (self.looked[r0:r0 + hh, c0:c0 + ww] == 0) & \
+            self.grid.free()[r0:r0 + hh, c0:c0 + ww]
+        return float(new.sum()) * self.grid.resolution ** 2
+
+    def _wedge(self, camera_pose: Pose, scan: Optional[Scan], lidar_pose: Optional[Pose]):
+        self._follow()
+        g = self.grid
+        res = g.resolution
+        R = self.look_range
+        r0, c0 = g.world_to_cell(camera_pose.x - R, camera_pose.y - R)
+        r1, c1 = g.world_to_cell(camera_pose.x + R, camera_pose.y + R)
+        h, w = g.shape
+        r0, c0 = max(0, r0), max(0, c0)
+        r1, c1 = min(h - 1, r1), min(w - 1, c1)
+        if r0 > r1 or c0 > c1:
+            return None
+        rows = np.arange(r0, r1 + 1)
+        cols = np.arange(c0, c1 + 1)
+        ys = g.origin[1] + (rows + 0.5) * res
+        xs = g.origin[0] + (cols + 0.5) * res
+        dx = xs[None, :] - camera_pose.x
+        dy = ys[:, None] - camera_pose.y
+        dist = np.hypot(dx, dy)
+        bearing = np.arctan2(dy, dx)
+        rel = (bearing - camera_pose.theta + math.pi) % (2 * math.pi) - math.pi
+        ok = (np.abs(rel) <= 0.5 * self.hfov) & (dist <= R) & (dist >= self.min_range)
+        if scan is not None and lidar_pose is not None:
+            free = free_range_at(scan, lidar_pose, bearing, camera_pose)
+            ok &= dist <= free + 0.5 * res
+        return r0, c0, ok
+
+
+def free_range_at(scan: Scan, lidar_pose: Pose, bearing: np.ndarray,
+                  viewer: Pose) -> np.ndarray:
+    """Distance from `viewer` to the first LiDAR return along world bearings (inf where the
+    beam had no return; the LiDAR and camera are a few cm apart, which is ignored)."""
+    a = np.asarray(scan.angles, np.float64) + lidar_pose.theta
+    r = np.where(scan.valid & (np.asarray(scan.quality) > 0),
+                 np.asarray(scan.ranges, np.float64), np.inf)
+    a = (a + math.pi) % (2 * math.pi) - math.pi
+    order = np.argsort(a)
+    a, r = a[order], r[order]
+    if a.size == 0:
+        return np.full(np.shape(bearing), np.inf)
+    b = np.asarray(bearing)
+    k = np.searchsorted(a, b)
+    k0 = np.clip(k - 1, 0, a.size - 1)
+    k1 = np.clip(k, 0, a.size - 1)
+    # the two beams around the bearing: the nearer return wins (an occluder's edge)
+    return np.minimum(r[k0], r[k1])
+
+
+def box_sum(mask: np.ndarray, radius: int) -> np.ndarray:
+    """Count of True cells in the (2 radius + 1)^2 window around every cell."""
+    m = np.asarray(mask, np.int32)
+    ii = np.zeros((m.shape[0] + 1, m.shape[1] + 1), np.int64)
+    ii[1:, 1:] = m.cumsum(0).cumsum(1)
+    h, w = m.shape
+    r = np.arange(h)
+    c = np.arange(w)
+    ra, rb = np.clip(r - radius, 0, h), np.clip(r + radius + 1, 0, h)
+    ca, cb = np.clip(c - radius, 0, w), np.clip(c + radius + 1, 0, w)
+    return (ii[rb][:, cb] - ii[ra][:, cb] - ii[rb][:, ca] + ii[ra][:, ca])
+
+
+def hfov_of(settings: Any) -> Tuple[float, float]:
+    """(horizontal, vertical) field of view of the configured camera, radians."""
+    cam = settings.robot.camera
+    hw = settings.hardware.camera
+    return (2.0 * math.atan(0.5 * hw.width / cam.fx), 2.0 * math.atan(0.5 * hw.height / cam.fy))

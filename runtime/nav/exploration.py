@@ -1,0 +1,159 @@
+"""Where to explore next (nav.explore_policy).
+
+semantic (default): every reachable free cell (on a 3-cell lattice) is a candidate
+    viewpoint. Its utility is information per primitive,
+        gain x (1 + W_PRIOR x prior) / (path / forward_step + COST_OFFSET)
+    with gain the floor within GAIN_RADIUS the camera has not looked at plus half the
+    unknown area there (m^2, the information the next views can add), path the distance
+    the robot must drive (path_field, not Euclidean) and prior the co-occurrence of what
+    the scene graph saw near the candidate with the goal (P(goal | label) x confidence,
+    within PRIOR_RADIUS). Turning in place is a candidate too: the unlooked floor the
+    camera would cover at each other heading, per rotation. Candidates that failed (no
+    path, no progress) are blacklisted with a radius.
+nearest: the LiDAR frontier cell (free next to unknown) nearest by path, no semantics.
+random-walk: no goal: a collision-avoiding random walk (the primitive is chosen here).
+"""
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from runtime.nav.coverage import box_sum
+
+POLICIES = ("semantic", "nearest", "random-walk")
+GAIN_RADIUS = 1.2      # m
+COST_OFFSET = 6.0      # primitives: turning towards a far goal and settling cost this
+W_PRIOR = 3.0
+PRIOR_RADIUS = 2.0     # m
+MIN_GAIN = 1.0         # m^2: less than this is not worth driving to
+MIN_TURN_GAIN = 0.5    # m^2 a turn in place must uncover
+LATTICE = 3            # candidate every 3rd cell
+
+
+@dataclass
+class ExploreGoal:
+    cell: Tuple[int, int]
+    xy: Tuple[float, float]
+    utility: float
+    gain: float
+    path: float
+    prior: float
+    kind: str
+    alternatives: List[Dict[str, Any]] = field(default_factory=list)
+    turn: float = 0.0          # kind "turn": rotate by this instead of driving
+
+
+class Explorer:
+    def __init__(self, policy: str, rng: Optional[random.Random] = None) -> None:
+        if policy not in POLICIES:
+            raise ValueError("nav.explore_policy: got %r, expected one of %s"
+                             % (policy, ", ".join(POLICIES)))
+        self.policy = policy
+        self.rng = rng or random.Random(0)
+        self.blacklist: List[Tuple[float, float, float]] = []   # (x, y, radius)
+
+    def forbid(self, xy: Tuple[float, float], radius: float = 0.5) -> None:
+        self.blacklist.append((float(xy[0]), float(xy[1]), float(radius)))
+
+    def _allowed(self, grid: Any, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        ok = np.ones(rows.shape, bool)
+        if not self.blacklist:
+            return ok
+        xs = grid.origin[0] + (cols + 0.5) * grid.resolution
+        ys = grid.origin[1] + (rows + 0.5) * grid.resolution
+        for bx, by, br in self.blacklist:
+            ok &= (xs - bx) ** 2 + (ys - by) ** 2 > br * br
+        return ok
+
+    def gain_map(self, grid: Any, looked: np.ndarray) -> np.ndarray:
+        """m^2 of information around every cell (unlooked free + half the unknown)."""
+        res = grid.resolution
+        r = max(1, int(round(GAIN_RADIUS / res)))
+        free = grid.free()
+        unknown = grid.unknown()
+        return (box_sum(free & (looked == 0), r) + 0.5 * box_sum(unknown, r)) * res * res
+
+    def choose(self, grid: Any, looked: np.ndarray, dist: np.ndarray, robot_xy,
+               prior_at: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,
+               step: float = 0.10, turns: Sequence[Tuple[float, float, int]] = ()
+               ) -> Optional[ExploreGoal]:
+        """turns: (angle, unlooked m^2 the camera would see there, rotations needed)."""
+        if self.policy == "nearest":
+            return self._nearest(grid, dist)
+        if self.policy != "semantic":
+            return None
+        res = grid.resolution
+        gain = self.gain_map(grid, looked)
+        free = grid.free()
+        h, w = grid.shape
+        mask = free & np.isfinite(dist) & (dist > 0.3)
+        lat = np.zeros((h, w), bool)
+        lat[::LATTICE, ::LATTICE] = True
+        mask &= lat & (gain >= MIN_GAIN)
+        rows, cols = np.nonzero(mask)
+        ok = self._allowed(grid, rows, cols)
+        rows, cols = rows[ok], cols[ok]
+        best: Optional[ExploreGoal] = None
+        alts: List[Dict[str, Any]] = []
+        if rows.size:
+            g = gain[rows, cols]
+            d = dist[rows, cols]
+            xs = grid.origin[0] + (cols + 0.5) * res
+            ys = grid.origin[1] + (rows + 0.5) * res
+            pr = prior_at(xs, ys) if prior_at is not None else np.zeros(rows.size)
+            util = g * (1.0 + W_PRIOR * pr) / (d / step + COST_OFFSET)
+            order = np.argsort(-util)
+            k = int(order[0])
+            alts = [{"xy": [round(float(xs[j]), 2), round(float(ys[j]), 2)],
+                     "utility": round(float(util[j]), 3), "gain_m2": round(float(g[j]), 2),
+                     "path_m": round(float(d[j]), 2), "prior": round(float(pr[j]), 3)}
+                    for j in order[:5].tolist()]
+            best = ExploreGoal((int(rows[k]), int(cols[k])), (float(xs[k]), float(ys[k])),
+                               float(util[k]), float(g[k]), float(d[k]), float(pr[k]),
+                               "view", alts)
+        for angle, tg, n in turns:
+            if tg < MIN_TURN_GAIN:
+                continue
+            tu = tg / (float(n) + 1.0)   # the rotation(s), then one frame's worth
+            alts.append({"turn_deg": round(math.degrees(angle)), "utility": round(tu, 3),
+                         "gain_m2": round(tg, 2)})
+            if best is None or tu > best.utility:
+                here = grid.world_to_cell(*robot_xy)
+                best = ExploreGoal(here, (float(robot_xy[0]), float(robot_xy[1])), tu, tg,
+                                   0.0, 0.0, "turn", alts, angle)
+        return best
+
+    def utility_of(self, grid: Any, looked: np.ndarray, dist: np.ndarray, goal: ExploreGoal,
+                   prior: float = 0.0, step: float = 0.10) -> float:
+        """The current utility of a goal chosen earlier (for hysteresis)."""
+        r, c = goal.cell
+        if not grid.in_bounds(goal.cell) or not math.isfinite(dist[r, c]):
+            return 0.0
+        gain = float(self.gain_map(grid, looked)[r, c])
+        if gain < MIN_GAIN:
+            return 0.0
+        return gain * (1.0 + W_PRIOR * prior) / (float(dist[r, c]) / step + COST_OFFSET)
+
+    def _nearest(self, grid: Any, dist: np.ndarray) -> Optional[ExploreGoal]:
+        best = None
+        for f in grid.frontiers():
+            cells = f.cells
+            d = dist[cells[:, 0], cells[:, 1]]
+            ok = np.isfinite(d) & (d > 0.3) & self._allowed(grid, cells[:, 0], cells[:, 1])
+            if not ok.any():
+                continue
+            j = int(np.argmin(np.where(ok, d, np.inf)))
+            if best is None or d[j] < best[0]:
+                best = (float(d[j]), (int(cells[j, 0]), int(cells[j, 1])))
+        if best is None:
+            return None
+        xy = grid.cell_to_world(*best[1])
+        return ExploreGoal(best[1], xy, -best[0], 0.0, best[0], 0.0, "frontier")
+
+    def random_walk_turn(self) -> int:
+        """-1 or +1: which way the random walk turns when it must."""
+        return -1 if self.rng.random() < 0.5 else 1

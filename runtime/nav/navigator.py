@@ -1,0 +1,268 @@
+"""The Navigator: an explicit state machine that picks what the robot does next.
+
+States (each decision names one and says why):
+  look_around   rotate in place to survey (at start, on reaching a relay)
+  approach      the goal was seen: drive to within the approach radius of its estimate
+  face          near the goal: turn so the camera looks at it (verification)
+  declare       the stop rule holds: stop and declare success
+  go_to_relay   head for a relay anchor the relay policy chose
+  explore       head for the exploration goal (or take a random-walk step)
+  recover       back off after repeated bumps / stalls, apply an introspection repair
+  give_up       nothing left to explore or try
+
+Hysteresis: a relay or exploration goal is kept until it is reached, fails, loses most of
+its value, or a new candidate beats it by SWITCH_FACTOR; the approach is kept while the
+goal hypothesis lives. The navigator only decides; the episode executes and senses.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from runtime.nav import stop_rule
+from runtime.nav.exploration import ExploreGoal
+from runtime.nav.relay_policy import RelayChoice
+from runtime.nav.target_memory import Hypothesis
+
+LOOK_AROUND = "look_around"
+APPROACH = "approach"
+FACE = "face"
+DECLARE = "declare"
+GO_TO_RELAY = "go_to_relay"
+EXPLORE = "explore"
+RECOVER = "recover"
+GIVE_UP = "give_up"
+STATES = (LOOK_AROUND, APPROACH, FACE, DECLARE, GO_TO_RELAY, EXPLORE, RECOVER, GIVE_UP)
+
+SWITCH_FACTOR = 1.6      # a new exploration goal must beat the current one by this
+KEEP_FRACTION = 0.35     # drop the current goal when it keeps less of its utility
+REACHED_M = 0.25         # an exploration goal this close is reached
+RELAY_REACHED_M = 1.0    # within this of a relay anchor: reached, look around
+GOAL_STEP_LIMIT = 80     # primitives towards one goal without reaching it: it failed
+FACE_TOLERANCE = 0.30    # fraction of the horizontal fov off-axis that still counts faced
+VERIFY_FRAMES = 3        # frames at the goal before a miss counts against declaring
+
+
+@dataclass
+class Decision:
+    state: str
+    reason: str
+    goal_cell: Optional[Tuple[int, int]] = None
+    goal_xy: Optional[Tuple[float, float]] = None
+    face_xy: Optional[Tuple[float, float]] = None      # turn towards this (face / look)
+    rotate: float = 0.0                                # look_around: rotate by this
+    alternatives: List[Dict[str, Any]] = field(default_factory=list)
+    target: Optional[str] = None                       # what the goal is (label / kind)
+
+
+class Navigator:
+    def __init__(self, settings: Any, explorer: Any, relays: Any, memory: Any,
+                 hfov: float) -> None:
+        self.settings = settings
+        self.nav = settings.nav
+        self.explorer = explorer
+        self.relays = relays
+        self.memory = memory
+        self.hfov = hfov
+        self.state = LOOK_AROUND
+        self.look_left = self._look_count()
+        self.explore_goal: Optional[ExploreGoal] = None
+        self.explore_value0 = 0.0
+        self.relay: Optional[RelayChoice] = None
+        self.goal_steps = 0               # primitives spent on the current goal
+        self.verify_frames = 0
+        self.approach_failures: Dict[int, int] = {}
+        self.recover_left = 0
+
+    def _look_count(self) -> int:
+        step = self.nav.look_step_deg
+        return max(0, int(round(360.0 / step)) - 1)
+
+    def start_look_around(self) -> None:
+        self.state = LOOK_AROUND
+        self.look_left = self._look_count()
+
+    def start_recover(self) -> None:
+        self.state = RECOVER
+        self.recover_left = 1
+
+    def spent(self) -> None:
+        """One primitive was executed towards the current goal."""
+        self.goal_steps += 1
+
+    def _new_goal(self) -> None:
+        self.goal_steps = 0
+
+    # --- the decision -------------------------------------------------------------
+
+    def decide(self, ctx: Any) -> Decision:
+        pose = ctx.pose
+        h = self.memory.best()
+        if self.state == RECOVER and self.recover_left > 0:
+            self.recover_left -= 1
+            return Decision(RECOVER, "back off after repeated failed primitives",
+                            rotate=math.pi)
+        if h is not None:
+            d = self._goal_decision(ctx, h)
+            if d is not None:
+                return d
+        self.verify_frames = 0
+        if self.state == LOOK_AROUND and self.look_left > 0:
+            self.look_left -= 1
+            return Decision(LOOK_AROUND, "survey: %d view(s) left" % self.look_left,
+                            rotate=math.radians(self.nav.look_step_deg))
+        # a relay in progress (hysteresis: kept until reached or failed)
+        if self.relay is not None:
+            r = self.relay
+            dist = math.hypot(r.xy[0] - pose.x, r.xy[1] - pose.y)
+            at_cell = math.hypot(*(np.subtract(ctx.grid.cell_to_world(*r.cell),
+                                               (pose.x, pose.y))))
+            if dist <= RELAY_REACHED_M or at_cell <= REACHED_M:
+                self.relays.reached(r)
+                ctx.visit(r.label, "reached", r.xy)
+                self.relay = None
+                self.start_look_around()
+                self.look_left = max(0, self.look_left - 1)
+                return Decision(LOOK_AROUND, "reached relay %s: look around" % r.label,
+                                rotate=math.radians(self.nav.look_step_deg), target=r.label)
+            if self.goal_steps > GOAL_STEP_LIMIT or not math.isfinite(
+                    float(ctx.dist[r.cell])):
+                self.relays.unreachable(r)
+                ctx.visit(r.label, "unreachable", r.xy)
+                self.relay = None
+            else:
+                return Decision(GO_TO_RELAY, "continue to relay %s (%s)" % (r.label, r.reason),
+                                r.cell, r.xy, target=r.label)
+        choice = self.relays.choose(ctx.grid, (pose.x, pose.y), ctx.dist, ctx.view_gain)
+        if choice is not None:
+            self.relay = choice
+            self._new_goal()
+            self.explore_goal = None
+            self.state = GO_TO_RELAY
+            return Decision(GO_TO_RELAY, "relay %s: %s" % (choice.label, choice.reason),
+                            choice.cell, choice.xy, alternatives=choice.alternatives,
+                            target=choice.label)
+        return self._explore(ctx)
+
+    def _goal_decision(self, ctx: Any, h: Hypothesis) -> Optional[Decision]:
+        pose = ctx.pose
+        v = stop_rule.verdict(h, pose, ctx.pose_sigma, self.nav.success_radius)
+        r = stop_rule.approach_radius(self.nav.success_radius, h, ctx.pose_sigma)
+        if v.distance <= r:
+            bearing = math.atan2(h.y - pose.y, h.x - pose.x)
+            off = (bearing - pose.theta + math.pi) % (2 * math.pi) - math.pi
+            if abs(off) > FACE_TOLERANCE * self.hfov:
+                self.state = FACE
+                return Decision(FACE, "near the goal (%.2f m): turn to face it (%.0f deg)"
+                                % (v.distance, math.degrees(off)), face_xy=h.xy,
+                                target=self.memory.goal)
+            if v.declare:
+                self.state = DECLARE
+                return Decision(DECLARE, v.reason, goal_xy=h.xy, target=self.memory.goal)
+            # faced but not grounded: look again (frames cost no primitive)
+            self.verify_frames += 1
+            if self.verify_frames <= VERIFY_FRAMES:
+                return Decision(FACE, "facing the goal, not grounded yet (%s): look again"
+                                % v.reason, face_xy=h.xy, target=self.memory.goal)
+            self.memory.forget(h.id)
+            self.verify_frames = 0
+            return None
+        # approach: the reachable cell within the radius nearest by path
+        cell = ctx.cell_near(h.xy, r)
+        if cell is None:
+            n = self.approach_failures.get(h.id, 0) + 1
+            self.approach_failures[h.id] = n
+            if n >= 3:
+                self.memory.forget(h.id)
+            return None
+        if self.state != APPROACH:
+            self._new_goal()
+        self.state = APPROACH
+        self.relay = None
+        self.explore_goal = None
+        return Decision(APPROACH, "goal seen (%d hits, conf %.2f, sigma %.2f m) %.2f m away: "
+                        "approach to <= %.2f m" % (h.hits, h.confidence, h.sigma, v.distance, r),
+                        cell, ctx.grid.cell_to_world(*cell), face_xy=h.xy,
+                        target=self.memory.goal)
+
+    def _explore(self, ctx: Any) -> Decision:
+        pose = ctx.pose
+        if self.explorer.policy == "random-walk":
+            self.state = EXPLORE
+            return Decision(EXPLORE, "random walk", target="random-walk")
+        cur = self.explore_goal
+        keep = None
+        if cur is not None:
+            reached = math.hypot(cur.xy[0] - pose.x, cur.xy[1] - pose.y) <= REACHED_M
+            if reached:
+                self.explorer.forbid(cur.xy, 0.3)
+            elif self.goal_steps > GOAL_STEP_LIMIT:
+                self.explorer.forbid(cur.xy, 0.5)
+            else:
+                if self.explorer.policy == "nearest":
+                    st = ctx.grid.state()
+                    still = bool(_is_frontier(st, cur.cell)) and np.isfinite(ctx.dist[cur.cell])
+                    keep = cur if still else None
+                else:
+                    u = self.explorer.utility_of(ctx.grid, ctx.looked, ctx.dist, cur,
+                                                 cur.prior)
+                    if u >= KEEP_FRACTION * self.explore_value0:
+                        keep = cur
+                        cur_u = u
+        new = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
+                                   ctx.prior_at, self.nav.forward_step, ctx.turns())
+        if keep is not None and new is not None and self.explorer.policy == "semantic":
+            if new.utility > SWITCH_FACTOR * cur_u and new.cell != keep.cell:
+                keep = None
+        if keep is not None:
+            self.state = EXPLORE
+            return Decision(EXPLORE, "continue exploring towards (%.1f, %.1f)" % keep.xy,
+                            keep.cell, keep.xy, target=keep.kind)
+        if new is None:
+            self.state = GIVE_UP
+            return Decision(GIVE_UP, "nothing left to explore: no reachable %s"
+                            % ("frontier" if self.explorer.policy == "nearest" else
+                               "unseen floor or frontier"))
+        if new.kind == "turn":
+            self.state = EXPLORE
+            return Decision(EXPLORE, "turn %+.0f deg to look at %.1f m2 of unseen floor"
+                            % (math.degrees(new.turn), new.gain), rotate=new.turn,
+                            alternatives=new.alternatives, target="turn")
+        self.explore_goal = new
+        self.explore_value0 = new.utility
+        self._new_goal()
+        self.state = EXPLORE
+        return Decision(EXPLORE, "explore (%.1f, %.1f): gain %.1f m2, path %.1f m, prior %.2f"
+                        % (new.xy + (new.gain, new.path, new.prior)), new.cell, new.xy,
+                        alternatives=new.alternatives, target=new.kind)
+
+    def goal_failed(self, decision: Decision) -> None:
+        """The planner found no way to the decision's goal: never choose it again."""
+        if decision.state == EXPLORE and self.explore_goal is not None:
+            self.explorer.forbid(self.explore_goal.xy, 0.5)
+            self.explore_goal = None
+        elif decision.state == GO_TO_RELAY and self.relay is not None:
+            self.relays.unreachable(self.relay)
+            self.relay = None
+        elif decision.state == APPROACH:
+            h = self.memory.best()
+            if h is not None:
+                n = self.approach_failures.get(h.id, 0) + 1
+                self.approach_failures[h.id] = n
+                if n >= 3:
+                    self.memory.forget(h.id)
+
+
+def _is_frontier(state: np.ndarray, cell: Tuple[int, int]) -> bool:
+    r, c = cell
+    h, w = state.shape
+    if state[r, c] != 1:
+        return False
+    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        rr, cc = r + dr, c + dc
+        if 0 <= rr < h and 0 <= cc < w and state[rr, cc] == 0:
+            return True
+    return False

@@ -1,0 +1,53 @@
+"""When may the robot declare success? (The evaluation judges it afterwards.)
+
+Only when the goal hypothesis is grounded confidently (seen in at least two frames, since
+one frame can carry a look-alike label, and not contradicted since), and the robot stands within the success radius
+of its estimated centre with room to spare for both uncertainties: the estimate's sigma
+and the robot's own pose sigma, each counted twice, plus a fixed margin for a large object
+seen by its face (its centre lies behind the face the LiDAR ranged).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+from runtime.nav.target_memory import Hypothesis
+from runtime.types import Pose
+
+MIN_HITS = 2
+MIN_CONFIDENCE = 0.5
+FACE_MARGIN = 0.15
+
+
+def approach_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> float:
+    """Distance to the estimated centre the approach aims within."""
+    slack = FACE_MARGIN + 2.0 * h.sigma + 2.0 * pose_sigma
+    return max(0.25, min(success_radius - slack, 0.8 * success_radius))
+
+
+def grounded(h: Optional[Hypothesis]) -> bool:
+    return h is not None and h.confidence >= MIN_CONFIDENCE and h.hits >= MIN_HITS
+
+
+@dataclass(frozen=True)
+class StopVerdict:
+    declare: bool
+    reason: str
+    distance: float
+
+
+def verdict(h: Optional[Hypothesis], pose: Pose, pose_sigma: float,
+            success_radius: float) -> StopVerdict:
+    if h is None:
+        return StopVerdict(False, "goal not seen", math.inf)
+    d = math.hypot(h.x - pose.x, h.y - pose.y)
+    if not grounded(h):
+        return StopVerdict(False, "goal seen %d time(s), confidence %.2f: not grounded yet"
+                           % (h.hits, h.confidence), d)
+    r = approach_radius(success_radius, h, pose_sigma)
+    if d > r:
+        return StopVerdict(False, "%.2f m from the goal estimate (need <= %.2f m)" % (d, r), d)
+    return StopVerdict(True, "goal grounded (%d hits, confidence %.2f) and %.2f m from its "
+                       "estimated centre (<= %.2f m allowing sigma %.2f m and pose sigma "
+                       "%.2f m)" % (h.hits, h.confidence, d, r, h.sigma, pose_sigma), d)

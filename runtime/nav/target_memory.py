@@ -1,0 +1,172 @@
+"""Target memory: where the goal was seen, kept until there is evidence it is not there.
+
+A sighting (an ObjectObservation of the goal label) starts or strengthens a hypothesis:
+positions fuse by inverse variance, confidence by noisy-OR of the detector scores. A frame
+that does not show the goal lowers a hypothesis only when that spot was really visible
+from where the camera stood: inside the horizontal AND vertical field of view (an object
+on a table is above the view when the robot is close), within the look range, not behind
+the first LiDAR return along its bearing, and not behind furniture the scene graph knows
+(a table top hides what stands on it or behind it from a camera 12 cm above the floor).
+Anything else is "could not see it", which changes nothing.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Iterable, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from runtime.nav.coverage import free_range_at
+from runtime.types import ObjectObservation, Pose, Scan
+
+# Furniture whose top or body hides objects from a low camera (COCO names).
+OCCLUDERS = ("dining table", "bed", "couch", "chair", "desk", "refrigerator", "oven",
+             "toilet", "sink", "bench", "potted plant", "tv")
+ELEVATED_Z = 0.30        # an object centre higher than this stands on something
+ELEVATED_MIN_RANGE = 1.6  # closer than this, the support's top hides it from below
+
+
+@dataclass
+class Hypothesis:
+    id: int
+    x: float
+    y: float
+    z: float
+    sigma: float
+    confidence: float
+    hits: int = 1
+    misses: int = 0
+    best_score: float = 0.0
+    first_seen: float = 0.0
+    last_seen: float = 0.0
+    range_source: str = "lidar"
+
+    @property
+    def xy(self) -> Tuple[float, float]:
+        return (self.x, self.y)
+
+    def to_dict(self) -> dict:
+        return {"id": self.id, "x": self.x, "y": self.y, "z": self.z, "sigma": self.sigma,
+                "confidence": self.confidence, "hits": self.hits, "misses": self.misses}
+
+
+@dataclass
+class VisibilityCheck:
+    visible: bool
+    reason: str
+
+
+class TargetMemory:
+    def __init__(self, goal: str, hfov: float, vfov: float, camera_z: float,
+                 look_range: float, merge_radius: float = 0.6, miss_factor: float = 0.7,
+                 drop_below: float = 0.08) -> None:
+        self.goal = goal
+        self.hfov = float(hfov)
+        self.vfov = float(vfov)
+        self.camera_z = float(camera_z)
+        self.look_range = float(look_range)
+        self.merge_radius = float(merge_radius)
+        self.miss_factor = float(miss_factor)
+        self.drop_below = float(drop_below)
+        self.hypotheses: List[Hypothesis] = []
+        self.dropped: List[Hypothesis] = []
+        self._next = 1
+
+    def observe(self, observations: Iterable[ObjectObservation], stamp: float) -> List[int]:
+        """Fuse the goal's sightings; returns the ids of the hypotheses they hit."""
+        hit: List[int] = []
+        for o in observations:
+            if o.label != self.goal:
+                continue
+            x, y, z = (float(v) for v in o.position)
+            sig = max(float(o.sigma), 0.05)
+            best, bd = None, math.inf
+            for h in self.hypotheses:
+                d = math.hypot(h.x - x, h.y - y)
+                if d <= max(self.merge_radius, 2.0 * math.hypot(h.sigma, sig)) and d < bd:
+                    best, bd = h, d
+            if best is None:
+                best = Hypothesis(self._next, x, y, z, sig, float(o.score), 1, 0,
+                                  float(o.score), stamp, stamp, o.range_source)
+                self._next += 1
+                self.hypotheses.append(best)
+            else:
+                v0, v1 = best.sigma ** 2, sig ** 2
+                k = v0 / (v0 + v1)
+                best.x += k * (x - best.x)
+                best.y += k * (y - best.y)
+                best.z += k * (z - best.z)
+                best.sigma = max(math.sqrt(v0 * v1 / (v0 + v1)), 0.03)
+                best.confidence = 1.0 - (1.0 - best.confidence) * (1.0 - float(o.score))
+                best.hits += 1
+                best.best_score = max(best.best_score, float(o.score))
+                best.last_seen = stamp
+                if o.range_source == "lidar":
+                    best.range_source = "lidar"
+            if best.id not in hit:
+                hit.append(best.id)
+        return hit
+
+    def visibility(self, h: Hypothesis, camera: Pose, scan: Optional[Scan],
+                   lidar_pose: Optional[Pose],
+                   occluders: Sequence[Tuple[float, float]] = ()) -> VisibilityCheck:
+        """Could the camera at `camera` have seen hypothesis h (and so missed it)?"""
+        dx, dy = h.x - camera.x, h.y - camera.y
+        d = math.hypot(dx, dy)
+        if d > self.look_range:
+            return VisibilityCheck(False, "beyond the look range (%.1f m)" % d)
+        if d < 0.35:
+            return VisibilityCheck(False, "too close to frame")
+        rel = math.atan2(dy, dx) - camera.theta
+        rel = (rel + math.pi) % (2 * math.pi) - math.pi
+        if abs(rel) > 0.4 * self.hfov:  # the edges of the image truncate boxes
+            return VisibilityCheck(False, "outside the horizontal field of view")
+        if abs(math.atan2(h.z - self.camera_z, d)) > 0.4 * self.vfov:
+            return VisibilityCheck(False, "outside the vertical field of view")
+        if h.z > ELEVATED_Z and d < ELEVATED_MIN_RANGE:
+            return VisibilityCheck(False, "on a support, hidden by its top from this close")
+        if scan is not None and lidar_pose is not None:
+            free = float(free_range_at(scan, lidar_pose, np.array([math.atan2(dy, dx)]),
+                                       camera)[0])
+            if free < d - max(0.3, 2.0 * h.sigma):
+                return VisibilityCheck(False, "behind a LiDAR return at %.2f m" % free)
+        for ox, oy in occluders:
+            # furniture between the camera and the spot, near the line of sight
+            t = ((ox - camera.x) * dx + (oy - camera.y) * dy) / max(d * d, 1e-9)
+            if 0.0 < t < 1.0 and d * (1.0 - t) > 0.25:
+                px, py = camera.x + t * dx, camera.y + t * dy
+                if math.hypot(ox - px, oy - py) < 0.5:
+                    return VisibilityCheck(False, "behind furniture at (%.1f, %.1f)" % (ox, oy))
+        return VisibilityCheck(True, "in view")
+
+    def missed(self, camera: Pose, scan: Optional[Scan], lidar_pose: Optional[Pose],
+               hit_ids: Sequence[int], stamp: float,
+               occluders: Sequence[Tuple[float, float]] = ()) -> List[int]:
+        """Lower the hypotheses that were visible in this frame but not detected; drop
+        those that fall below drop_below after several such misses. Returns their ids."""
+        out = []
+        for h in list(self.hypotheses):
+            if h.id in hit_ids:
+                continue
+            if not self.visibility(h, camera, scan, lidar_pose, occluders).visible:
+                continue
+            h.confidence *= self.miss_factor
+            h.misses += 1
+            out.append(h.id)
+            if h.confidence < self.drop_below and h.misses >= 3:
+                self.hypotheses.remove(h)
+                self.dropped.append(h)
+        return out
+
+    def best(self) -> Optional[Hypothesis]:
+        if not self.hypotheses:
+            return None
+        return max(self.hypotheses, key=lambda h: (h.confidence * min(h.hits, 3), h.hits,
+                                                   -h.id))
+
+    def forget(self, hid: int) -> None:
+        for h in list(self.hypotheses):
+            if h.id == hid:
+                self.hypotheses.remove(h)
+                self.dropped.append(h)
