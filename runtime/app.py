@@ -83,19 +83,6 @@ def warm_up(settings: Any) -> Dict[str, float]:
     return out
 
 
-class TraceRing:
-    """The trace events the shell's `trace` prints: the service's own and the episode's."""
-
-    def __init__(self, keep: int) -> None:
-        self.events: Deque[Dict[str, Any]] = collections.deque(maxlen=keep)
-
-    def write(self, event: Dict[str, Any]) -> None:
-        self.events.append(dict(event))
-
-    def last(self, n: int) -> List[Dict[str, Any]]:
-        return list(self.events)[-n:] if n > 0 else []
-
-
 class App:
     def __init__(self, settings: Any, *, goal: Optional[str] = None, robot: Any = None,
                  notifier: Optional[Notifier] = None) -> None:
@@ -105,7 +92,8 @@ class App:
         self.clock = self.robot.clock
         self.notifier = notifier or Notifier()
         self.store = StateStore(state_dir(settings), settings)
-        self.trace = TraceRing(self.cfg.trace_keep)
+        from runtime.nav.trace import TraceWriter
+        self.trace = TraceWriter(keep=self.cfg.trace_keep)   # in memory; the shell reads it
         self.state = STARTING
         self.goal: Optional[str] = goal
         self.initial_goal = goal
@@ -138,8 +126,8 @@ class App:
     @property
     def pose(self) -> Pose:
         ep = self.episode
-        p = getattr(ep, "pose", None) if ep is not None else None
-        return p if isinstance(p, Pose) else self._pose
+        tracker = getattr(ep, "tracker", None)
+        return tracker.pose if tracker is not None else self._pose
 
     @property
     def busy(self) -> bool:
@@ -185,8 +173,9 @@ class App:
             raise ValueError("find needs the object's name, e.g. `find backpack`")
         if self.busy:
             raise RuntimeError("busy (%s): `stop` first" % self.state)
-        self._start_motion(self._navigate(words), NAVIGATING)
-        return "searching for %r" % words
+        episode = self._episode(words)      # a word the vocabulary does not know fails here
+        self._start_motion(self._navigate(episode), NAVIGATING)
+        return "searching for %r (label %r)" % (words, episode.goal)
 
     async def goto(self, x: float, y: float) -> str:
         if not (math.isfinite(x) and math.isfinite(y)):
@@ -210,8 +199,8 @@ class App:
             self.state = UNHEALTHY if not self.healthy else READY
         self._pose = self._pose.compose(res.odom)
         self.pose_source = "odometry"
-        self.trace.write({"event": "teleop", "primitive": str(primitive),
-                          "outcome": res.outcome.value, "detail": res.detail})
+        self.trace.write("teleop", primitive=str(primitive),
+                         outcome=res.outcome.value, detail=res.detail)
         return {"primitive": str(primitive), "outcome": res.outcome.value,
                 "odom": [round(res.odom.x, 3), round(res.odom.y, 3),
                          round(math.degrees(res.odom.theta), 1)],
@@ -318,10 +307,15 @@ class App:
         self.notifier.ready("ready: %s" % self._describe())
         log.info("ready (%s); watchdog %s", self._describe(),
                  "every %.2f s" % self.watchdog_s if self.watchdog_s else "off")
-        self.trace.write({"event": "ready", "resumed": self.resumed,
-                          "warmup": self.warmup_report})
-        if self.initial_goal:
-            await self.find(self.initial_goal)
+        self.trace.write("ready", resumed=self.resumed,
+                         warmup=self.warmup_report)
+        goal = self.initial_goal or self.goal   # --goal, else a resumed search goes on
+        if goal:
+            try:
+                await self.find(goal)
+            except (ValueError, RuntimeError) as exc:
+                log.error("goal %r not started: %s", goal, exc)
+                self.goal = None
         return 0
 
     async def _until_stop(self, fut: "asyncio.Future") -> bool:
@@ -413,7 +407,7 @@ class App:
         await loop.run_in_executor(None, self.store.ensure_dir)
         snap = await loop.run_in_executor(None, self.store.load, self.vocab, False)
         for note in snap.notes:
-            self.trace.write({"event": "state_set_aside", "detail": note})
+            self.trace.write("state_set_aside", detail=note)
         mode = self.cfg.resume
         why = ""
         if snap.empty:
@@ -430,7 +424,7 @@ class App:
                 self.saved_snapshot = snap
             self._adopt(Snapshot(), "")
             self.resumed = ""
-            self.trace.write({"event": "clean_start", "reason": why})
+            self.trace.write("clean_start", reason=why)
         else:
             self._adopt(snap, "at start" if mode == "always" else "at start (scan matches)")
 
@@ -442,7 +436,7 @@ class App:
         from runtime.mapping.frames import lidar_pose
         from runtime.mapping.scan_match import match_scan
         try:
-            scan = await self.robot.next_scan(timeout=10.0)
+            scan = await self.robot.next_scan(timeout=10.0)  # the robot has not moved
         except Exception as exc:
             return "no scan to compare with the saved map (%s)" % (exc or "timeout")
         loop = asyncio.get_running_loop()
@@ -460,7 +454,8 @@ class App:
         from runtime.mapping.grid import SemanticGrid
         from runtime.memory.layer import SymbolicLayer
         from runtime.persist import GRAPH_FILE
-        grid = snap.grid if snap.grid is not None else SemanticGrid(self.settings.mapping)
+        grid = snap.grid if snap.grid is not None else SemanticGrid(
+            self.settings.mapping, footprint_radius=self.settings.robot.radius)
         mem = dataclasses.replace(self.settings.memory, path="")
         layer = SymbolicLayer.from_settings(dataclasses.replace(self.settings, memory=mem),
                                             grid=grid, vocabulary=self.vocab)
@@ -478,7 +473,7 @@ class App:
                 ", %d objects" % len(snap.graph.nodes) if snap.graph is not None else "",
                 ", goal %r" % snap.goal if snap.goal else "")
             log.info("%s", self.resumed)
-            self.trace.write({"event": "resumed", "how": how, "goal": snap.goal})
+            self.trace.write("resumed", how=how, goal=snap.goal)
 
     # --- running ------------------------------------------------------------------------
 
@@ -490,45 +485,49 @@ class App:
         try:
             await coro
         except asyncio.CancelledError:
-            self.trace.write({"event": "cancelled", "goal": self.goal})
+            self.trace.write("cancelled", goal=self.goal)
             raise
         except Exception as exc:  # an episode's bug ends the episode, not the service
             log.exception("motion task failed")
-            self.trace.write({"event": "error", "detail": "%s: %s" % (type(exc).__name__, exc)})
+            self.trace.write("error", detail="%s: %s" % (type(exc).__name__, exc))
         finally:
+            if self.episode is not None:   # cancelled or failed: keep where it got to
+                self._pose = self.episode.tracker.pose
+                self.pose_source = "episode"
             self.episode = None
             if self.state != STOPPING:
                 self.state = READY if self.healthy else UNHEALTHY
 
-    async def _navigate(self, goal: str) -> None:
-        try:
-            from runtime.nav import NavEpisode  # type: ignore[attr-defined]
-        except ImportError:
-            self.trace.write({"event": "refused", "goal": goal,
-                              "detail": "the navigation loop (runtime.nav.NavEpisode) is "
-                              "not in this build"})
-            log.error("goal %r refused: the navigation loop (runtime.nav.NavEpisode) is not "
-                      "in this build", goal)
-            return
-        self.goal = goal
+    def _episode(self, goal: str) -> Any:
+        from runtime.nav import NavEpisode
+        from runtime.nav.pose_tracker import PoseTracker
         loop = asyncio.get_running_loop()
 
         async def offload(fn: Any, *args: Any) -> Any:
             return await loop.run_in_executor(None, fn, *args)
 
-        self.episode = NavEpisode(self.robot, self.settings, goal, symbolic=self.symbolic,
-                                  grid=self.grid, trace=self.trace, offload=offload)
-        self.trace.write({"event": "goal", "goal": goal})
+        episode = NavEpisode(self.robot, self.settings, goal, symbolic=self.symbolic,
+                             grid=self.grid, trace=self.trace, offload=offload)
+        # The map outlives episodes: the next one starts where the robot is on it, not at
+        # the origin (NavEpisode has no start-pose argument; its tracker takes one).
+        episode.tracker = PoseTracker(self.settings, start=self._pose)
+        return episode
+
+    async def _navigate(self, episode: Any) -> None:
+        goal = episode.goal
+        self.goal = goal
+        self.episode = episode
+        self.trace.write("goal", goal=goal)
         self._set_status("navigating: %s" % goal)
         result = await self.episode.run()
         self.last_result = result
         self._pose = result.final_pose
         self.pose_source = "episode end"
         self.goal = None
-        self.trace.write({"event": "episode_end", "goal": result.goal,
-                          "declared_success": result.declared_success,
-                          "end_reason": result.end_reason, "primitives": result.primitives,
-                          "detail": result.detail})
+        self.trace.write("episode_end", goal=result.goal,
+                         declared_success=result.declared_success,
+                         end_reason=result.end_reason, primitives=result.primitives,
+                         detail=result.detail)
         log.info("episode %s: %s (%s), %d primitives", result.goal, result.end_reason,
                  "found" if result.declared_success else "not found", result.primitives)
         self._set_status("idle after %s: %s" % (result.goal, result.end_reason))
@@ -540,15 +539,15 @@ class App:
         loop = asyncio.get_running_loop()
         planner = GridPlanner(self.settings.planning)
         nav = self.settings.nav
-        self.trace.write({"event": "goto", "x": x, "y": y})
+        self.trace.write("goto", x=x, y=y)
         for _ in range(nav.max_steps):
             p = self._pose
             if math.hypot(p.x - x, p.y - y) <= nav.forward_step:
-                self.trace.write({"event": "goto_done", "x": x, "y": y})
+                self.trace.write("goto_done", x=x, y=y)
                 return
             plan = await loop.run_in_executor(None, planner.plan, self.grid, (p.x, p.y), (x, y))
             if not plan.reachable:
-                self.trace.write({"event": "goto_failed", "reason": plan.reason})
+                self.trace.write("goto_failed", reason=plan.reason)
                 log.warning("goto (%.2f, %.2f): %s", x, y, plan.reason)
                 return
             prims = path_to_primitives(plan.path, p, self.grid, nav.forward_step,
@@ -558,11 +557,11 @@ class App:
             res = await self.robot.execute(prims[0])
             self._pose = self._pose.compose(res.odom)
             self.pose_source = "odometry"
-            self.trace.write({"event": "goto_step", "primitive": str(prims[0]),
-                              "outcome": res.outcome.value})
+            self.trace.write("goto_step", primitive=str(prims[0]),
+                             outcome=res.outcome.value)
             if res.outcome is not Outcome.DONE:
-                self.trace.write({"event": "goto_failed", "reason": res.detail or
-                                  res.outcome.value})
+                self.trace.write("goto_failed", reason=res.detail or
+                                 res.outcome.value)
                 return
 
     def _on_scan(self, scan: Any) -> None:
@@ -639,13 +638,13 @@ class App:
             asyncio.ensure_future(self.robot.stop_now(2.0))
             if self.state not in (STOPPING,):
                 self.state = UNHEALTHY
-            self.trace.write({"event": "unhealthy", "problems": problems})
+            self.trace.write("unhealthy", problems=problems)
         elif not was and self.healthy:
             if self.robot.blocked.startswith("unhealthy"):
                 self.robot.unblock()
             if self.state == UNHEALTHY:
                 self.state = NAVIGATING if self.busy else READY
-            self.trace.write({"event": "healthy"})
+            self.trace.write("healthy")
             log.info("healthy")
 
     async def _persist_loop(self) -> None:

@@ -73,11 +73,13 @@ class GatedRobot(Robot):
     async def stop(self) -> None:
         await self.inner.stop()
 
-    async def next_scan(self, timeout: Optional[float] = None) -> Scan:
-        return await self.inner.next_scan(timeout)
+    async def next_scan(self, timeout: Optional[float] = None,
+                        since: Optional[float] = None) -> Scan:
+        return await self.inner.next_scan(timeout, since)
 
-    async def next_frame(self, timeout: Optional[float] = None) -> Frame:
-        return await self.inner.next_frame(timeout)
+    async def next_frame(self, timeout: Optional[float] = None,
+                         since: Optional[float] = None) -> Frame:
+        return await self.inner.next_frame(timeout, since)
 
     def imu_since(self, stamp: float) -> List[ImuSample]:
         return self.inner.imu_since(stamp)

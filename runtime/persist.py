@@ -137,6 +137,7 @@ class StateStore:
             from runtime.mapping.grid import SemanticGrid
             try:
                 snap.grid = SemanticGrid.load(grid_path, self.settings.mapping)
+                snap.grid.footprint_radius = float(self.settings.robot.radius)
             except Exception as exc:   # zipfile, zlib, numpy: anything a bad file raises
                 snap.notes.append(self.set_aside(grid_path, "%s: %s" % (type(exc).__name__,
                                                                         exc)))

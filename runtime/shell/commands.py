@@ -254,7 +254,7 @@ async def _trace(service: Any, args: List[str]) -> Dict[str, Any]:
         if len(args) > 1 or not args[0].isdigit():
             raise UsageError("trace takes one whole number, got %r" % " ".join(args)[:40])
         n = min(int(args[0]), 10000)
-    events = service.trace.last(n)
+    events = list(service.trace.events)[-n:] if n > 0 else []
     import json
     return P.ok("\n".join(json.dumps(e, default=str) for e in events) or "(no events)",
                 {"events": events})
