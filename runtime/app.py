@@ -495,6 +495,7 @@ class App:
                 self._pose = self.episode.tracker.pose
                 self.pose_source = "episode"
             self.episode = None
+            self.goal = None
             if self.state != STOPPING:
                 self.state = READY if self.healthy else UNHEALTHY
 

@@ -6,7 +6,10 @@ in the MicroPython unix port, whose control loop moves the simulated apartment t
 the plant link. `--moves` executes primitives and prints what each measured next to
 the world's true pose; `--serve` keeps the rig up and prints the device paths so a person
 (a serial terminal on the firmware pty, rplidar tools on the LiDAR pty) can poke at it.
-The navigation loop will run here when it lands.
+`--target WORDS` runs one ObjectNav episode through `grip run`'s path (runtime/app.py:
+warm-up, health monitor, motion gate, NavEpisode) on the rig, judges it against the
+world's ground truth, and prints `grip sim episode`'s result for the same seed beside it
+when the evaluation harness is installed.
 """
 from __future__ import annotations
 
@@ -33,6 +36,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-scale", type=float, help="real-time factor (default: sim.time_scale)")
     p.add_argument("--serve", action="store_true",
                    help="after the moves, keep the rig up and print its devices until Ctrl-C")
+    p.add_argument("--target", metavar="WORDS", nargs="+",
+                   help="run one find-the-object episode through the service instead of "
+                   "--moves")
+    p.add_argument("--max-steps", type=int, metavar="N",
+                   help="primitive budget of the --target episode (default nav.max_steps)")
+    p.add_argument("--no-compare", action="store_true",
+                   help="with --target: skip the `grip sim episode` run for comparison")
+    p.add_argument("--json", action="store_true", help="with --target: also print JSON")
     p.set_defaults(func=_hil)
 
 
@@ -69,6 +80,17 @@ def _hil(args: argparse.Namespace) -> int:
                                    camera=dataclasses.replace(settings.hardware.camera,
                                                               source="sim"))
     settings = dataclasses.replace(settings, hardware=hardware, sim=sim)
+    if args.target:
+        if args.max_steps is not None:
+            if args.max_steps < 1:
+                sys.stderr.write("grip hil: --max-steps must be >= 1, got %d\n"
+                                 % args.max_steps)
+                return 2
+            settings = dataclasses.replace(settings, nav=dataclasses.replace(
+                settings.nav, max_steps=args.max_steps))
+        from runtime.cli.hil_episode import run_target
+        return run_target(settings, " ".join(args.target), compare=not args.no_compare,
+                          as_json=args.json)
     return asyncio.run(_drive(settings, moves, args.serve))
 
 
