@@ -11,7 +11,7 @@ import json
 import os
 import socket
 import sys
-from typing import Any, Dict, List, Optional, TextIO
+from typing import Any, Dict, List, Optional, TextIO, Tuple
 
 from runtime.shell import protocol as P
 
@@ -83,7 +83,7 @@ def show(resp: Dict[str, Any], as_json: bool, out: TextIO, png_file: Optional[st
     return 0 if resp.get("ok") else 1
 
 
-def split_png(words: List[str]) -> (List[str], Optional[str]):  # type: ignore[valid-type]
+def split_png(words: List[str]) -> Tuple[List[str], Optional[str]]:
     """`map --png FILE`: the file is the client's business, the service sends bytes."""
     if words and words[0] == "map" and "--png" in words:
         i = words.index("--png")
