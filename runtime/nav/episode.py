@@ -134,6 +134,17 @@ class _Context:
     def visit(self, label: str, outcome: str, xy: Tuple[float, float]) -> None:
         self.ep.visit(label, outcome, xy)
 
+    @property
+    def last_frame_stamp(self) -> float:
+        return self.ep._last_frame_stamp
+
+    def can_see(self, h: Any) -> Any:
+        """Would the camera, where it stands now, see hypothesis h?"""
+        ep = self.ep
+        cam = self.pose.compose(ep.camera_offset)
+        return ep.memory.visibility(h, cam, ep.last_scan, ep.tracker.lidar_pose(),
+                                    ep.occluders())
+
 
 class NavEpisode:
     """See runtime/nav/__init__.py for the contract."""
@@ -225,6 +236,10 @@ class NavEpisode:
             self.chain.append(label)
         self._event("relay", label=label, outcome=outcome, xy=list(xy))
 
+    def occluders(self) -> List[Tuple[float, float]]:
+        return [(float(n.position[0]), float(n.position[1]))
+                for n in self.symbolic.graph.nodes.values() if n.label in OCCLUDERS]
+
     def prior_at(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """Co-occurrence prior near world points: max P(goal | label) x confidence over
         the scene-graph nodes within PRIOR_RADIUS (0 with nav.use_kg off)."""
@@ -281,9 +296,8 @@ class NavEpisode:
         cam = pose.compose(self.camera_offset)
         obs = [o for o in seen.observations if o.label in self.symbolic.vocab]
         hit = self.memory.observe(obs, frame.stamp)
-        occl = [(float(n.position[0]), float(n.position[1]))
-                for n in self.symbolic.graph.nodes.values() if n.label in OCCLUDERS]
-        missed = self.memory.missed(cam, scan, lidar_pose, hit, frame.stamp, occl)
+        missed = self.memory.missed(cam, scan, lidar_pose, hit, frame.stamp,
+                                    self.occluders())
         if hit or missed:
             self._event("goal_memory", hit=hit, missed=missed,
                         hypotheses=[h.to_dict() for h in self.memory.hypotheses])

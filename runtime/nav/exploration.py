@@ -26,6 +26,7 @@ from runtime.nav.coverage import box_sum
 
 POLICIES = ("semantic", "nearest", "random-walk")
 GAIN_RADIUS = 1.2      # m
+FRONTIER_DEPTH = 1.0   # m^2 of new floor expected per metre of frontier
 COST_OFFSET = 6.0      # primitives: turning towards a far goal and settling cost this
 W_PRIOR = 3.0
 PRIOR_RADIUS = 2.0     # m
@@ -70,12 +71,21 @@ class Explorer:
         return ok
 
     def gain_map(self, grid: Any, looked: np.ndarray) -> np.ndarray:
-        """m^2 of information around every cell (unlooked free + half the unknown)."""
+        """m^2 of information around every cell: unlooked free floor, plus FRONTIER_DEPTH
+        m^2 per metre of LiDAR frontier (free next to unknown: what lies beyond it; the
+        unknown behind a wall is no gain)."""
         res = grid.resolution
         r = max(1, int(round(GAIN_RADIUS / res)))
         free = grid.free()
         unknown = grid.unknown()
-        return (box_sum(free & (looked == 0), r) + 0.5 * box_sum(unknown, r)) * res * res
+        near_unknown = np.zeros_like(unknown)
+        near_unknown[1:, :] |= unknown[:-1, :]
+        near_unknown[:-1, :] |= unknown[1:, :]
+        near_unknown[:, 1:] |= unknown[:, :-1]
+        near_unknown[:, :-1] |= unknown[:, 1:]
+        frontier = free & near_unknown
+        return (box_sum(free & (looked == 0), r) * res * res
+                + FRONTIER_DEPTH * box_sum(frontier, r) * res)
 
     def choose(self, grid: Any, looked: np.ndarray, dist: np.ndarray, robot_xy,
                prior_at: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,

@@ -159,14 +159,24 @@ class Navigator:
                 return Decision(FACE, "near the goal (%.2f m): turn to face it (%.0f deg)"
                                 % (v.distance, math.degrees(off)), face_xy=h.xy,
                                 target=self.memory.goal)
-            if v.declare:
+            fresh = h.last_seen >= ctx.last_frame_stamp - 1e-9
+            visible = ctx.can_see(h)
+            if v.declare and (fresh or not visible.visible):
                 self.state = DECLARE
-                return Decision(DECLARE, v.reason, goal_xy=h.xy, target=self.memory.goal)
-            # faced but not grounded: look again (frames cost no primitive)
+                self.verify_frames = 0
+                return Decision(DECLARE, v.reason + ("; seen from here" if fresh else
+                                                     "; cannot be seen from here (%s)"
+                                                     % visible.reason),
+                                goal_xy=h.xy, target=self.memory.goal)
+            # faced, in view, but not seen in the latest frame (or not grounded): look
+            # again (frames cost no primitive); a wrong estimate collects misses
             self.verify_frames += 1
             if self.verify_frames <= VERIFY_FRAMES:
-                return Decision(FACE, "facing the goal, not grounded yet (%s): look again"
-                                % v.reason, face_xy=h.xy, target=self.memory.goal)
+                self.state = FACE
+                return Decision(FACE, "facing the goal estimate, %s: look again (%d/%d)"
+                                % ("not seen in the last frame" if v.declare else v.reason,
+                                   self.verify_frames, VERIFY_FRAMES), face_xy=h.xy,
+                                target=self.memory.goal)
             self.memory.forget(h.id)
             self.verify_frames = 0
             return None
