@@ -1,0 +1,173 @@
+"""Unit behaviour of the navigation loop's parts: PoseTracker, TargetMemory, RelayPolicy,
+the trace, bump marks, and target validation before motion."""
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+
+import numpy as np
+import pytest
+
+from runtime.config import Settings
+from runtime.mapping.grid import SemanticGrid
+from runtime.nav.pose_tracker import PoseTracker
+from runtime.nav.relay_policy import RelayPolicy
+from runtime.nav.target_memory import TargetMemory
+from runtime.nav.trace import TraceWriter
+from runtime.types import ObjectObservation, Outcome, Pose, Primitive, PrimitiveResult, Scan
+
+
+def box_scan(pose: Pose, width: float = 3.0, depth: float = 4.0, n: int = 360) -> Scan:
+    from drivers.sim.box_room import box_ranges
+    a = np.linspace(-math.pi, math.pi, n, endpoint=False)
+    return Scan(0.0, a, box_ranges(pose, a, width, depth), np.full(n, 40))
+
+
+def test_rotation_slip_is_caught_and_heading_follows_the_gyro():
+    s = Settings()
+    t = PoseTracker(s)
+    # encoders say +90 deg, the gyro measured +35 deg: the wheels slipped
+    r = PrimitiveResult(Primitive.rotate(math.pi / 2), Outcome.DONE,
+                        odom=Pose(0.0, 0.0, math.pi / 2), imu_yaw=math.radians(35.0))
+    est = t.predict(r)
+    assert est.slip and t.slips == 1
+    assert abs(math.degrees(est.pose.theta) - 35.0) < 1e-6
+    assert "slip" in est.detail
+    # within tolerance: fused, no slip
+    r2 = PrimitiveResult(Primitive.rotate(math.pi / 2), Outcome.DONE,
+                         odom=Pose(0.0, 0.0, math.pi / 2), imu_yaw=math.radians(88.0))
+    est2 = t.predict(r2)
+    assert not est2.slip
+    assert 35.0 + 88.0 - 0.1 <= math.degrees(est2.pose.theta) <= 35.0 + 90.0
+
+
+def test_scan_match_pulls_a_drifted_prediction_back():
+    s = Settings()
+    g = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
+    t = PoseTracker(s)
+    truth = Pose(1.0, 1.2, 0.0)  # robot pose in the box room frame (map = start pose)
+    mount = t.mount
+    for _ in range(3):
+        g.integrate_scan(box_scan(truth.compose(mount)), Pose().compose(mount))
+    # odometry claims 10 cm forward but the robot slipped and moved only 4 cm
+    moved = Pose(truth.x + 0.04, truth.y, 0.0)
+    t.predict(PrimitiveResult(Primitive.forward(0.1), Outcome.DONE, odom=Pose(0.1, 0, 0),
+                              imu_yaw=0.0))
+    assert abs(t.pose.x - 0.10) < 1e-9
+    est = t.correct(g, box_scan(moved.compose(mount)))
+    assert est.matched
+    assert abs(est.pose.x - 0.04) < 0.03 and abs(est.pose.y) < 0.03
+
+
+def _obs(label, x, y, z, score=0.8, sigma=0.1, stamp=0.0):
+    return ObjectObservation(label, score, (x, y, z), sigma, stamp)
+
+
+def test_goal_on_a_table_is_not_dropped_when_close_or_hidden():
+    s = Settings()
+    cam = s.robot.camera
+    m = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
+    m.observe([_obs("backpack", 3.0, 0.0, 0.85), _obs("backpack", 3.0, 0.0, 0.85)], 1.0)
+    h = m.best()
+    conf0 = h.confidence
+    # one metre away, straight ahead: the table top hides it from a camera at 12 cm
+    for k in range(10):
+        m.missed(Pose(2.0, 0.0, 0.0), None, None, [], 2.0 + k)
+    assert m.best() is h and h.confidence == conf0 and h.misses == 0
+    # further off, but a table the scene graph knows stands in the line of sight
+    for k in range(10):
+        m.missed(Pose(0.5, 0.0, 0.0), None, None, [], 20.0 + k, occluders=[(2.3, 0.1)])
+    assert m.best() is h and h.confidence == conf0
+    # in clear view on the floor and not detected: that is evidence, it fades and goes
+    m2 = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
+    m2.observe([_obs("backpack", 2.0, 0.0, 0.2)], 1.0)
+    for k in range(12):
+        m2.missed(Pose(0.0, 0.0, 0.0), None, None, [], 2.0 + k)
+    assert m2.best() is None and m2.dropped
+
+
+class _Vocab:
+    pass
+
+
+def _symbolic_with(nodes, settings):
+    from runtime.memory.layer import SymbolicLayer
+    sym = SymbolicLayer.from_settings(settings)
+    obs = [_obs(label, x, y, 0.4, score=0.9, stamp=1.0) for label, x, y in nodes]
+    for _ in range(3):
+        sym.observe(obs, 1.0)
+    return sym
+
+
+def test_unreachable_anchor_is_not_chosen():
+    s = Settings()
+    g = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
+    mount = PoseTracker(s).mount
+    for _ in range(4):
+        g.integrate_scan(box_scan(Pose(1.0, 1.0, 0.0).compose(mount)), Pose().compose(mount))
+    # map frame = the robot at (1, 1) in a 4 x 3 m room: the room spans x -1..3, y -1..2
+    kg_labels = ("bed", "chair", "couch", "dining table", "bench")
+    sym = _symbolic_with([], s)
+    kg = sym.kg
+    goal = "backpack"
+    ranked = sorted((l for l in kg_labels if l in kg), key=lambda l: -(
+        kg.co_freq(l, goal) / max(kg.scene_count(l), 1)))
+    best_label, second = ranked[0], ranked[1]
+    # the most promising anchor stands outside the walls (2 m beyond), the other inside
+    sym = _symbolic_with([(best_label, 5.0, 0.5), (second, 1.8, 1.0)], s)
+    from runtime.nav.path_field import path_distance
+    dist = path_distance(g.traversability(), g.world_to_cell(0.0, 0.0), g.resolution)
+    pol = RelayPolicy("scored", goal, sym, s)
+    choice = pol.choose(g, (0.0, 0.0), dist, lambda xy, r: 5.0)
+    assert choice is not None and choice.label == second
+    dropped = [a for a in choice.alternatives if a["label"] == best_label]
+    assert dropped and "unreachable" in dropped[0]["dropped"]
+
+
+def test_bump_marks_survive_free_space_beams_and_expire():
+    s = Settings()
+    g = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
+    mount = PoseTracker(s).mount
+    g.integrate_scan(box_scan(Pose(1.0, 1.0, 0.0).compose(mount)), Pose().compose(mount))
+    g.mark_blocked(0.5, 0.0, 0.05, 10.0)
+    cell = g.world_to_cell(0.5, 0.0)
+    for _ in range(5):  # beams pass over the low obstacle and call it free
+        g.integrate_scan(box_scan(Pose(1.0, 1.0, 0.0).compose(mount)), Pose().compose(mount))
+        g.reassert_marks(20.0, 300.0)
+    assert g.occupied()[cell]
+    assert not math.isfinite(g.traversability()[cell])
+    assert g.reassert_marks(400.0, 300.0) == 0
+    for _ in range(14):  # once forgotten, the beams clear it like any moved obstacle
+        g.integrate_scan(box_scan(Pose(1.0, 1.0, 0.0).compose(mount)), Pose().compose(mount))
+    assert g.free()[cell]
+
+
+def test_trace_writes_json_lines(tmp_path):
+    p = tmp_path / "t.jsonl"
+    with TraceWriter(str(p)) as tw:
+        tw.write("decision", state="explore", pose=Pose(1, 2, 0.5), score=float("inf"),
+                 alternatives=[{"xy": (1.0, 2.0), "utility": np.float64(0.5)}])
+    rec = json.loads(p.read_text().splitlines()[0])
+    assert rec["event"] == "decision" and rec["pose"] == [1, 2, 0.5]
+    assert rec["score"] is None and rec["alternatives"][0]["utility"] == 0.5
+
+
+def test_bad_target_word_fails_before_any_motion():
+    from drivers.sim.simple_scenes import room_scene
+    from drivers.sim.sim_robot import SimRobot
+    from runtime.nav import NavEpisode
+    from runtime.perception.vocabulary import UnknownObjectError
+    s = Settings()
+    robot = SimRobot(s, scene=room_scene(), seed=1, start_pose=Pose(1.0, 1.5, 0.0))
+
+    async def go():
+        await robot.start()
+        with pytest.raises(UnknownObjectError) as err:
+            NavEpisode(robot, s, "flibbertigibbet")
+        return str(err.value)
+    msg = asyncio.run(go())
+    assert "flibbertigibbet" in msg and "unknown object" in msg
+    assert robot.world.pose == Pose(1.0, 1.5, 0.0) and robot.world.bumps == 0
+    with pytest.raises(ValueError):
+        NavEpisode(robot, s, "   ")
