@@ -370,6 +370,8 @@ class NavEpisode:
         if res.reachable and len(res.path) >= 2:
             prims = path_to_primitives(res.path, pose, self.grid,
                                        self.settings.nav.forward_step)
+            if not prims:
+                prims = self._squeeze(pose, res.path)
         self._wall["planning"] += time.perf_counter() - t
         self._last_version = self.grid.version
         if not prims:
@@ -382,6 +384,17 @@ class NavEpisode:
         self._queue_goal = goal
         self._queue_poses = ideal_poses(pose, prims)[1:]
         return prims[0]
+
+    def _squeeze(self, pose: Pose, path: List[Tuple[int, int]]) -> List[Primitive]:
+        """The lattice follower found no 10 cm route (a gap narrower than its lattice, or
+        the robot stands in an inflated cell): turn towards the path a few cells ahead,
+        or creep along it by a shorter forward step."""
+        tx, ty = self.grid.cell_to_world(*path[min(len(path) - 1, 4)])
+        off = wrap_angle(math.atan2(ty - pose.y, tx - pose.x) - pose.theta)
+        if abs(off) > math.radians(30.0):
+            return [self._rotation(off, fine=True)]
+        d = min(self.settings.nav.forward_step, math.hypot(tx - pose.x, ty - pose.y))
+        return [Primitive.forward(max(d, 0.02))]
 
     def _route_clear(self, pose: Pose, prims: List[Primitive]) -> bool:
         cost = self.grid.traversability()

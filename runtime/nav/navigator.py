@@ -76,6 +76,7 @@ class Navigator:
         self.verify_frames = 0
         self.approach_failures: Dict[int, int] = {}
         self.recover_left = 0
+        self.retries = 0                  # blacklist resets before giving up
 
     def _look_count(self) -> int:
         step = self.nav.look_step_deg
@@ -231,6 +232,12 @@ class Navigator:
             self.state = EXPLORE
             return Decision(EXPLORE, "continue exploring towards (%.1f, %.1f)" % keep.xy,
                             keep.cell, keep.xy, target=keep.kind)
+        if new is None and self.explorer.blacklist and self.retries < 2:
+            # everything left was blacklisted: the map has changed since, try them again
+            self.retries += 1
+            self.explorer.blacklist = []
+            new = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
+                                       ctx.prior_at, self.nav.forward_step, ctx.turns())
         if new is None:
             self.state = GIVE_UP
             return Decision(GIVE_UP, "nothing left to explore: no reachable %s"

@@ -1,0 +1,90 @@
+"""NavEpisode end to end on SimRobot in small fixed scenes (realistic noise)."""
+from __future__ import annotations
+
+import asyncio
+import math
+
+from drivers.sim.simple_scenes import room_scene
+from drivers.sim.sim_robot import SimRobot
+from runtime.config import Settings
+from runtime.mapping.grid import SemanticGrid
+from runtime.nav import NavEpisode, TraceWriter
+from runtime.nav.pose_tracker import PoseTracker
+from runtime.types import Pose, Primitive
+
+
+def _backpack_room(furniture=()):
+    return room_scene(depth=5.0, width=3.0, furniture=list(furniture), objects=[
+        {"name": "backpack", "pos": (4.4, 1.5, 0.22), "size": (0.3, 0.2, 0.44)}])
+
+
+def _run(scene, start, settings=None, seed=3):
+    s = settings or Settings()
+    s.nav.max_steps = 300
+
+    async def go():
+        robot = SimRobot(s, scene=scene, seed=seed, start_pose=start)
+        await robot.start()
+        tw = TraceWriter()
+        ep = NavEpisode(robot, s, "my backpack", trace=tw)
+        res = await ep.run()
+        await robot.close()
+        return robot, res, tw, ep
+    return asyncio.run(go())
+
+
+def test_episode_in_a_small_room_finds_and_declares():
+    start = Pose(0.6, 1.5, math.pi)  # facing away from the backpack
+    robot, res, tw, ep = _run(_backpack_room(), start)
+    assert res.goal == "backpack"
+    assert res.declared_success and res.end_reason == "declared"
+    w = robot.world.pose
+    assert math.hypot(w.x - 4.4, w.y - 1.5) <= Settings().nav.success_radius
+    assert res.primitives == res.forward_primitives + res.rotate_primitives > 0
+    kinds = {e["event"] for e in tw.events}
+    assert {"start", "decision", "primitive", "end"} <= kinds
+    states = [e["state"] for e in tw.of_kind("decision")]
+    assert states[0] == "look_around" and states[-1] == "declare"
+    assert all("reason" in e for e in tw.of_kind("decision"))
+
+
+def test_low_barrier_the_lidar_misses_forces_a_repair_and_still_succeeds():
+    # a 10 cm high barrier across most of the room: below the LiDAR plane (18 cm), above
+    # what the robot can drive over; the gap is at the far side (y 2.2 .. 3.0)
+    barrier = {"name": "coffee table", "pos": (2.5, 1.05, 0.05), "size": (0.2, 2.1, 0.10)}
+    start = Pose(0.8, 1.0, 0.0)
+    robot, res, tw, ep = _run(_backpack_room([barrier]), start)
+    assert res.bumps >= 1 and tw.of_kind("bump_mark")
+    assert res.dstar_repairs >= 1
+    assert res.declared_success
+    w = robot.world.pose
+    assert math.hypot(w.x - 4.4, w.y - 1.5) <= Settings().nav.success_radius
+
+
+def test_slips_are_caught_and_the_pose_stays_within_10_cm():
+    s = Settings()
+    s.sim.slip_prob = 0.5
+    start = Pose(1.0, 1.5, 0.0)
+
+    async def go():
+        robot = SimRobot(s, scene=room_scene(depth=4.0, width=3.0), seed=11,
+                         start_pose=start)
+        await robot.start()
+        t = PoseTracker(s)
+        g = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
+        g.integrate_scan(await robot.next_scan(since=robot.clock.now()), t.lidar_pose())
+        worst = 0.0
+        plan = [Primitive.rotate(math.pi / 2), Primitive.forward(0.1)] * 3 + \
+            [Primitive.rotate(-math.pi / 2), Primitive.forward(0.1), Primitive.forward(0.1)] * 3
+        for p in plan:
+            r = await robot.execute(p)
+            t.predict(r)
+            scan = await robot.next_scan(since=robot.clock.now())
+            t.correct(g, scan)
+            g.integrate_scan(scan, t.lidar_pose())
+            truth = robot.world.pose.relative_to(start)
+            worst = max(worst, truth.distance_to(t.pose))
+        return t, worst
+    t, worst = asyncio.run(go())
+    assert t.slips >= 1
+    assert worst < 0.10
