@@ -76,6 +76,7 @@ class Navigator:
         self.verify_frames = 0
         self.approach_failures: Dict[int, int] = {}
         self.recover_left = 0
+        self.retries = 0                  # blacklist resets before giving up
 
     def _look_count(self) -> int:
         step = self.nav.look_step_deg
@@ -159,14 +160,24 @@ class Navigator:
                 return Decision(FACE, "near the goal (%.2f m): turn to face it (%.0f deg)"
                                 % (v.distance, math.degrees(off)), face_xy=h.xy,
                                 target=self.memory.goal)
-            if v.declare:
+            fresh = h.last_seen >= ctx.last_frame_stamp - 1e-9
+            visible = ctx.can_see(h)
+            if v.declare and (fresh or not visible.visible):
                 self.state = DECLARE
-                return Decision(DECLARE, v.reason, goal_xy=h.xy, target=self.memory.goal)
-            # faced but not grounded: look again (frames cost no primitive)
+                self.verify_frames = 0
+                return Decision(DECLARE, v.reason + ("; seen from here" if fresh else
+                                                     "; cannot be seen from here (%s)"
+                                                     % visible.reason),
+                                goal_xy=h.xy, target=self.memory.goal)
+            # faced, in view, but not seen in the latest frame (or not grounded): look
+            # again (frames cost no primitive); a wrong estimate collects misses
             self.verify_frames += 1
             if self.verify_frames <= VERIFY_FRAMES:
-                return Decision(FACE, "facing the goal, not grounded yet (%s): look again"
-                                % v.reason, face_xy=h.xy, target=self.memory.goal)
+                self.state = FACE
+                return Decision(FACE, "facing the goal estimate, %s: look again (%d/%d)"
+                                % ("not seen in the last frame" if v.declare else v.reason,
+                                   self.verify_frames, VERIFY_FRAMES), face_xy=h.xy,
+                                target=self.memory.goal)
             self.memory.forget(h.id)
             self.verify_frames = 0
             return None
@@ -221,6 +232,12 @@ class Navigator:
             self.state = EXPLORE
             return Decision(EXPLORE, "continue exploring towards (%.1f, %.1f)" % keep.xy,
                             keep.cell, keep.xy, target=keep.kind)
+        if new is None and self.explorer.blacklist and self.retries < 2:
+            # everything left was blacklisted: the map has changed since, try them again
+            self.retries += 1
+            self.explorer.blacklist = []
+            new = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
+                                       ctx.prior_at, self.nav.forward_step, ctx.turns())
         if new is None:
             self.state = GIVE_UP
             return Decision(GIVE_UP, "nothing left to explore: no reachable %s"
