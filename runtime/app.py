@@ -120,6 +120,7 @@ class App:
         self._status_text = ""
         self._loop_lag = 0.0
         self._map_busy = False
+        self._plan_xy: List[Any] = []
 
     # --- public: what the shell and the CLI may ask -------------------------------------
 
@@ -128,6 +129,20 @@ class App:
         ep = self.episode
         tracker = getattr(ep, "tracker", None)
         return tracker.pose if tracker is not None else self._pose
+
+    @property
+    def path(self) -> List[Any]:
+        """For the shell's map: goto's planned path, else where the robot went lately
+        (the poses of the trace's primitive events)."""
+        if self._plan_xy:
+            return list(self._plan_xy)
+        out = []
+        for e in self.trace.events:
+            p = e.get("pose") if e.get("event") in ("primitive", "goto_step", "teleop") \
+                else None
+            if isinstance(p, list) and len(p) >= 2:
+                out.append((float(p[0]), float(p[1])))
+        return out[-500:]
 
     @property
     def busy(self) -> bool:
@@ -200,7 +215,7 @@ class App:
         self._pose = self._pose.compose(res.odom)
         self.pose_source = "odometry"
         self.trace.write("teleop", primitive=str(primitive),
-                         outcome=res.outcome.value, detail=res.detail)
+                         outcome=res.outcome.value, detail=res.detail, pose=self._pose)
         return {"primitive": str(primitive), "outcome": res.outcome.value,
                 "odom": [round(res.odom.x, 3), round(res.odom.y, 3),
                          round(math.degrees(res.odom.theta), 1)],
@@ -496,6 +511,7 @@ class App:
                 self.pose_source = "episode"
             self.episode = None
             self.goal = None
+            self._plan_xy = []
             if self.state != STOPPING:
                 self.state = READY if self.healthy else UNHEALTHY
 
@@ -551,6 +567,7 @@ class App:
                 self.trace.write("goto_failed", reason=plan.reason)
                 log.warning("goto (%.2f, %.2f): %s", x, y, plan.reason)
                 return
+            self._plan_xy = [self.grid.cell_to_world(r, c) for r, c in plan.path]
             prims = path_to_primitives(plan.path, p, self.grid, nav.forward_step,
                                        math.radians(nav.rotate_step_deg))
             if not prims:
@@ -559,7 +576,7 @@ class App:
             self._pose = self._pose.compose(res.odom)
             self.pose_source = "odometry"
             self.trace.write("goto_step", primitive=str(prims[0]),
-                             outcome=res.outcome.value)
+                             outcome=res.outcome.value, pose=self._pose)
             if res.outcome is not Outcome.DONE:
                 self.trace.write("goto_failed", reason=res.detail or
                                  res.outcome.value)

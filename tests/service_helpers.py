@@ -31,7 +31,7 @@ def sim_settings(tmp: str, **service) -> Settings:
     return s
 
 
-def write_config(tmp: str, extra: str = "") -> str:
+def write_config(tmp: str, extra: str = "", shell_extra: str = "") -> str:
     path = os.path.join(tmp, "grip.toml")
     with open(path, "w") as fh:
         fh.write("""
@@ -48,10 +48,11 @@ scene_seed = 1
 noise = false
 [shell]
 socket_path = "%s"
+%s
 [service]
 state_dir = "%s"
 %s
-""" % (os.path.join(tmp, "shell.sock"), os.path.join(tmp, "state"), extra))
+""" % (os.path.join(tmp, "shell.sock"), shell_extra, os.path.join(tmp, "state"), extra))
     return path
 
 

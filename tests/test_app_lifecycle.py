@@ -138,3 +138,46 @@ async def test_sigterm_mid_primitive_stops_the_wheels_before_the_service_ends(tm
     i_sig = next(i for i, m in enumerate(log) if m == "stop requested: SIGTERM")
     assert i_sig < i_stop < i_saved        # motors first, then persistence
     assert os.path.exists(os.path.join(s.service.state_dir, "grid.npz"))
+
+
+async def test_a_stuck_loop_and_a_lost_motor_link_withhold_the_watchdog(tmp_path, monkeypatch):
+    listener = NotifyListener(str(tmp_path / "notify.sock"))
+    monkeypatch.setenv("NOTIFY_SOCKET", listener.path)
+    monkeypatch.setenv("WATCHDOG_USEC", "1000000")
+    monkeypatch.delenv("WATCHDOG_PID", raising=False)
+    s = sim_settings(str(tmp_path), loop_stall_s=0.5, persist_period_s=0.0)
+    rig = HilRig(s)
+    app = App(s, robot=make_robot(s, rig))
+    run = asyncio.ensure_future(app.run())
+
+    def pings():
+        return [t for t, l in listener.lines() if l == "WATCHDOG=1"]
+    try:
+        await _until(lambda: len(pings()) >= 2 or run.done(), 180, "watchdog pings")
+        assert not run.done()
+        # the event loop is blocked for 1.5 s (a stuck callback): no ping in that time, and
+        # the monitor, once it runs again, reports the stall instead of pinging
+        loop = asyncio.get_running_loop()
+        t_block = time.monotonic()
+        loop.call_soon(time.sleep, 1.5)
+        await asyncio.sleep(0.1)
+        await _until(lambda: any(e["event"] == "unhealthy" for e in app.trace.events), 10,
+                     "the stall to be reported")
+        stall = [e for e in app.trace.events if e["event"] == "unhealthy"][-1]
+        assert any("event loop stalled" in p for p in stall["problems"])
+        assert not [t for t in pings() if t_block < t < t_block + 1.5]
+        await _until(lambda: app.healthy, 10, "health after the stall")
+
+        rig.firmware.close()                 # the motor board goes away
+        await _until(lambda: not app.healthy, 30, "the lost motor link to be noticed")
+        t_lost = time.monotonic()
+        assert any(p.startswith("motor link") for p in app.problems), app.problems
+        await asyncio.sleep(2.0)
+        assert not [t for t in pings() if t > t_lost]
+        assert app.robot.blocked.startswith("unhealthy")
+    finally:
+        app.request_stop("test end")
+        code = await asyncio.wait_for(run, 60)
+        rig.close()
+        listener.close()
+    assert code == 0     # a clean stop even with the board gone (its watchdog has the motors)

@@ -24,7 +24,10 @@ pytestmark = [pytest.mark.hil, pytest.mark.firmware, pytest.mark.timeout(400)]
 @pytest.fixture(scope="module")
 def service(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("shell")
-    cfg = write_config(str(tmp), "persist_period_s = 0.0\n")
+    with socket.socket() as probe:        # a free port for the optional TCP listener
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    cfg = write_config(str(tmp), "persist_period_s = 0.0\n", "tcp_port = %d\n" % port)
     svc = Service(cfg, str(tmp / "service.log"))
     sock = str(tmp / "shell.sock")
 
@@ -36,7 +39,7 @@ def service(tmp_path_factory):
             return False
     try:
         wait_for(up, 180, "the service's shell", svc)
-        yield svc, sock, tmp
+        yield svc, sock, port
     finally:
         code = svc.terminate()
         assert code == 0, svc.log()[-2000:]
@@ -140,8 +143,17 @@ def test_teleop_goto_stop(service):
     assert r["ok"] and r["data"]["outcome"] == "done", r
     assert ask(sock, "status")["data"]["primitives"] == st0["primitives"] + 4
     # goto a point on the map, then stop it; teleop is refused while it runs
-    r = ask(sock, "goto 1.5 0")
-    assert r["ok"], r
+    # a goal on open floor about a metre away (which side depends on the apartment)
+    for x, y in ((0.0, 1.0), (0.0, -1.0), (-1.0, 0.0), (1.0, 0.0), (0.7, 0.7), (-0.7, -0.7)):
+        r = ask(sock, "goto %g %g" % (x, y))
+        assert r["ok"], r
+        wait_for(lambda: ask(sock, "status")["data"]["primitive"] is not None or
+                 ask(sock, "status")["data"]["state"] == "idle", 30, "goto to start or fail")
+        if ask(sock, "status")["data"]["state"] == "moving":
+            break
+    else:
+        raise AssertionError("no goto goal was reachable: %s" % ask(sock, "trace 20"))
+    assert "*" in "\n".join(ask(sock, "map")["text"].splitlines()[1:-1])   # its path
     r = ask(sock, "teleop forward")
     assert not r["ok"] and "refused" in r["error"]
     r = ask(sock, "goto 0 0")
@@ -268,3 +280,19 @@ def test_a_client_that_leaves_mid_command_is_harmless(service):
     s.sendall(b"sta")                # half a line, then gone
     s.close()
     assert ask(sock, "status")["ok"] and svc.alive()
+
+
+def test_tcp_only_when_configured_and_only_on_loopback(service):
+    _, sock, port = service
+    p = cli("127.0.0.1:%d" % port, "status", "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["data"]["state"] in ("idle", "moving", "navigating")
+    # bound to 127.0.0.1 only: the wildcard address of another interface is not served
+    with socket.socket() as s:
+        s.settimeout(5)
+        hosts = {a[4][0] for a in socket.getaddrinfo(socket.gethostname(), None,
+                                                     socket.AF_INET)} - {"127.0.0.1"}
+        for h in hosts:
+            if h.startswith("127."):
+                continue
+            assert s.connect_ex((h, port)) != 0
