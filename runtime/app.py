@@ -63,13 +63,15 @@ def warm_up(settings: Any) -> Dict[str, float]:
         fn = getattr(registry, "warm_up_all", None)
     except ImportError:
         fn = None
-    if fn is not None:
-        fn()
-    else:
-        from runtime.mapping.warmup import warm_up as mapping_warm_up
-        from runtime.memory.layer import SymbolicLayer
-        mapping_warm_up()
-        SymbolicLayer.warmup()
+    if fn is not None:   # runtime/warmup.py: warm_up_all(sim=False) -> {kernel: seconds}
+        import inspect
+        sim = settings.hardware.backend == "sim"
+        per = fn(sim=sim) if "sim" in inspect.signature(fn).parameters else fn()
+        if isinstance(per, dict):
+            out["kernels"] = len(per)  # type: ignore[assignment]
+    else:   # the navigation loop's own list: mapping, planning, symbolic, path field
+        from runtime.nav.episode import warm_up as nav_warm_up
+        nav_warm_up()
     out["kernels_s"] = time.perf_counter() - t0
     if settings.hardware.backend != "sim" or settings.hardware.camera.source != "sim":
         t1 = time.perf_counter()
