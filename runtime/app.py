@@ -148,7 +148,8 @@ class App:
 
     @property
     def busy(self) -> bool:
-        return self._motion_task is not None and not self._motion_task.done()
+        return (self._motion_task is not None and not self._motion_task.done()) or \
+            self.robot.current is not None
 
     def request_stop(self, why: str) -> None:
         if not self._stop.is_set():
@@ -207,13 +208,12 @@ class App:
     async def teleop(self, primitive: Primitive) -> Dict[str, Any]:
         if self.busy:
             raise RuntimeError("refused while %s: `stop` first" % self.state)
-        if self.robot.current is not None:
-            raise RuntimeError("refused: %s is still running" % self.robot.current)
         self.state = MOVING
         try:
             res = await self.robot.execute(primitive)
         finally:
-            self.state = UNHEALTHY if not self.healthy else READY
+            if self.state != STOPPING:
+                self.state = UNHEALTHY if not self.healthy else READY
         self._pose = self._pose.compose(res.odom)
         self.pose_source = "odometry"
         self.trace.write("teleop", primitive=str(primitive),
@@ -656,6 +656,9 @@ class App:
                       "withheld", "; ".join(problems))
             self.robot.block("unhealthy: " + "; ".join(problems))
             asyncio.ensure_future(self.robot.stop_now(2.0))
+            task = self._motion_task
+            if task is not None and not task.done():   # the episode / goto ends here
+                task.cancel()
             if self.state not in (STOPPING,):
                 self.state = UNHEALTHY
             self.trace.write("unhealthy", problems=problems)
