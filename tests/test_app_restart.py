@@ -109,3 +109,34 @@ def test_grip_hil_target_runs_one_short_episode(tmp_path):
     assert out["end_reason"] in ("declared", "step_budget", "time_budget", "gave_up")
     assert 1 <= out["primitives"] <= 6
     assert "HIL " in p.stdout and "episode tv:" in p.stderr
+
+
+def test_sigterm_to_the_process_mid_primitive_exits_0_motors_first(tmp_path):
+    import threading
+    cfg = write_config(str(tmp_path), "persist_period_s = 0.0\n")
+    sock = str(tmp_path / "shell.sock")
+    svc = Service(cfg, str(tmp_path / "run.log"))
+    answer = {}
+    try:
+        wait_for(lambda: _reachable(sock) and _status(sock)["healthy"], 180,
+                 "the service", svc)
+
+        def drive() -> None:
+            try:
+                with ShellClient(sock, timeout=60) as c:
+                    answer.update(c.request("teleop left 180"))
+            except (OSError, ValueError) as exc:   # the service may close first
+                answer["error"] = str(exc)
+        t = threading.Thread(target=drive)
+        t.start()
+        wait_for(lambda: _status(sock)["primitive"] is not None, 30, "the turn", svc)
+    finally:
+        code = svc.terminate()
+    t.join(30)
+    assert code == 0
+    log = svc.log()
+    i_sig = log.index("stop requested: SIGTERM")
+    i_motors = log.index("motors stopped", i_sig)
+    i_saved = log.index("state saved", i_motors)
+    assert i_sig < i_motors < i_saved < log.index("stopped in", i_saved)
+    assert answer.get("data", {}).get("outcome") == "aborted" or "error" in answer, answer

@@ -296,3 +296,24 @@ def test_tcp_only_when_configured_and_only_on_loopback(service):
             if h.startswith("127."):
                 continue
             assert s.connect_ex((h, port)) != 0
+
+
+def test_interactive_mode_reads_lines_until_eof(service):
+    _, sock, _ = service
+    env = dict(os.environ, PYTHONPATH=ROOT, HOME=os.environ.get("HOME", "/tmp"))
+    p = subprocess.run([sys.executable, "-m", "runtime", "shell", "--socket", sock],
+                       input="status\nbogus\nhelp trace\n", cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "state    " in p.stdout and "unknown command 'bogus'" in p.stdout
+    assert "trace [N]" in p.stdout
+
+
+def test_the_shell_side_imports_no_drivers():
+    code = ("import sys; import runtime.shell.server, runtime.shell.commands, "
+            "runtime.shell.render, runtime.shell.client; "
+            "print([m for m in sys.modules if m == 'drivers' or m.startswith('drivers.')])")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                       text=True, env=dict(os.environ, PYTHONPATH=ROOT), timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "[]"
