@@ -123,6 +123,7 @@ class App:
         self._loop_lag = 0.0
         self._map_busy = False
         self._plan_xy: List[Any] = []
+        self._offloads = 0            # executor jobs of the running episode
 
     # --- public: what the shell and the CLI may ask -------------------------------------
 
@@ -234,6 +235,11 @@ class App:
         return "stopped"
 
     async def save_now(self) -> bool:
+        # Copy the map only while no executor job writes it (an episode's offloaded step,
+        # the idle map update), so the snapshot is one consistent map (bounded wait).
+        t_end = time.monotonic() + 2.0
+        while (self._offloads or self._map_busy) and time.monotonic() < t_end:
+            await asyncio.sleep(0.01)
         grid = copy.deepcopy(self.grid) if self.grid is not None else None
         graph = self.symbolic.graph if self.symbolic is not None else None
         loop = asyncio.get_running_loop()
@@ -523,7 +529,11 @@ class App:
         loop = asyncio.get_running_loop()
 
         async def offload(fn: Any, *args: Any) -> Any:
-            return await loop.run_in_executor(None, fn, *args)
+            self._offloads += 1
+            try:
+                return await loop.run_in_executor(None, fn, *args)
+            finally:
+                self._offloads -= 1
 
         episode = NavEpisode(self.robot, self.settings, goal, symbolic=self.symbolic,
                              grid=self.grid, trace=self.trace, offload=offload)
