@@ -6,7 +6,10 @@ by a frame when it lies inside the camera's horizontal field of view, within the
 range, and not behind the first LiDAR return along its bearing. Exploration chases
 free cells nobody looked at yet, not only the LiDAR's unknown frontier.
 
-The array is aligned with the SemanticGrid and follows it when the grid grows.
+A view counts in full only up close: its weight falls linearly from 1 at FULL_VIEW_M to
+FAR_VIEW_WEIGHT at the look range (far objects make small boxes the detector often misses),
+and a cell counts as looked at once its weights add up to 1. The array is aligned with the
+SemanticGrid and follows it when the grid grows.
 """
 from __future__ import annotations
 
@@ -18,6 +21,10 @@ import numpy as np
 from runtime.types import Pose, Scan
 
 
+FULL_VIEW_M = 1.5
+FAR_VIEW_WEIGHT = 0.35
+
+
 class CameraCoverage:
     def __init__(self, grid: Any, hfov: float, look_range: float, min_range: float = 0.2,
                  lidar_yaw: float = math.pi) -> None:
@@ -27,7 +34,7 @@ class CameraCoverage:
         self.min_range = float(min_range)
         self.lidar_yaw = float(lidar_yaw)
         self._origin = grid.origin
-        self.looked = np.zeros(grid.shape, np.uint16)
+        self.looked = np.zeros(grid.shape, np.float32)
 
     def _follow(self) -> None:
         """Re-align after the grid grew (its origin moved by whole cells)."""
@@ -37,15 +44,20 @@ class CameraCoverage:
         res = g.resolution
         dc = int(round((self._origin[0] - g.origin[0]) / res))
         dr = int(round((self._origin[1] - g.origin[1]) / res))
-        out = np.zeros(g.shape, np.uint16)
+        out = np.zeros(g.shape, np.float32)
         h, w = self.looked.shape
         out[dr:dr + h, dc:dc + w] = self.looked
         self.looked = out
         self._origin = g.origin
 
     def array(self) -> np.ndarray:
+        """Accumulated view weight per cell (>= 1: looked at)."""
         self._follow()
         return self.looked
+
+    def unlooked(self) -> np.ndarray:
+        """bool per cell: not yet looked at well enough."""
+        return self.array() < 1.0
 
     def record(self, camera_pose: Pose, scan: Optional[Scan],
                lidar_pose: Optional[Pose] = None) -> int:
@@ -53,9 +65,11 @@ class CameraCoverage:
         w = self._wedge(camera_pose, scan, lidar_pose)
         if w is None:
             return 0
-        r0, c0, ok = w
+        r0, c0, ok, dist = w
         sub = self.looked[r0:r0 + ok.shape[0], c0:c0 + ok.shape[1]]
-        sub[ok] = np.minimum(sub[ok] + 1, 60000)
+        span = max(self.look_range - FULL_VIEW_M, 1e-6)
+        wgt = 1.0 - (1.0 - FAR_VIEW_WEIGHT) * np.clip((dist - FULL_VIEW_M) / span, 0.0, 1.0)
+        sub[ok] = np.minimum(sub[ok] + wgt[ok], 1e4)
         return int(ok.sum())
 
     def unlooked_in_view(self, camera_pose: Pose, scan: Optional[Scan],
@@ -64,9 +78,9 @@ class CameraCoverage:
         w = self._wedge(camera_pose, scan, lidar_pose)
         if w is None:
             return 0.0
-        r0, c0, ok = w
+        r0, c0, ok, _ = w
         hh, ww = ok.shape
-        new = ok & (self.looked[r0:r0 + hh, c0:c0 + ww] == 0) & \
+        new = ok & (self.looked[r0:r0 + hh, c0:c0 + ww] < 1.0) & \
             self.grid.free()[r0:r0 + hh, c0:c0 + ww]
         return float(new.sum()) * self.grid.resolution ** 2
 
@@ -95,7 +109,7 @@ class CameraCoverage:
         if scan is not None and lidar_pose is not None:
             free = free_range_at(scan, lidar_pose, bearing, camera_pose)
             ok &= dist <= free + 0.5 * res
-        return r0, c0, ok
+        return r0, c0, ok, dist
 
 
 def free_range_at(scan: Scan, lidar_pose: Pose, bearing: np.ndarray,
@@ -118,17 +132,17 @@ def free_range_at(scan: Scan, lidar_pose: Pose, bearing: np.ndarray,
     return np.minimum(r[k0], r[k1])
 
 
-def box_sum(mask: np.ndarray, radius: int) -> np.ndarray:
-    """Count of True cells in the (2 radius + 1)^2 window around every cell."""
-    m = np.asarray(mask, np.int32)
-    ii = np.zeros((m.shape[0] + 1, m.shape[1] + 1), np.int64)
-    ii[1:, 1:] = m.cumsum(0).cumsum(1)
+def box_sum(values: np.ndarray, radius: int) -> np.ndarray:
+    """Sum of `values` (bool or float) in the (2 radius + 1)^2 window around every cell
+    (cells outside the array count 0); an integral image, slices only."""
+    m = np.asarray(values, np.float64)
+    r = int(radius)
     h, w = m.shape
-    r = np.arange(h)
-    c = np.arange(w)
-    ra, rb = np.clip(r - radius, 0, h), np.clip(r + radius + 1, 0, h)
-    ca, cb = np.clip(c - radius, 0, w), np.clip(c + radius + 1, 0, w)
-    return (ii[rb][:, cb] - ii[ra][:, cb] - ii[rb][:, ca] + ii[ra][:, ca])
+    ii = np.zeros((h + 2 * r + 1, w + 2 * r + 1), np.float64)
+    ii[r + 1:r + 1 + h, r + 1:r + 1 + w] = m
+    ii = ii.cumsum(0).cumsum(1)
+    k = 2 * r + 1
+    return ii[k:, k:] - ii[:-k, k:] - ii[k:, :-k] + ii[:-k, :-k]
 
 
 def hfov_of(settings: Any) -> Tuple[float, float]:

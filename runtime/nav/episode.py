@@ -31,6 +31,7 @@ from runtime.nav.coverage import CameraCoverage, hfov_of
 from runtime.nav.exploration import Explorer
 from runtime.nav.path_field import path_distance
 from runtime.nav.pose_tracker import PoseTracker
+from runtime.nav.recovery import Recovery
 from runtime.nav.relay_policy import RelayPolicy, goal_likelihood
 from runtime.nav.result import (END_CANCELLED, END_DECLARED, END_ERROR, END_GAVE_UP,
                                 END_STEP_BUDGET, END_TIME_BUDGET, EpisodeResult)
@@ -64,6 +65,47 @@ def warm_up() -> None:
     _WARM = True
 
 
+ESCAPE_RADIUS = 0.25     # m around the robot where inflation may be crossed to get out
+ESCAPE_COST = 8.0        # cost multiplier of such a cell
+
+
+class RelaxedGrid:
+    """The SemanticGrid as the planners see it from the robot's pose: a bump or a turn
+    can leave the robot inside the inflated band of an obstacle, where every neighbour is
+    impassable and no plan starts; cells within ESCAPE_RADIUS of the robot that are only
+    inflated (not occupied) become passable at ESCAPE_COST so it can drive out."""
+
+    def __init__(self, grid: SemanticGrid) -> None:
+        self.grid = grid
+        self.robot_xy = (0.0, 0.0)
+        self._cache: Optional[Tuple[Any, np.ndarray]] = None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.grid, name)
+
+    def traversability(self) -> np.ndarray:
+        g = self.grid
+        cost = g.traversability()
+        r, c = g.world_to_cell(*self.robot_xy)
+        if not g.in_bounds((r, c)) or math.isfinite(cost[r, c]):
+            return cost
+        key = (g.version, g.geometry_version, r, c)
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        out = cost.copy()
+        k = int(math.ceil(ESCAPE_RADIUS / g.resolution))
+        h, w = out.shape
+        r0, r1, c0, c1 = max(0, r - k), min(h, r + k + 1), max(0, c - k), min(w, c + k + 1)
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        near = (rr - r) ** 2 + (cc - c) ** 2 <= k * k
+        sub = out[r0:r1, c0:c1]
+        occ = g.occupied()[r0:r1, c0:c1]
+        sub[near & ~occ & ~np.isfinite(sub)] = ESCAPE_COST
+        out.flags.writeable = False
+        self._cache = (key, out)
+        return out
+
+
 class _Context:
     """What the navigator reads for one decision (built once per step)."""
 
@@ -74,7 +116,8 @@ class _Context:
         self.pose_sigma = ep.tracker.estimate.sigma_xy
         start = ep.grid.world_to_cell(self.pose.x, self.pose.y)
         t0 = time.perf_counter()
-        self.dist = path_distance(ep.grid.traversability(), start, ep.grid.resolution)
+        ep.plan_grid.robot_xy = (self.pose.x, self.pose.y)
+        self.dist = path_distance(ep.plan_grid.traversability(), start, ep.grid.resolution)
         self.looked = ep.coverage.array()
         self._gain: Optional[np.ndarray] = None
         ep._wall["planning"] += time.perf_counter() - t0
@@ -87,7 +130,7 @@ class _Context:
         r0, r1, c0, c1 = max(0, r - k), min(h, r + k + 1), max(0, c - k), min(w, c + k + 1)
         if r0 >= r1 or c0 >= c1:
             return 0.0
-        free = g.free()[r0:r1, c0:c1] & (self.looked[r0:r1, c0:c1] == 0)
+        free = g.free()[r0:r1, c0:c1] & (self.looked[r0:r1, c0:c1] < 1.0)
         return float(free.sum()) * g.resolution ** 2
 
     def cell_near(self, xy: Tuple[float, float], radius: float) -> Optional[Tuple[int, int]]:
@@ -186,6 +229,11 @@ class NavEpisode:
                                   self.rng)
         self.navigator = nv.Navigator(settings, self.explorer, self.relays, self.memory, hfov)
         self.planner = GridPlanner(settings.planning)
+        self.plan_grid = RelaxedGrid(self.grid)
+        self.recovery = Recovery(settings, self.symbolic)
+        self._progress_mark = (0.0, 0, 0)   # (looked area, goal hits, relays reached)
+        self._since_progress = 0
+        self._failures_seen = 0
         self.camera_offset = Pose(cam.x, cam.y, math.radians(cam.yaw_deg))
         self._pipeline = None
         self._wall: Dict[str, float] = {"perception": 0.0, "mapping": 0.0, "planning": 0.0,
@@ -361,14 +409,15 @@ class NavEpisode:
         t = time.perf_counter()
         start = self.grid.world_to_cell(pose.x, pose.y)
         before = (self.planner._dstar, self.planner._geometry)
-        res = self.planner.plan_cells(self.grid, start, goal)
+        self.plan_grid.robot_xy = (pose.x, pose.y)
+        res = self.planner.plan_cells(self.plan_grid, start, goal)
         if before[0] is not None and self.planner._dstar is before[0] and \
                 self.planner._dstar.goal == goal and self._queue_goal == goal and \
                 self.grid.version != self._last_version:
             self.dstar_repairs += 1
         prims: List[Primitive] = []
         if res.reachable and len(res.path) >= 2:
-            prims = path_to_primitives(res.path, pose, self.grid,
+            prims = path_to_primitives(res.path, pose, self.plan_grid,
                                        self.settings.nav.forward_step)
             if not prims:
                 prims = self._squeeze(pose, res.path)
@@ -396,8 +445,40 @@ class NavEpisode:
         d = min(self.settings.nav.forward_step, math.hypot(tx - pose.x, ty - pose.y))
         return [Primitive.forward(max(d, 0.02))]
 
+    def _check_progress(self) -> None:
+        """Progress = more floor looked at, a new goal sighting or a relay reached; without
+        it for long (or on a new failed visit) ask introspection for a repair."""
+        looked = float(np.minimum(self.coverage.array(), 1.0).sum()) * \
+            self.grid.resolution ** 2
+        hits = sum(h.hits for h in self.memory.hypotheses)
+        mark = (looked, hits, len(self.chain))
+        old = self._progress_mark
+        if looked > old[0] + 0.5 or hits > old[1] or mark[2] > old[2]:
+            self._progress_mark = mark
+            self._since_progress = 0
+        else:
+            self._since_progress += 1
+        failures = sum(1 for v in self.visits if v.outcome != "reached")
+        new_failure = failures > self._failures_seen
+        self._failures_seen = failures
+        if not self.recovery.due(self.primitives, self._since_progress, new_failure):
+            return
+        from runtime.introspection.diagnosis import NavTrace
+        pose = self.tracker.pose
+        nxt = [self.navigator.relay.label] if self.navigator.relay is not None else []
+        trace = NavTrace(self.goal, (pose.x, pose.y), chain=nxt, visits=list(self.visits),
+                         steps=self.primitives, steps_since_progress=self._since_progress,
+                         stamp=self.robot.clock.now())
+        plan = self.recovery.repair(trace, self.primitives)
+        done = self.recovery.apply(plan, self.relays, self.navigator)
+        self._since_progress = 0
+        self._event("repair", source=plan.source, chain=plan.chain, dropped=plan.dropped,
+                    diagnoses=[d.to_dict() for d in plan.diagnoses], applied=done,
+                    reasons=plan.reasons)
+
     def _route_clear(self, pose: Pose, prims: List[Primitive]) -> bool:
-        cost = self.grid.traversability()
+        self.plan_grid.robot_xy = (pose.x, pose.y)
+        cost = self.plan_grid.traversability()
         for p in ideal_poses(pose, prims)[1:]:
             r, c = self.grid.world_to_cell(p.x, p.y)
             if not self.grid.in_bounds((r, c)) or not math.isfinite(cost[r, c]):
@@ -542,6 +623,7 @@ class NavEpisode:
                     slip=est.slip, matched=self.tracker.estimate.matched)
         if est.slip:
             self._event("slip", detail=est.detail)
+        self._check_progress()
         if self._blocked_in_row >= MAX_BLOCKED_IN_ROW:
             self._blocked_in_row = 0
             self.navigator.goal_failed(decision)

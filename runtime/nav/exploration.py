@@ -56,6 +56,7 @@ class Explorer:
         self.policy = policy
         self.rng = rng or random.Random(0)
         self.blacklist: List[Tuple[float, float, float]] = []   # (x, y, radius)
+        self._gain: Optional[Tuple[Any, np.ndarray]] = None     # per map state
 
     def forbid(self, xy: Tuple[float, float], radius: float = 0.5) -> None:
         self.blacklist.append((float(xy[0]), float(xy[1]), float(radius)))
@@ -71,6 +72,14 @@ class Explorer:
         return ok
 
     def gain_map(self, grid: Any, looked: np.ndarray) -> np.ndarray:
+        key = (id(grid), grid.version, id(looked), float(looked.sum()))
+        if self._gain is not None and self._gain[0] == key:
+            return self._gain[1]
+        out = self._gain_map(grid, looked)
+        self._gain = (key, out)
+        return out
+
+    def _gain_map(self, grid: Any, looked: np.ndarray) -> np.ndarray:
         """m^2 of information around every cell: unlooked free floor, plus FRONTIER_DEPTH
         m^2 per metre of LiDAR frontier (free next to unknown: what lies beyond it; the
         unknown behind a wall is no gain)."""
@@ -84,7 +93,7 @@ class Explorer:
         near_unknown[:, 1:] |= unknown[:, :-1]
         near_unknown[:, :-1] |= unknown[:, 1:]
         frontier = free & near_unknown
-        return (box_sum(free & (looked == 0), r) * res * res
+        return (box_sum(free * (1.0 - np.minimum(looked, 1.0)), r) * res * res
                 + FRONTIER_DEPTH * box_sum(frontier, r) * res)
 
     def choose(self, grid: Any, looked: np.ndarray, dist: np.ndarray, robot_xy,

@@ -155,7 +155,10 @@ class Navigator:
         if v.distance <= r:
             bearing = math.atan2(h.y - pose.y, h.x - pose.x)
             off = (bearing - pose.theta + math.pi) % (2 * math.pi) - math.pi
-            if abs(off) > FACE_TOLERANCE * self.hfov:
+            # with coarse rotations, within half a step is as faced as it gets
+            tol = max(FACE_TOLERANCE * self.hfov, 0.5 * math.radians(self.nav.look_step_deg)
+                      + math.radians(1.0))
+            if abs(off) > tol:
                 self.state = FACE
                 return Decision(FACE, "near the goal (%.2f m): turn to face it (%.0f deg)"
                                 % (v.distance, math.degrees(off)), face_xy=h.xy,

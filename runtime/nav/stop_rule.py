@@ -1,7 +1,8 @@
 """When may the robot declare success? (The evaluation judges it afterwards.)
 
 Only when the goal hypothesis is grounded confidently (seen in at least two frames, since
-one frame can carry a look-alike label, and not contradicted since), and the robot stands within the success radius
+one frame can carry a look-alike label, and seen more often than it was missed in clear
+view), and the robot stands within the success radius
 of its estimated centre with room to spare for both uncertainties: the estimate's sigma
 and the robot's own pose sigma, each counted twice, plus a fixed margin for a large object
 seen by its face (its centre lies behind the face the LiDAR ranged).
@@ -16,7 +17,7 @@ from runtime.nav.target_memory import Hypothesis
 from runtime.types import Pose
 
 MIN_HITS = 2
-MIN_CONFIDENCE = 0.5
+MIN_CONFIDENCE = 0.3
 FACE_MARGIN = 0.15
 
 
@@ -27,7 +28,8 @@ def approach_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> 
 
 
 def grounded(h: Optional[Hypothesis]) -> bool:
-    return h is not None and h.confidence >= MIN_CONFIDENCE and h.hits >= MIN_HITS
+    return h is not None and h.confidence >= MIN_CONFIDENCE and h.hits >= MIN_HITS and \
+        h.hits >= h.misses
 
 
 @dataclass(frozen=True)

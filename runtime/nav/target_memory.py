@@ -154,7 +154,7 @@ class TargetMemory:
             h.confidence *= self.miss_factor
             h.misses += 1
             out.append(h.id)
-            if h.confidence < self.drop_below and h.misses >= 3:
+            if h.confidence < self.drop_below and h.misses >= max(3, 2 * h.hits):
                 self.hypotheses.remove(h)
                 self.dropped.append(h)
         return out
