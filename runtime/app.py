@@ -43,10 +43,12 @@ def make_robot(settings: Any, rig: Any = None) -> Any:
     from runtime.clock import RealClock
     from runtime.hardware_robot import HardwareRobot
     if settings.hardware.backend == "sim":
+        from runtime.hil_frames import SimLabelledFrames, needs_labels
         hw = dataclasses.replace(settings.hardware, camera=dataclasses.replace(
             settings.hardware.camera, source="sim"))
         settings = dataclasses.replace(settings, hardware=hw)
-        return HardwareRobot(settings, RealClock(settings.sim.time_scale), rig=rig)
+        robot = HardwareRobot(settings, RealClock(settings.sim.time_scale), rig=rig)
+        return SimLabelledFrames(robot) if needs_labels(settings) else robot
     return HardwareRobot(settings, RealClock())
 
 

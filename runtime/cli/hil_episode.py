@@ -6,7 +6,8 @@ firmware in MicroPython closing its loop through the plant link, time-scaled by
 sim.time_scale. The CLI, not the core, then judges the robot's declaration against the
 world's ground truth. With the evaluation harness installed, the start pose is the one
 `grip sim episode` draws for the seed and target, and its SimRobot result is printed
-beside this one.
+beside this one. Without YOLOv8 weights the frames are labelled by the simulated detector
+(runtime/hil_frames.py).
 """
 from __future__ import annotations
 
@@ -116,35 +117,9 @@ def run_target(settings: Any, words: str, compare: bool = True, as_json: bool = 
     return 0   # the episode ran; whether it found the object is in the output
 
 
-def _labelled(robot: Any, rig: Any, settings: Any) -> Any:
-    """Without YOLOv8 weights the pipe's frames cannot be detected on: label each frame
-    with the simulated detector's view of the world (what SimRobot's frames carry), so
-    the run still goes through the real camera driver and its pipe."""
-    from runtime.paths import resolve
-    if os.path.exists(resolve(settings.perception.model_path)):
-        return robot
-    import logging
-    from runtime.motion_gate import GatedRobot
-    logging.getLogger(__name__).warning(
-        "no detector model at %s: HIL frames are labelled by the simulated detector",
-        settings.perception.model_path)
-
-    class Labelled(GatedRobot):
-        async def next_frame(self, timeout: Optional[float] = None,
-                             since: Optional[float] = None) -> Any:
-            frame = await self.inner.next_frame(timeout, since)
-            if frame.detections is not None:
-                return frame
-            with rig.lock:
-                dets = tuple(rig.world.detections(frame.stamp))
-            return dataclasses.replace(frame, detections=dets)
-
-    return Labelled(robot)
-
-
 async def _episode(settings: Any, rig: Any, target: str) -> Optional[Any]:
     from runtime.app import READY, App, make_robot
-    app = App(settings, goal=target, robot=_labelled(make_robot(settings, rig), rig, settings))
+    app = App(settings, goal=target, robot=make_robot(settings, rig))
     run = asyncio.ensure_future(app.run())
     try:
         while not run.done():
