@@ -118,7 +118,9 @@ class App:
         self._pose = Pose()
         self._motion_task: Optional[asyncio.Task] = None
         self._tasks: List[asyncio.Task] = []
-        self._stop = asyncio.Event()
+        # made in run(): on Python 3.8 an Event binds to the loop current at creation
+        self._stop: Optional[asyncio.Event] = None
+        self._stop_requested = False
         self.stop_reason = ""
         self.shell: Any = None
         self._status_text = ""
@@ -155,9 +157,11 @@ class App:
             self.robot.current is not None
 
     def request_stop(self, why: str) -> None:
-        if not self._stop.is_set():
+        if not self._stop_requested:
             log.info("stop requested: %s", why)
             self.stop_reason = why
+            self._stop_requested = True
+        if self._stop is not None:
             self._stop.set()
 
     def status(self) -> Dict[str, Any]:
@@ -268,6 +272,9 @@ class App:
 
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
+        self._stop = asyncio.Event()
+        if self._stop_requested:
+            self._stop.set()
         for sig in (signal.SIGTERM, signal.SIGINT):
             try:
                 loop.add_signal_handler(sig, self.request_stop, signal.Signals(sig).name)
@@ -277,7 +284,7 @@ class App:
         try:
             code = await self._start()
             if code == 0:
-                await self._stop.wait()
+                await self._stop.wait()  # type: ignore[union-attr]
         finally:
             await self._shutdown()
             for sig in (signal.SIGTERM, signal.SIGINT):
@@ -346,6 +353,7 @@ class App:
     async def _until_stop(self, fut: "asyncio.Future") -> bool:
         """Wait for a start step; True if a stop request came first (the step is
         cancelled, or for an executor job, left to finish on its own)."""
+        assert self._stop is not None
         stopper = asyncio.ensure_future(self._stop.wait())
         try:
             await asyncio.wait({fut, stopper}, return_when=asyncio.FIRST_COMPLETED)
