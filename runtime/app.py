@@ -307,8 +307,13 @@ class App:
         self.state = WARMING
         self._set_status("warming up kernels and the detector")
         warm = _in_daemon_thread(warm_up, self.settings)
-        if await self._until_stop(warm):
-            return 0
+        extender = asyncio.ensure_future(self._extend_start_while(warm))
+        await asyncio.sleep(0)   # its first EXTEND_TIMEOUT_USEC goes out now
+        try:
+            if await self._until_stop(warm):
+                return 0
+        finally:
+            extender.cancel()
         self.warmup_report = {k: (round(v, 2) if isinstance(v, float) else v)
                               for k, v in warm.result().items()}
         self.state = STARTING
@@ -349,6 +354,16 @@ class App:
                 log.error("goal %r not started: %s", goal, exc)
                 self.goal = None
         return 0
+
+    async def _extend_start_while(self, fut: "asyncio.Future") -> None:
+        """A cold numba cache compiles for minutes (more on a Jetson Nano): keep systemd's
+        start timeout moving while the warm-up works, so it only fires on a real hang."""
+        self.notifier.extend_timeout(60.0)
+        while True:
+            await asyncio.sleep(20.0)
+            if fut.done():
+                return
+            self.notifier.extend_timeout(60.0)
 
     async def _until_stop(self, fut: "asyncio.Future") -> bool:
         """Wait for a start step; True if a stop request came first (the step is

@@ -67,6 +67,10 @@ class Notifier:
     def watchdog(self) -> bool:
         return self.notify("WATCHDOG=1")
 
+    def extend_timeout(self, seconds: float) -> bool:
+        """Ask systemd (>= 236) for `seconds` more of TimeoutStartSec / TimeoutStopSec."""
+        return self.notify("EXTEND_TIMEOUT_USEC=%d" % int(seconds * 1e6))
+
     def stopping(self, status: str = "") -> bool:
         return self.notify("STOPPING=1", *(("STATUS=" + _one_line(status),) if status else ()))
 

@@ -50,6 +50,7 @@ async def test_ready_after_warmup_watchdog_while_healthy_none_when_stale(tmp_pat
         assert any(l.startswith("STATUS=warming up") for l in before)
         assert any(l.startswith("STATUS=opening the robot") for l in before)
         assert "WATCHDOG=1" not in before
+        assert "EXTEND_TIMEOUT_USEC=60000000" in before      # the warm-up asked for time
         assert app.warmup_report["kernels_s"] > 0
         assert app.status()["warmup"] == app.warmup_report
 

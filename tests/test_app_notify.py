@@ -25,9 +25,11 @@ def test_messages_arrive_as_one_datagram_each_on_a_path_socket(tmp_path):
     assert sock.recv(4096) == b"READY=1\nSTATUS=ready: idle"
     assert sock.recv(4096) == b"WATCHDOG=1"
     assert sock.recv(4096) == b"STATUS=a b c"        # a STATUS value stays one line
+    assert n.extend_timeout(1.5)
+    assert sock.recv(4096) == b"EXTEND_TIMEOUT_USEC=1500000"
     assert n.stopping("SIGTERM")
     assert sock.recv(4096) == b"STOPPING=1\nSTATUS=SIGTERM"
-    assert n.sent == 4 and n.failures == 0
+    assert n.sent == 5 and n.failures == 0
     n.close()
     sock.close()
 
