@@ -1,21 +1,22 @@
 """The robot service (`grip run`): one asyncio process, what systemd starts.
 
-Start:   open the Robot (hardware.backend jetbot: the real devices; sim: the HIL rig),
-         warm up every numba kernel and the detector in an executor, decide whether the
-         saved state is resumed (runtime/persist.py), open the debug shell, then READY=1.
+Start:   warm up every numba kernel and the detector off the loop (before the devices
+         stream: a cold compile holds the GIL), open the Robot (hardware.backend jetbot:
+         the real devices; sim: the HIL rig), decide whether the saved state is resumed
+         (runtime/persist.py), open the debug shell, then READY=1.
 Run:     sensor watches, the health monitor (WATCHDOG=1 only while healthy; unhealthy
          disables motion and stops the motors), periodic snapshots, and the navigation
          core: one episode (runtime.nav.NavEpisode) per goal from --goal or the shell.
-Stop:    SIGTERM / SIGINT (or the shell never: it has no such command) stop the motors
-         first, then cancel the episode, persist, close the shell and the devices, and
-         return 0, all bounded by service.shutdown_timeout_s.
+Stop:    SIGTERM / SIGINT (the shell has no such command) stop the motors first and
+         wait for the encoders to stand still, then cancel the episode, persist, close
+         the shell and the devices, and return 0, all bounded by
+         service.shutdown_timeout_s.
 A crash leaves the motors to the firmware's watchdog (the link goes quiet) and the restart
 to systemd (Restart=on-failure).
 """
 from __future__ import annotations
 
 import asyncio
-import collections
 import copy
 import dataclasses
 import logging
@@ -23,7 +24,7 @@ import math
 import os
 import signal
 import time
-from typing import Any, Deque, Dict, List, Optional
+from typing import Any, Dict, List, Optional
 
 from runtime.health import SensorWatch, assess
 from runtime.motion_gate import GatedRobot
@@ -55,7 +56,7 @@ def make_robot(settings: Any, rig: Any = None) -> Any:
 def warm_up(settings: Any) -> Dict[str, float]:
     """Compile (or load from numba's cache) every kernel, and open the detector once.
 
-    Runs in an executor before READY=1. Seconds per part; a detector that cannot load is
+    Runs in a daemon thread before READY=1. Seconds per part; a detector that cannot load is
     logged (navigation then has no detector: the camera's own detections, in sim, or
     nothing) but does not keep the service from starting: the shell says so."""
     out: Dict[str, float] = {}
