@@ -88,3 +88,60 @@ def test_slips_are_caught_and_the_pose_stays_within_10_cm():
     t, worst = asyncio.run(go())
     assert t.slips >= 1
     assert worst < 0.10
+
+
+def test_map_survives_a_long_episode_without_decay():
+    """The loop never calls SemanticGrid.decay(): after minutes of robot time (well past
+    mapping.decay_half_life_s) the space explored first is still free and the walls are
+    still walls; only bump marks fade (nav.blocked_mark_s, tested in test_nav_units)."""
+    s = Settings()
+    s.nav.max_steps = 300
+    s.nav.explore_policy = "random-walk"       # never runs out of places to go
+    scene = room_scene(depth=4.0, width=3.0)   # no umbrella anywhere: it searches on
+
+    async def go():
+        robot = SimRobot(s, scene=scene, seed=5, start_pose=Pose(1.0, 1.5, 0.0))
+        await robot.start()
+        ep = NavEpisode(robot, s, "umbrella")
+        first = {}
+        orig = ep._sense
+        calls = [0]
+
+        async def sense(since, matched=True):
+            await orig(since, matched)
+            calls[0] += 1
+            if calls[0] == 6:  # a few scans in: the first view of the room is mapped
+                first["free"] = ep.grid.free().copy()
+                first["occ"] = ep.grid.occupied().copy()
+                first["origin"] = ep.grid.origin
+        ep._sense = sense
+        res = await ep.run()
+        return ep, res, first
+    ep, res, first = asyncio.run(go())
+    assert res.duration_s > 2 * s.mapping.decay_half_life_s
+    assert not res.declared_success
+    g = ep.grid
+    assert g.origin == first["origin"]
+    free_then = first["free"]
+    still = g.free()[free_then].mean()
+    # wall cells (within 10 cm of the room's true walls, in the map frame: start at
+    # (1, 1.5) heading +x) that were occupied early are occupied still
+    import numpy as np
+    h, w = g.shape
+    xs = g.origin[0] + (np.arange(w) + 0.5) * g.resolution
+    ys = g.origin[1] + (np.arange(h) + 0.5) * g.resolution
+    X, Y = np.meshgrid(xs, ys)
+    inside = (X > -1.1) & (X < 3.1) & (Y > -1.6) & (Y < 1.6)
+    near_wall = inside & ((np.abs(X + 1.0) < 0.1) | (np.abs(X - 3.0) < 0.1) |
+                          (np.abs(Y + 1.5) < 0.1) | (np.abs(Y - 1.5) < 0.1))
+    early_walls = first["occ"] & near_wall
+    assert early_walls.sum() > 50
+    walls = g.occupied()[early_walls].mean()
+    # (grazing beams thin a wall face by a cell here and there: that is mapping, not fade)
+    assert still > 0.97 and walls > 0.75
+    # the contrast: decaying at the end of the episode would have faded the explored room
+    # to unknown (what the loop's policy avoids)
+    import copy
+    g2 = copy.deepcopy(g)
+    g2.decay(g.last_stamp + 4 * s.mapping.decay_half_life_s)
+    assert g2.free()[free_then].mean() < 0.5

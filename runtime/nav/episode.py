@@ -51,17 +51,30 @@ NO_PLAN_LIMIT = 25       # decisions in a row without a primitive: give up
 _WARM = False
 
 
+def _warm_path_field() -> None:
+    path_distance(np.ones((8, 8)), (1, 1), 0.05)
+
+
 def warm_up() -> None:
-    """Compile / load every kernel the loop calls (once per process)."""
+    """Compile / load every kernel the loop calls (once per process): the shared registry
+    (runtime/warmup.py) when present, else the mapping / planning / symbolic warm-ups.
+    The simulator's own kernels are the caller's (the core never imports drivers/)."""
     global _WARM
     if _WARM:
         return
-    from runtime.mapping.warmup import warm_up as warm_mapping
-    from runtime.memory.layer import SymbolicLayer
-    warm_mapping()
-    SymbolicLayer.warmup()
-    cost = np.ones((8, 8))
-    path_distance(cost, (1, 1), 0.05)
+    try:
+        from runtime import warmup as registry
+    except ImportError:
+        registry = None
+    if registry is not None and hasattr(registry, "warm_up_all"):
+        registry.register("nav.path_field", _warm_path_field)
+        registry.warm_up_all()
+    else:
+        from runtime.mapping.warmup import warm_up as warm_mapping
+        from runtime.memory.layer import SymbolicLayer
+        warm_mapping()
+        SymbolicLayer.warmup()
+        _warm_path_field()
     _WARM = True
 
 

@@ -138,6 +138,12 @@ class Navigator:
                 return Decision(GO_TO_RELAY, "continue to relay %s (%s)" % (r.label, r.reason),
                                 r.cell, r.xy, target=r.label)
         choice = self.relays.choose(ctx.grid, (pose.x, pose.y), ctx.dist, ctx.view_gain)
+        if choice is not None and self.relays.policy == "scored":
+            # a scored relay competes with the best exploration goal in the same units
+            rival = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
+                                         ctx.prior_at, self.nav.forward_step, ctx.turns())
+            if rival is not None and rival.utility > choice.score:
+                choice = None
         if choice is not None:
             self.relay = choice
             self._new_goal()

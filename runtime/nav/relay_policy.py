@@ -1,8 +1,11 @@
 """Which relay anchor to head for next (nav.relay_policy).
 
 scored (default): every anchor the scene graph holds (not the goal, not visited) is scored
-    P(goal near anchor) x detection confidence x unexplored view around it x
-    exp(-path cost / length scale), where P is the conditional co-occurrence
+    in the exploration's units (information per primitive):
+        view gain near it x (1 + W_RELAY x P(goal near anchor) x confidence)
+        / (path / forward_step + COST_OFFSET)
+    so the navigator can weigh it against the best frontier; P is the conditional
+    co-occurrence
     co_freq(anchor, goal) / scenes(anchor) of the knowledge graph (the last hop of a
     chain). Anchors with no reachable free cell within epsilon, or whose surroundings the
     camera has already looked at (nothing left to see there), are dropped with the reason.
@@ -24,7 +27,7 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 POLICIES = ("scored", "paper-chain", "random", "none")
-LENGTH_SCALE = 6.0       # m: path cost at which an anchor's score halves (about e^-1)
+W_RELAY = 4.0            # weight of the goal likelihood (exploration's prior uses 3)
 MIN_LIKELIHOOD = 0.15    # P(goal | anchor) below this is not worth a detour
 MIN_VIEW_GAIN = 0.6      # m^2 of unlooked free floor near the anchor, else "unseeable"
 NEAR_ANCHOR = 1.5        # m: "near" the anchor
@@ -121,7 +124,9 @@ class RelayPolicy:
                 entry["dropped"] = "unreachable: no reachable free cell near it"
                 continue
             conf = g.confidence(n)
-            score = p * conf * (gain / (gain + 2.0)) * math.exp(-d / LENGTH_SCALE)
+            from runtime.nav.exploration import COST_OFFSET
+            score = gain * (1.0 + W_RELAY * p * conf) / (
+                d / self.settings.nav.forward_step + COST_OFFSET)
             if n.label in pref:
                 score *= 1.5 + 0.5 / (1 + pref[n.label])
             entry.update(score=round(score, 4), path_m=round(d, 2), conf=round(conf, 2))
