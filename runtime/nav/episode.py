@@ -78,6 +78,7 @@ def warm_up() -> None:
     _WARM = True
 
 
+CENTRE_WEIGHT = 1.0      # m of path worth one m closer to the goal's centre
 ESCAPE_RADIUS = 0.25     # m around the robot where inflation may be crossed to get out
 ESCAPE_COST = 8.0        # cost multiplier of such a cell
 
@@ -158,8 +159,12 @@ class _Context:
         rr, cc = np.mgrid[r0:r1, c0:c1]
         cx = g.origin[0] + (cc + 0.5) * g.resolution
         cy = g.origin[1] + (rr + 0.5) * g.resolution
-        inside = (cx - xy[0]) ** 2 + (cy - xy[1]) ** 2 <= radius * radius
-        d = np.where(inside & g.free()[r0:r1, c0:c1], self.dist[r0:r1, c0:c1], np.inf)
+        d2 = (cx - xy[0]) ** 2 + (cy - xy[1]) ** 2
+        inside = d2 <= radius * radius
+        # path cost plus the distance left to the centre: a cell deeper inside the radius
+        # is worth a little more driving (the estimate and the pose are uncertain)
+        d = np.where(inside & g.free()[r0:r1, c0:c1],
+                     self.dist[r0:r1, c0:c1] + CENTRE_WEIGHT * np.sqrt(d2), np.inf)
         if not np.isfinite(d).any():
             return None
         i = int(np.argmin(d))

@@ -156,9 +156,16 @@ class Navigator:
 
     def _goal_decision(self, ctx: Any, h: Hypothesis) -> Optional[Decision]:
         pose = ctx.pose
-        v = stop_rule.verdict(h, pose, ctx.pose_sigma, self.nav.success_radius)
-        r = stop_rule.approach_radius(self.nav.success_radius, h, ctx.pose_sigma)
-        if v.distance <= r:
+        sr = self.nav.success_radius
+        r = stop_rule.approach_radius(sr, h, ctx.pose_sigma)
+        cell = ctx.cell_near(h.xy, r)
+        if cell is None:  # a large object: its centre is farther from any free cell
+            r = stop_rule.loose_radius(sr, h, ctx.pose_sigma)
+            cell = ctx.cell_near(h.xy, r)
+        # the lattice of forward steps ends within half a step of the chosen cell
+        arrive = r + 0.5 * self.nav.forward_step
+        v = stop_rule.verdict(h, pose, ctx.pose_sigma, sr, arrive)
+        if v.distance <= arrive:
             bearing = math.atan2(h.y - pose.y, h.x - pose.x)
             off = (bearing - pose.theta + math.pi) % (2 * math.pi) - math.pi
             # with coarse rotations, within half a step is as faced as it gets
@@ -191,7 +198,6 @@ class Navigator:
             self.verify_frames = 0
             return None
         # approach: the reachable cell within the radius nearest by path
-        cell = ctx.cell_near(h.xy, r)
         if cell is None:
             n = self.approach_failures.get(h.id, 0) + 1
             self.approach_failures[h.id] = n

@@ -19,12 +19,20 @@ from runtime.types import Pose
 MIN_HITS = 2
 MIN_CONFIDENCE = 0.3
 FACE_MARGIN = 0.15
+LOOSE_MARGIN = 0.05
 
 
 def approach_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> float:
     """Distance to the estimated centre the approach aims within."""
     slack = FACE_MARGIN + 2.0 * h.sigma + 2.0 * pose_sigma
     return max(0.25, min(success_radius - slack, 0.8 * success_radius))
+
+
+def loose_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> float:
+    """The radius used when nothing reachable lies within approach_radius (a bed or a
+    couch: its centre is farther than that from any free cell): one sigma each."""
+    return max(approach_radius(success_radius, h, pose_sigma),
+               success_radius - LOOSE_MARGIN - h.sigma - pose_sigma)
 
 
 def grounded(h: Optional[Hypothesis]) -> bool:
@@ -40,14 +48,14 @@ class StopVerdict:
 
 
 def verdict(h: Optional[Hypothesis], pose: Pose, pose_sigma: float,
-            success_radius: float) -> StopVerdict:
+            success_radius: float, radius: Optional[float] = None) -> StopVerdict:
     if h is None:
         return StopVerdict(False, "goal not seen", math.inf)
     d = math.hypot(h.x - pose.x, h.y - pose.y)
     if not grounded(h):
         return StopVerdict(False, "goal seen %d time(s), confidence %.2f: not grounded yet"
                            % (h.hits, h.confidence), d)
-    r = approach_radius(success_radius, h, pose_sigma)
+    r = approach_radius(success_radius, h, pose_sigma) if radius is None else radius
     if d > r:
         return StopVerdict(False, "%.2f m from the goal estimate (need <= %.2f m)" % (d, r), d)
     return StopVerdict(True, "goal grounded (%d hits, confidence %.2f) and %.2f m from its "
