@@ -171,3 +171,30 @@ def test_bad_target_word_fails_before_any_motion():
     assert robot.world.pose == Pose(1.0, 1.5, 0.0) and robot.world.bumps == 0
     with pytest.raises(ValueError):
         NavEpisode(robot, s, "   ")
+
+
+def test_recovery_applies_a_rule_repair_without_touching_map_or_graph():
+    from runtime.introspection.diagnosis import AnchorVisit, NavTrace
+    from runtime.nav.navigator import Navigator
+    from runtime.nav.exploration import Explorer
+    from runtime.nav.recovery import Recovery
+    from runtime.nav.relay_policy import RelayChoice
+    s = Settings()
+    s.introspection.enabled = True
+    sym = _symbolic_with([("bed", 1.0, 0.0), ("chair", 2.0, 0.0)], s)
+    nodes_before = dict(sym.graph.nodes)
+    pol = RelayPolicy("scored", "backpack", sym, s)
+    mem = TargetMemory("backpack", 1.0, 0.8, 0.12, 4.0)
+    nav = Navigator(s, Explorer("semantic"), pol, mem, 1.0)
+    bed = next(n for n in sym.graph.nodes.values() if n.label == "bed")
+    nav.relay = RelayChoice("bed", bed.id, (1.0, 0.0), (0, 0), 1.0, "test")
+    rec = Recovery(s, sym)
+    assert rec.due(100, 0, new_failure=True)
+    trace = NavTrace("backpack", (0.0, 0.0), chain=["bed"],
+                     visits=[AnchorVisit("bed", 1.0, "unreachable", (1.0, 0.0))], steps=100)
+    plan = rec.repair(trace, 100)
+    done = rec.apply(plan, pol, nav)
+    assert "bed" in plan.dropped and "bed" in pol.banned
+    assert nav.relay is None and any("drop anchor bed" == d for d in done)
+    assert sym.graph.nodes == nodes_before      # the scene graph is kept
+    assert not rec.due(110, 1000, new_failure=True)  # cool-down between repairs
