@@ -5,6 +5,10 @@
     grip sim view --seed N --pose X,Y,THETA --png FILE
                                             what the camera sees there, with detection boxes
     grip sim splits                         the train / val / test seed ranges
+    grip sim episode --seed N --target WORDS [--start X,Y,THETA] [--json] [--png FILE]
+                     [--trace FILE] [--variant NAME] [--noise PRESET]
+                                            one ObjectNav episode on SimRobot, judged
+                                            against the ground truth afterwards
 
 --scene FILE reads a scene JSON instead of generating one from --seed.
 """
@@ -47,6 +51,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="ideal detector: no misses, false positives or confusions")
     v.add_argument("--topdown", help="also write a top-down picture with the pose marked")
     v.set_defaults(func=_view)
+
+    e = ssub.add_parser("episode", help="run one find-the-object episode on SimRobot")
+    e.add_argument("--seed", type=int, required=True, help="scene seed")
+    e.add_argument("--target", required=True, help="what to find, in words "
+                   "(e.g. 'backpack', 'my rucksack')")
+    e.add_argument("--start", default=None, help="X,Y,THETA start pose (default: drawn from "
+                   "the seed, at least 2 m from the target)")
+    e.add_argument("--variant", default="full", help="a `grip eval variants` name (full)")
+    e.add_argument("--noise", default=None, help="clean, realistic or harsh "
+                   "(default: sim.noise_preset)")
+    e.add_argument("--json", action="store_true",
+                   help="print the result as one JSON object on the last line")
+    e.add_argument("--png", default=None, help="picture: apartment, the robot's map, its "
+                   "trajectory, relays and the target")
+    e.add_argument("--trace", default=None, help="decision trace (JSON lines) to write")
+    e.add_argument("--config", default=None, help="config file (default: $GRIP_CONFIG)")
+    e.set_defaults(func=_episode)
 
     sp = ssub.add_parser("splits", help="print the train / val / test seed ranges")
     sp.set_defaults(func=_splits)
@@ -189,3 +210,60 @@ def _splits(args: argparse.Namespace) -> int:
                                                                     len(r)))
     return 0
 
+
+
+def _episode(args: argparse.Namespace) -> int:
+    import json
+    from runtime.config import ConfigError
+    from runtime.eval.episodes import single_episode
+    from runtime.eval.runner import NavNotAvailable, default_episode_factory, run_episode
+    from runtime.eval.variants import get_variant
+    from runtime.labels import coco_names
+    from runtime.perception.vocabulary import Vocabulary
+    try:
+        settings = _settings(args)
+        if args.seed < 0:
+            raise ValueError("--seed: got %d, expected an integer >= 0" % args.seed)
+        variant = get_variant(args.variant)
+        noise = args.noise or settings.sim.noise_preset
+        from drivers.sim.noise import PRESETS
+        if noise not in PRESETS:
+            raise ValueError("--noise: got %r, expected one of %s" % (noise,
+                                                                    ", ".join(PRESETS)))
+        target = Vocabulary(coco_names()).resolve(args.target)
+        start = parse_pose(args.start) if args.start else None
+        spec = single_episode(args.seed, target, settings, start)
+        factory = default_episode_factory()
+    except (ConfigError, ValueError, NavNotAvailable) as exc:
+        return _fail("episode: %s" % exc)
+    grids: list = []
+    rec = run_episode(spec, settings, variant, noise, trace_path=args.trace,
+                      episode_factory=factory, grid_out=grids)
+    if args.png:
+        from drivers.sim.generator import generate_scene
+        from runtime.eval.plots import episode as draw_episode
+        _write_png(args.png, draw_episode(generate_scene(spec.seed), rec,
+                                          grids[0] if grids else None))
+    out = {"success": rec.success, "declared_success": rec.declared_success,
+           "spl": rec.spl, "sae": rec.sae, "path_length": rec.path_length,
+           "primitives": rec.primitives, "geodesic": rec.geodesic,
+           "min_primitives": rec.min_primitives, "chain": rec.chain,
+           "final_distance": rec.final_distance, "time_s": rec.time_s,
+           "wall_s": rec.wall_s, "end_reason": rec.end_reason, "failure": rec.failure,
+           "seed": rec.seed, "target": rec.target, "start": rec.start,
+           "variant": rec.variant, "noise": rec.noise, "trace": rec.trace}
+    w = sys.stdout.write
+    w("%s: find %s in %s from (%.2f, %.2f, %.0f deg), %s, noise %s\n" % (
+        "SUCCESS" if rec.success else "FAILURE", rec.target, "apt-%05d" % rec.seed,
+        rec.start[0], rec.start[1], math.degrees(rec.start[2]), rec.variant, rec.noise))
+    w("  path %.2f m (shortest %.2f m), %d primitives (fewest %d), %.1f s robot time, "
+      "%.1f s wall\n" % (rec.path_length, rec.geodesic, rec.primitives, rec.min_primitives,
+                         rec.time_s, rec.wall_s))
+    w("  SPL %.3f  SAE %.3f  final distance %.2f m  (%s)\n" % (
+        rec.spl, rec.sae, rec.final_distance, rec.failure or rec.end_reason))
+    w("  chain: %s\n" % (" -> ".join(rec.chain) or "(no relays)"))
+    if args.png:
+        w("  wrote %s\n" % args.png)
+    if args.json:
+        w(json.dumps(out, sort_keys=True) + "\n")
+    return 0   # the episode ran; whether it succeeded is in the output

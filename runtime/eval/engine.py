@@ -17,7 +17,7 @@ from typing import Callable, List, Optional, Sequence, TextIO, Tuple
 
 from runtime.config import Settings
 from runtime.eval.episodes import EpisodeSpec
-from runtime.eval.runner import EpisodeRecord, run_episode
+from runtime.eval.runner import EpisodeRecord, run_episode, trace_file
 from runtime.eval.variants import Variant
 
 log = logging.getLogger(__name__)
@@ -72,14 +72,16 @@ def _quiet_worker(level: int) -> None:
 
 
 def _pool_run(args) -> EpisodeRecord:
-    spec, settings, variant, noise, trace_dir, factory = args
-    return run_episode(spec, settings, variant, noise, trace_dir=trace_dir,
-                       episode_factory=factory)
+    return _run_one(*args)
 
 
-def _ray_run(spec, settings, variant, noise, trace_dir, factory) -> EpisodeRecord:
-    # Top-level arguments: Ray resolves the shared settings ObjectRef only there.
-    return run_episode(spec, settings, variant, noise, trace_dir=trace_dir,
+def _run_one(spec, settings, variant, noise, trace_dir, factory) -> EpisodeRecord:
+    # One episode (top-level arguments: Ray resolves the settings ObjectRef only there).
+    path = None
+    if trace_dir:
+        os.makedirs(trace_dir, exist_ok=True)
+        path = trace_file(trace_dir, spec, variant)
+    return run_episode(spec, settings, variant, noise, trace_path=path,
                        episode_factory=factory)
 
 
@@ -111,8 +113,7 @@ def run_jobs(jobs: Sequence[Job], settings: Settings, noise: str = "realistic",
     if workers == 1:
         out = []
         for spec, variant in jobs:
-            rec = run_episode(spec, settings, variant, noise, trace_dir=trace_dir,
-                              episode_factory=episode_factory)
+            rec = _run_one(spec, settings, variant, noise, trace_dir, episode_factory)
             done(rec)
             out.append(rec)
         return out
@@ -167,7 +168,7 @@ def _run_ray(jobs, settings, noise, workers, trace_dir, factory, done, address
             ray.init(num_cpus=workers, **kwargs)
         started = True
     try:
-        remote = ray.remote(num_cpus=1)(_ray_run)
+        remote = ray.remote(num_cpus=1)(_run_one)
         s_ref = ray.put(settings)
         refs = [remote.remote(spec, s_ref, variant, noise, trace_dir, factory)
                 for spec, variant in jobs]

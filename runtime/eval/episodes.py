@@ -13,6 +13,7 @@ Python's salted hash()), so the same arguments give the same episodes in every p
 from __future__ import annotations
 
 import logging
+import math
 import zlib
 from dataclasses import asdict, dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -144,11 +145,11 @@ def generate_episodes(seeds: Sequence[int], n: int, settings: Settings, base_see
         if missing:
             raise ValueError("target %s: not reachable (>= %g m away) in any of the scenes "
                              "%s; present: %s" % (", ".join(repr(m) for m in missing),
-                                                  min_geodesic, _seed_text(seeds),
+                                                  min_geodesic, seed_text(seeds),
                                                   ", ".join(sorted(by_target))))
         by_target = {t: by_target[t] for t in targets}
     if not by_target:
-        raise ValueError("no reachable target in scenes %s" % _seed_text(seeds))
+        raise ValueError("no reachable target in scenes %s" % seed_text(seeds))
     names = sorted(by_target)
     rng = np.random.default_rng(derive_seed("targets", base_seed, *seeds))
     order = [names[i] for i in rng.permutation(len(names))]
@@ -173,6 +174,42 @@ def generate_episodes(seeds: Sequence[int], n: int, settings: Settings, base_see
                                derive_seed("world", base_seed, seed, label, k), geo, prims))
     log.info("%d episodes over %d scenes and %d targets", len(out), len(seeds), len(names))
     return out
+
+
+def single_episode(seed: int, target: str, settings: Settings,
+                   start: Optional[Tuple[float, float, float]] = None, base_seed: int = 0,
+                   cache: Optional[SceneCache] = None) -> EpisodeSpec:
+    """One episode in scene `seed` (for `grip sim episode`): the start is drawn like
+    generate_episodes' (seeded, >= MIN_GEODESIC_M away) unless given. ValueError names what
+    is wrong with the target or the start."""
+    from runtime.types import Pose
+    cache = cache or SceneCache(settings)
+    gt = cache.ground_truth(seed)
+    radius = settings.nav.success_radius
+    if target not in gt.scene.labels:
+        raise ValueError("--target %r: not in scene %s (present: %s)"
+                         % (target, gt.scene.name, ", ".join(gt.scene.labels)))
+    if target not in reachable_targets(gt, radius):
+        raise ValueError("--target %r: no instance in %s can be reached within %g m"
+                         % (target, gt.scene.name, radius))
+    if start is None:
+        pose = gt.sample_start_poses(1, seed=derive_seed("start", base_seed, seed, target, 0),
+                                     label=target, success_radius=radius,
+                                     min_distance=MIN_GEODESIC_M)[0]
+    else:
+        pose = Pose(*start)
+        if not gt.is_free(pose.x, pose.y):
+            raise ValueError("--start (%.2f, %.2f): not reachable free floor in %s (too close "
+                             "to an obstacle, outside, or cut off)" % (pose.x, pose.y,
+                                                                      gt.scene.name))
+    geo = gt.distance(pose, target, radius)
+    prims = gt.min_primitives(pose, target, radius, settings.nav.forward_step)
+    if not math.isfinite(geo) or prims < 0:
+        raise ValueError("--target %r cannot be reached from (%.2f, %.2f)"
+                         % (target, pose.x, pose.y))
+    return EpisodeSpec("s%d-%s-x" % (seed, target.replace(" ", "_")), seed, target,
+                       (pose.x, pose.y, pose.theta),
+                       derive_seed("world", base_seed, seed, target, 0), geo, prims)
 
 
 def three_room_seeds(seeds: Sequence[int], cache: SceneCache) -> List[int]:
@@ -203,7 +240,7 @@ def paper_table_episodes(settings: Settings, split: str = "test", base_seed: int
     return out
 
 
-def _seed_text(seeds: Sequence[int]) -> str:
+def seed_text(seeds: Sequence[int]) -> str:
     s = list(seeds)
     if len(s) > 2 and s == list(range(s[0], s[-1] + 1)):
         return "%d-%d" % (s[0], s[-1])
@@ -211,5 +248,6 @@ def _seed_text(seeds: Sequence[int]) -> str:
 
 
 __all__ = ["EpisodeSpec", "generate_episodes", "parse_seeds", "derive_seed", "SceneCache",
-           "reachable_targets", "paper_table_episodes", "three_room_seeds",
+           "reachable_targets", "paper_table_episodes", "three_room_seeds", "seed_text",
+           "single_episode",
            "MIN_GEODESIC_M", "PAPER_TABLE_TARGETS", "PAPER_TABLE_TRIALS"]

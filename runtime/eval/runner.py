@@ -155,7 +155,7 @@ def prepare_settings(settings: Settings, variant: Variant, noise: str) -> Settin
 
 
 def run_episode(spec: EpisodeSpec, settings: Settings, variant: Variant,
-                noise: str = "realistic", trace_dir: Optional[str] = None,
+                noise: str = "realistic", trace_path: Optional[str] = None,
                 episode_factory: Optional[Callable] = None,
                 grid_out: Optional[list] = None) -> EpisodeRecord:
     """Run one episode and judge it (see the module doc).
@@ -183,12 +183,7 @@ def run_episode(spec: EpisodeSpec, settings: Settings, variant: Variant,
         grid = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
     if grid_out is not None:
         grid_out.append(grid)
-    trace_path = ""
-    trace = None
-    if trace_dir:
-        os.makedirs(trace_dir, exist_ok=True)
-        trace_path = os.path.join(trace_dir, "%s.%s.jsonl" % (spec.episode_id, variant.name))
-        trace = _open_trace(trace_path)
+    trace = _open_trace(trace_path) if trace_path else None
     random.seed(spec.world_seed)
     np.random.seed(spec.world_seed & 0xFFFFFFFF)
     t0 = time.perf_counter()
@@ -204,7 +199,8 @@ def run_episode(spec: EpisodeSpec, settings: Settings, variant: Variant,
         if trace is not None and hasattr(trace, "close"):
             trace.close()
     wall = time.perf_counter() - t0
-    return _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall, trace_path)
+    return _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall,
+                  trace_path or "")
 
 
 async def _drive(robot, factory, settings, goal, grid, trace):
@@ -214,6 +210,11 @@ async def _drive(robot, factory, settings, goal, grid, trace):
         return await episode.run()
     finally:
         await robot.close()
+
+
+def trace_file(trace_dir: str, spec: EpisodeSpec, variant: Variant) -> str:
+    """Where an engine puts an episode's trace under trace_dir."""
+    return os.path.join(trace_dir, "%s.%s.jsonl" % (spec.episode_id, variant.name))
 
 
 def _open_trace(path: str):
@@ -270,4 +271,4 @@ def _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall, trace
 
 
 __all__ = ["EpisodeRecord", "run_episode", "prepare_settings", "NavNotAvailable",
-           "default_episode_factory", "WALL_FIELDS"]
+           "default_episode_factory", "trace_file", "WALL_FIELDS"]
