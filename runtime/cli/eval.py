@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import shlex
 import sys
@@ -111,7 +112,7 @@ def _print_summary(summary: dict) -> None:
 def _run(args: argparse.Namespace) -> int:
     from runtime import __version__
     from runtime.config import ConfigError, load_settings
-    from runtime.eval.engine import Progress, run_jobs
+    from runtime.eval.engine import Progress, core_log_level, run_jobs
     from runtime.eval.episodes import (PAPER_TABLE_TRIALS, generate_episodes, parse_seeds,
                                        paper_table_episodes, seed_text)
     from runtime.eval.report import EPISODES, RUN, append_record, load_records, render, \
@@ -173,6 +174,8 @@ def _run(args: argparse.Namespace) -> int:
                          args.backend, args.workers, "" if args.workers == 1 else "s",
                          args.out))
     trace_dir = os.path.join(args.out, "traces") if args.trace else None
+    if getattr(args, "log_level", None) is None:
+        core_log_level(logging.ERROR)
     run_jobs(jobs, settings, args.noise, workers=args.workers, backend=args.backend,
              trace_dir=trace_dir, progress=Progress(len(jobs)), address=args.address,
              on_record=lambda r: append_record(ep_path, r))

@@ -65,10 +65,25 @@ def _hms(s: float) -> str:
         "%dm%02ds" % (s // 60, s % 60)
 
 
-def _quiet_worker(level: int) -> None:
-    logging.getLogger().setLevel(level)
-    for h in logging.getLogger().handlers:
-        h.setLevel(level)
+# The navigation core's own chatter (a planner's "no lattice route" warning, say) is per
+# step; over hundreds of episodes it drowns the progress line. The records keep why each
+# episode ended; --log-level DEBUG or INFO brings the chatter back.
+CORE_LOGGERS = ("runtime.nav", "runtime.planning", "runtime.mapping", "runtime.perception",
+                "runtime.memory", "runtime.introspection", "drivers.sim")
+
+
+def core_log_level(level: int) -> None:
+    for name in CORE_LOGGERS:
+        logging.getLogger(name).setLevel(level)
+
+
+def _init_worker(level: int, core_level: int) -> None:
+    root = logging.getLogger()
+    root.setLevel(level)
+    if not root.handlers:
+        logging.basicConfig(level=level, format="%(processName)s %(levelname)s %(name)s: "
+                            "%(message)s")
+    core_log_level(core_level)
 
 
 def _pool_run(args) -> EpisodeRecord:
@@ -120,9 +135,10 @@ def run_jobs(jobs: Sequence[Job], settings: Settings, noise: str = "realistic",
     results: List[Optional[EpisodeRecord]] = [None] * len(jobs)
     # spawn: a clean interpreter per worker (no forked event loop, threads or locks).
     ctx = multiprocessing.get_context("spawn")
-    level = max(logging.getLogger().getEffectiveLevel(), logging.WARNING)
+    level = logging.getLogger().getEffectiveLevel()
+    core = logging.getLogger(CORE_LOGGERS[0]).getEffectiveLevel()
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                initializer=_quiet_worker, initargs=(level,)) as pool:
+                                initializer=_init_worker, initargs=(level, core)) as pool:
         futs = {pool.submit(_pool_run, (spec, settings, variant, noise, trace_dir,
                                         episode_factory)): i
                 for i, (spec, variant) in enumerate(jobs)}
@@ -187,4 +203,4 @@ def _run_ray(jobs, settings, noise, workers, trace_dir, factory, done, address
             ray.shutdown()
 
 
-__all__ = ["run_jobs", "Progress", "ray_available", "BACKENDS"]
+__all__ = ["run_jobs", "Progress", "ray_available", "core_log_level", "BACKENDS"]

@@ -105,6 +105,16 @@ def default_episode_factory() -> Callable:
     return NavEpisode
 
 
+def warm_up() -> None:
+    """Compile / load the loop's kernels once per process, so no episode's wall time pays
+    for compilation (runtime.nav.warm_up when the loop provides one)."""
+    try:
+        from runtime.nav import warm_up as nav_warm_up  # type: ignore[attr-defined]
+    except ImportError:
+        return
+    nav_warm_up()
+
+
 class _TrueTrajectory:
     """Wraps robot.execute to log the world's pose after every primitive."""
 
@@ -184,6 +194,7 @@ def run_episode(spec: EpisodeSpec, settings: Settings, variant: Variant,
     if grid_out is not None:
         grid_out.append(grid)
     trace = _open_trace(trace_path) if trace_path else None
+    warm_up()   # once per process, outside the episode's wall time
     random.seed(spec.world_seed)
     np.random.seed(spec.world_seed & 0xFFFFFFFF)
     t0 = time.perf_counter()
@@ -271,4 +282,4 @@ def _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall, trace
 
 
 __all__ = ["EpisodeRecord", "run_episode", "prepare_settings", "NavNotAvailable",
-           "default_episode_factory", "trace_file", "WALL_FIELDS"]
+           "default_episode_factory", "trace_file", "warm_up", "WALL_FIELDS"]
