@@ -227,8 +227,10 @@ class PerceptionConfig:
     sigma_bearing_edge_deg: float = _f(4.0, "extra bearing uncertainty at the image edge "
                                        "(lens distortion, yaw calibration)",
                                        lo=0.0, hi=45.0, unit="deg")
-    box_fallback: bool = _f(True, "without a LiDAR return, range from the box height and "
-                            "the label's typical height")
+    box_fallback: bool = _f(True, "without a LiDAR return, range from the box's bottom on "
+                            "the floor or its height and the label's typical size")
+    sigma_box_edge_frac: float = _f(0.03, "box edge noise as a fraction of the box height "
+                                    "(1 sigma; the detector's jitter)", lo=0.0, hi=0.5)
 
 
 @dataclass
@@ -307,6 +309,12 @@ class NavConfig:
                       "frontier prior); off is the no-KG ablation")
     dynamic_replan: bool = _f(True, "re-plan relay chains as the scene graph changes (off: "
                               "the chain chosen at start is followed, GRIP-L)")
+    look_step_deg: float = _f(90.0, "rotation step of look-around and turn-to-face (the "
+                              "paper's 90 deg; finer steps cost more primitives per turn)",
+                              lo=5.0, hi=180.0, unit="deg")
+    blocked_mark_s: float = _f(300.0, "how long a bump / stall keeps its obstacle mark (the "
+                               "LiDAR cannot see it; it may have been moved away)",
+                               lo=0.0, hi=1e6, unit="s")
 
 
 @dataclass
@@ -387,6 +395,10 @@ class SimConfig:
                                         lo=0.0, hi=10.0)
     cam_confusion_rate: float = _f(0.05, "chance a detection carries a look-alike label",
                                    lo=0.0, hi=1.0)
+    cam_far_miss: float = _f(0.3, "extra miss share at camera.max_range (grows with the "
+                             "square of the distance)", lo=0.0, hi=1.0)
+    cam_box_jitter: float = _f(0.03, "box edge noise as a fraction of the box size (1 sigma)",
+                               lo=0.0, hi=0.5)
     cam_min_box_px: float = _f(10.0, "smallest box side the detector finds", lo=1.0,
                                hi=200.0, unit="px")
     cam_min_visible: float = _f(0.3, "least visible fraction of an object to detect it",
