@@ -102,29 +102,28 @@ def spl_vs_geodesic(records_by_variant: Dict[str, Sequence]) -> np.ndarray:
     return img
 
 
-def _map_overlay(img, grid, start: Pose, to_px, alpha: float = 0.45) -> np.ndarray:
-    """The robot's grid (map frame = start pose) blended onto the world picture."""
-    occ = grid.occupied()
-    free = grid.free()
-    rows, cols = np.nonzero(occ | free)
-    if len(rows) == 0:
-        return img
-    mx = grid.origin[0] + (cols + 0.5) * grid.resolution
-    my = grid.origin[1] + (rows + 0.5) * grid.resolution
+def _map_overlay(img, grid, start: Pose, xmin: float, ymin: float, margin: float,
+                 px_per_m: float, alpha: float = 0.5) -> np.ndarray:
+    """The robot's grid (map frame = start pose) blended onto the world picture: every
+    pixel looks up the map cell under it (occupied dark, free light blue)."""
+    H, W = img.shape[:2]
+    u, v = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    wx = u / px_per_m + xmin - margin
+    wy = (H - v) / px_per_m + ymin - margin
     c, s = math.cos(start.theta), math.sin(start.theta)
-    wx = start.x + c * mx - s * my
-    wy = start.y + s * mx + c * my
-    layer = img.copy()
-    is_occ = occ[rows, cols]
-    for x, y, o in zip(wx, wy, is_occ):
-        u, v = to_px(x, y)
-        if 0 <= v < img.shape[0] and 0 <= u < img.shape[1]:
-            layer[v, u] = (30, 30, 30) if o else (255, 230, 200)
-    # Blend only where the map has something.
-    mask = np.any(layer != img, axis=2)
-    out = img.copy()
-    out[mask] = (alpha * layer[mask] + (1 - alpha) * img[mask]).astype(np.uint8)
-    return out
+    dx, dy = wx - start.x, wy - start.y
+    mx, my = c * dx + s * dy, -s * dx + c * dy          # start^-1 applied to the pixel
+    col = np.floor((mx - grid.origin[0]) / grid.resolution).astype(np.int64)
+    row = np.floor((my - grid.origin[1]) / grid.resolution).astype(np.int64)
+    h, w = grid.shape
+    ok = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+    rr, cc = np.where(ok, row, 0), np.where(ok, col, 0)
+    occ = ok & grid.occupied()[rr, cc]
+    free = ok & grid.free()[rr, cc]
+    out = img.astype(np.float32)
+    for mask, colour in ((free, (255, 200, 120)), (occ, (20, 20, 20))):
+        out[mask] = alpha * np.array(colour, np.float32) + (1 - alpha) * out[mask]
+    return out.astype(np.uint8)
 
 
 def episode(scene, rec, grid=None, px_per_m: float = 60.0, margin: float = 0.4
@@ -141,7 +140,7 @@ def episode(scene, rec, grid=None, px_per_m: float = 60.0, margin: float = 0.4
 
     start = Pose(*rec.start)
     if grid is not None:
-        img = _map_overlay(img, grid, start, to_px)
+        img = _map_overlay(img, grid, start, xmin, ymin, margin, px_per_m)
     pts = np.array([to_px(x, y) for x, y in rec.trajectory], np.int32)
     if len(pts) > 1:
         cv2.polylines(img, [pts], False, (0, 0, 200) if rec.success else (0, 120, 255), 2,

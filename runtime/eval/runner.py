@@ -33,7 +33,7 @@ from runtime.types import Pose
 log = logging.getLogger(__name__)
 
 # Fields that differ between runs of the same episode on different machines or engines.
-WALL_FIELDS = ("wall_s", "wall_components")
+WALL_FIELDS = ("wall_s", "cpu_s", "wall_components")
 # The true trajectory is stored at this precision (m) and only where the robot moved.
 TRAJ_DECIMALS = 3
 
@@ -56,6 +56,7 @@ class EpisodeRecord:
     success_radius: float
     time_s: float                    # robot (virtual) clock, start to end
     wall_s: float                    # wall-clock seconds of the whole episode
+    cpu_s: float                     # CPU seconds of this process for it (load-robust)
     end_reason: str                  # the loop's own reason (EpisodeResult.end_reason)
     failure: str                     # "" on success, else why it counts as a failure
     chain: List[str] = field(default_factory=list)
@@ -69,6 +70,7 @@ class EpisodeRecord:
     trajectory: List[List[float]] = field(default_factory=list)  # true [x, y] after moves
     detail: str = ""
     trace: str = ""                  # trace file path ("" when not traced)
+    loop_stats: Dict[str, float] = field(default_factory=dict)  # the loop's own counters
     wall_components: Dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> Dict[str, Any]:
@@ -82,6 +84,8 @@ class EpisodeRecord:
                                "min_primitives") if k not in d]
         if missing:
             raise ValueError("episode record lacks %s" % ", ".join(missing))
+        d = dict(d)
+        d.setdefault("cpu_s", 0.0)
         return cls(**{k: v for k, v in d.items() if k in names})
 
     def comparable(self) -> Dict[str, Any]:
@@ -197,7 +201,7 @@ def run_episode(spec: EpisodeSpec, settings: Settings, variant: Variant,
     warm_up()   # once per process, outside the episode's wall time
     random.seed(spec.world_seed)
     np.random.seed(spec.world_seed & 0xFFFFFFFF)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result = None
     error = ""
     try:
@@ -209,7 +213,7 @@ def run_episode(spec: EpisodeSpec, settings: Settings, variant: Variant,
     finally:
         if trace is not None and hasattr(trace, "close"):
             trace.close()
-    wall = time.perf_counter() - t0
+    wall = (time.perf_counter() - t0, time.process_time() - c0)
     return _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall,
                   trace_path or "")
 
@@ -267,7 +271,8 @@ def _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall, trace
         primitives=n_prims, min_primitives=spec.min_primitives, final_distance=dist,
         success_radius=radius,
         time_s=float(result.duration_s) if result is not None else float(robot.clock.now()),
-        wall_s=wall, end_reason=result.end_reason if result is not None else "error",
+        wall_s=wall[0], cpu_s=wall[1],
+        end_reason=result.end_reason if result is not None else "error",
         failure=failure, chain=list(result.chain) if result is not None else [],
         spl=spl_term(success, spec.geodesic, truth.length, ident),
         sae=sae_term(success, spec.min_primitives, n_prims, ident),
@@ -278,7 +283,18 @@ def _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall, trace
         estimated_pose=[est.x, est.y, est.theta] if est is not None else [],
         trajectory=truth.points(), detail=result.detail if result is not None else error,
         trace=trace_path,
-        wall_components=dict(result.wall_s) if result is not None else {})
+        wall_components=dict(result.wall_s) if result is not None else {},
+        loop_stats=_loop_stats(result))
+
+
+# EpisodeResult counters worth keeping per episode (those the loop version provides).
+_STATS = ("steps", "slips", "bumps", "dstar_repairs", "scan_matches", "pose_sigma")
+
+
+def _loop_stats(result) -> Dict[str, float]:
+    if result is None:
+        return {}
+    return {k: float(getattr(result, k)) for k in _STATS if hasattr(result, k)}
 
 
 __all__ = ["EpisodeRecord", "run_episode", "prepare_settings", "NavNotAvailable",

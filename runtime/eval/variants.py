@@ -28,8 +28,8 @@ class Variant:
 
 
 _FULL = {"nav.relay_policy": "scored", "nav.explore_policy": "semantic", "nav.use_kg": True,
-         "nav.dynamic_replan": True, "introspection.enabled": True,
-         "introspection.mode": "rules"}
+         "nav.dynamic_replan": True, "nav.rotate_step_deg": 90.0, "nav.look_step_deg": 90.0,
+         "introspection.enabled": True, "introspection.mode": "rules"}
 
 
 def _full(**changes: Any) -> Dict[str, Any]:
@@ -60,9 +60,10 @@ VARIANTS: Dict[str, Variant] = {v.name: v for v in (
     Variant("random", "baseline: collision-avoiding random walk",
             _full(nav__explore_policy="random-walk", nav__relay_policy="none",
                   nav__use_kg=False)),
-    # The paper's rotations are 90 deg; a finer step (45 deg) for every rotation.
-    Variant("full-45", "GRIP-R with 45 deg rotation primitives", _full(
-        nav__rotate_step_deg=45.0)),
+    # The paper's rotations are 90 deg; the loop may look around and turn to face the goal
+    # in finer steps (nav.look_step_deg); every primitive still counts for SAE.
+    Variant("full-fine", "GRIP-R with 45 deg look-around / turn-to-face rotations",
+            _full(nav__look_step_deg=45.0)),
 )}
 
 ABLATIONS = ("full", "no-kg", "no-relay", "random-relay", "oracle-grid")
