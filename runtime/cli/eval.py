@@ -167,7 +167,8 @@ def _run(args: argparse.Namespace) -> int:
            "paper_table": bool(args.paper_table), "version": __version__,
            "max_steps": settings.nav.max_steps, "targets": targets}
     write_json(os.path.join(args.out, RUN), run)
-    jobs = [(sp, v) for v in variants for sp in specs if (sp.episode_id, v.name) not in done]
+    # Episode-major order: a run cut short still holds the same episodes for every variant.
+    jobs = [(sp, v) for sp in specs for v in variants if (sp.episode_id, v.name) not in done]
     sys.stderr.write("grip eval: %d episodes x %d variants (%d to run) on %s, noise %s, "
                      "%s backend, %d worker%s -> %s\n" % (
                          len(specs), len(variants), len(jobs), seed_text(seeds), args.noise,
