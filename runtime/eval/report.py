@@ -171,6 +171,23 @@ def _failures(records_by: Dict[str, List[EpisodeRecord]]) -> List[str]:
     return lines
 
 
+def _throughput(records_by: Dict[str, List[EpisodeRecord]]) -> List[str]:
+    """Per variant: wall and CPU seconds per episode, episodes per minute per core (from
+    CPU time, which other jobs on a shared machine do not inflate) and per primitive."""
+    lines = ["| Variant | episodes | wall s / episode | CPU s / episode | episodes / min / core "
+             "(CPU) | primitives / episode | CPU ms / primitive |",
+             "|---|---|---|---|---|---|---|"]
+    for name, rs in records_by.items():
+        n = len(rs)
+        wall = sum(r.wall_s for r in rs) / n
+        cpu = sum(r.cpu_s for r in rs) / n
+        prims = sum(r.primitives for r in rs) / n
+        lines.append("| %s | %d | %.1f | %.1f | %s | %.0f | %s |" % (
+            name, n, wall, cpu, "%.2f" % (60.0 / cpu) if cpu > 0 else "-", prims,
+            "%.1f" % (1000 * cpu / prims) if cpu > 0 and prims > 0 else "-"))
+    return lines
+
+
 def _paper_replica(summary: Dict[str, dict], records_by: Dict[str, List[EpisodeRecord]]
                    ) -> List[str]:
     lines: List[str] = []
@@ -228,6 +245,7 @@ def markdown(records: Sequence[EpisodeRecord], summary: Dict[str, dict], run: di
     if fl:
         out += ["", "## Why episodes failed", ""] + fl
     out += ["", "## Per object"] + _per_object(summary)
+    out += ["", "## Harness throughput (this run)", ""] + _throughput(records_by)
     out += ["", "## Pictures", "", "![bars](bars.png)", "", "![bars L>=5](bars_long.png)", "",
             "![SPL against geodesic](spl_vs_geodesic.png)", "",
             "![trajectories](trajectories.png)", ""]
