@@ -26,7 +26,7 @@ import numpy as np
 
 from runtime.config import Settings
 from runtime.eval.episodes import EpisodeSpec, SceneCache
-from runtime.eval.metrics import judged_success, sae_term, spl_term
+from runtime.eval.metrics import MetricError, judged_success, sae_term, spl_term
 from runtime.eval.variants import Variant
 from runtime.types import Pose
 
@@ -264,6 +264,12 @@ def _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall, trace
                   spec.episode_id, result.primitives, n_prims)
     ident = spec.episode_id
     est = result.final_pose if result is not None else None
+    try:
+        spl = spl_term(success, spec.geodesic, truth.length, ident)
+    except MetricError as exc:
+        # Keep the record (nothing is lost); the report raises on it, naming the episode.
+        log.error("%s", exc)
+        spl = float("nan")
     return EpisodeRecord(
         episode_id=spec.episode_id, seed=spec.seed, start=list(spec.start),
         target=spec.target, variant=variant.name, noise=noise, success=success,
@@ -274,7 +280,7 @@ def _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall, trace
         wall_s=wall[0], cpu_s=wall[1],
         end_reason=result.end_reason if result is not None else "error",
         failure=failure, chain=list(result.chain) if result is not None else [],
-        spl=spl_term(success, spec.geodesic, truth.length, ident),
+        spl=spl,
         sae=sae_term(success, spec.min_primitives, n_prims, ident),
         forward_primitives=int(result.forward_primitives) if result is not None else 0,
         rotate_primitives=int(result.rotate_primitives) if result is not None else 0,
