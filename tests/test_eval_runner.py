@@ -103,3 +103,14 @@ def test_oracle_grid_is_the_ground_truth_in_the_map_frame():
         agree += bool(grid.occupied()[grid.world_to_cell(p.x, p.y)])
     assert hits > 100 and agree / hits > 0.9       # nearest-cell resampling at an angle
     assert grid.labels == []                        # objects stay unknown
+
+
+def test_the_real_loop_gives_identical_records_serially_and_on_the_pool(specs):
+    """NavEpisode itself (short budget): same seeds, same records on both engines."""
+    from runtime.eval.variants import apply_overrides
+    s = apply_overrides(Settings(), {"nav.max_steps": 25})
+    jobs = [(sp, get_variant("full")) for sp in specs[:2]]
+    serial = run_jobs(jobs, s, "realistic", workers=1)
+    pool = run_jobs(jobs, s, "realistic", workers=2)
+    assert all(r.primitives > 0 for r in serial)
+    assert [r.comparable() for r in serial] == [r.comparable() for r in pool]
