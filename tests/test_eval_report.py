@@ -80,3 +80,18 @@ def test_sim_episode_rejects_bad_targets_before_any_motion(capsys):
     assert main(["sim", "episode", "--seed", "1001", "--target", "tv",
                  "--start=-50,0,0"]) == 1
     assert "--start" in capsys.readouterr().err
+
+
+def test_report_paired_keeps_only_episodes_every_variant_ran(eval_dirs, tmp_path):
+    _, b = eval_dirs
+    recs = load_records(b)
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    dropped = next(r for r in recs if r.variant == "frontier")
+    for r in recs:
+        if r is not dropped:
+            append_record(str(cut / EPISODES), r)
+    assert main(["eval", "report", str(cut), "--paired"]) == 0
+    with open(str(cut / "summary.json")) as fh:
+        summary = json.load(fh)["variants"]
+    assert summary["full"]["all"]["n"] == summary["frontier"]["all"]["n"] == 3

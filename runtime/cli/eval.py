@@ -5,7 +5,7 @@
     grip eval --paper-table --out DIR        the real-robot table replica (three-room test
                                              apartments; laptop, tv, refrigerator, sports
                                              ball, backpack; 15 trials each)
-    grip eval report DIR                     summary.json, report.md, PNGs from episodes.jsonl
+    grip eval report DIR [--paired]          summary.json, report.md, PNGs from episodes.jsonl
     grip eval compare A B [--variant NAME]   B - A with bootstrap intervals
     grip eval variants                       what each variant name means
 
@@ -54,6 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--paper-table", action="store_true",
                    help="the paper's real-robot table replica (test split, 15 per target)")
     p.add_argument("--variant", default=None, help="compare: only this variant")
+    p.add_argument("--paired", action="store_true", help="report: only the episodes every "
+                   "variant finished (after a run was cut short)")
     p.add_argument("--config", default=None, help="config file (default: $GRIP_CONFIG)")
     p.set_defaults(func=_main)
 
@@ -85,7 +87,7 @@ def _report(args: argparse.Namespace) -> int:
     if len(args.dirs) != 1:
         return _fail("report: expected one DIR, got %d" % len(args.dirs))
     from runtime.eval.report import REPORT, render
-    summary = render(args.dirs[0])
+    summary = render(args.dirs[0], paired=args.paired)
     _print_summary(summary)
     sys.stdout.write("wrote %s\n" % os.path.join(args.dirs[0], REPORT))
     return 0

@@ -224,6 +224,8 @@ def markdown(records: Sequence[EpisodeRecord], summary: Dict[str, dict], run: di
     meta = [("split", run.get("split")), ("scene seeds", run.get("seeds_text")),
             ("episodes per variant", run.get("episodes")), ("noise", run.get("noise")),
             ("episode seed", run.get("base_seed")), ("engine", run.get("backend")),
+            ("reported", "only episodes every variant finished" if run.get("paired_only")
+             else None),
             ("version", run.get("version"))]
     out += ["- %s: %s" % (k, v) for k, v in meta if v not in (None, "")]
     if run.get("split") == "test":
@@ -290,12 +292,28 @@ def pictures(directory: str, records: Sequence[EpisodeRecord], summary: Dict[str
     return out
 
 
-def render(directory: str, records: Optional[Sequence[EpisodeRecord]] = None) -> dict:
-    """(Re)write summary.json, report.md and the pictures of an eval directory."""
+def paired_only(records: Sequence[EpisodeRecord]) -> List[EpisodeRecord]:
+    """Only the episodes recorded for every variant present (a run cut short)."""
+    groups = by_variant(records)
+    common = set.intersection(*[{r.episode_id for r in rs} for rs in groups.values()])
+    return [r for r in records if r.episode_id in common]
+
+
+def render(directory: str, records: Optional[Sequence[EpisodeRecord]] = None,
+           paired: bool = False) -> dict:
+    """(Re)write summary.json, report.md and the pictures of an eval directory.
+    paired: report only the episodes every variant has (after an interrupted run)."""
     records = list(records) if records is not None else load_records(directory)
+    if paired and records:
+        n0 = len(records)
+        records = paired_only(records)
+        log.info("paired: %d of %d records are episodes every variant ran", len(records), n0)
     if not records:
         raise ValueError("%s: no episode records to report on" % directory)
-    run = load_run(directory)
+    run = dict(load_run(directory))
+    if paired:
+        run["paired_only"] = True
+        run["episodes"] = len({r.episode_id for r in records})
     summary = summarize(records)
     write_json(os.path.join(directory, SUMMARY), {"variants": summary, "run": run})
     pictures(directory, records, summary)
@@ -326,6 +344,6 @@ def compare_dirs(a: str, b: str, variant: Optional[str] = None) -> List[str]:
     return lines
 
 
-__all__ = ["append_record", "load_records", "load_run", "render", "summarize",
+__all__ = ["append_record", "load_records", "load_run", "render", "summarize", "paired_only",
            "compare_dirs", "markdown", "by_variant", "failure_kind", "write_json",
            "EPISODES", "RUN", "SUMMARY", "REPORT"]
