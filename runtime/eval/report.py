@@ -237,6 +237,10 @@ def markdown(records: Sequence[EpisodeRecord], summary: Dict[str, dict], run: di
             "Values in %%, 95 %% bootstrap interval in brackets." % (
                 _radius_text(records), thr), "",
             "## SR / SPL / SAE (ALL and L >= 5)", ""] + _main_table(summary)
+    if all(v["long"]["n"] == v["all"]["n"] for v in summary.values()):
+        out += ["", "Every episode here has l_i >= %d primitives (starts are at least 2 m "
+                "of geodesic away, i.e. 20 forward steps of 10 cm), so L >= 5 equals ALL; "
+                "the paper's AI2-THOR episodes include much shorter ones." % thr]
     abl = _ablation_table(summary)
     if abl:
         out += ["", "## Ablations", ""] + abl
