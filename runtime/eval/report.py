@@ -164,10 +164,19 @@ def _failures(records_by: Dict[str, List[EpisodeRecord]]) -> List[str]:
     kinds = sorted({failure_kind(r) for rs in records_by.values() for r in rs} - {"success"})
     if not kinds:
         return []
-    lines = ["| Variant | " + " | ".join(kinds) + " |", "|---" * (len(kinds) + 1) + "|"]
+    extra = ("failed but ended within the radius", "used relays (all episodes)",
+             "median final distance of failures (m)")
+    lines = ["| Variant | " + " | ".join(kinds + list(extra)) + " |",
+             "|---" * (len(kinds) + len(extra) + 1) + "|"]
     for name, rs in records_by.items():
+        fails = [r for r in rs if not r.success]
+        near = sum(1 for r in fails if r.final_distance <= r.success_radius)
+        relays = sum(1 for r in rs if r.chain)
+        dists = sorted(r.final_distance for r in fails)
+        med = "%.2f" % dists[len(dists) // 2] if dists else "-"
         lines.append("| %s | " % name + " | ".join(
-            str(sum(1 for r in rs if failure_kind(r) == k)) for k in kinds) + " |")
+            str(sum(1 for r in rs if failure_kind(r) == k)) for k in kinds) +
+            " | %d | %d of %d | %s |" % (near, relays, len(rs), med))
     return lines
 
 
