@@ -187,6 +187,10 @@ class Navigator:
                                 goal_xy=h.xy, target=self.memory.goal)
             # faced, in view, but not seen in the latest frame (or not grounded): look
             # again (frames cost no primitive); a wrong estimate collects misses
+            if not visible.visible and not v.declare:
+                # it cannot be seen from here and is not grounded yet: look for it
+                # elsewhere (exploration and the approach cells will bring new views)
+                return None
             self.verify_frames += 1
             if self.verify_frames <= VERIFY_FRAMES:
                 self.state = FACE

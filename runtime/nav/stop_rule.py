@@ -1,8 +1,8 @@
 """When may the robot declare success? (The evaluation judges it afterwards.)
 
 Only when the goal hypothesis is grounded confidently (seen in at least two frames, since
-one frame can carry a look-alike label, and seen more often than it was missed in clear
-view), and the robot stands within the success radius
+one frame can carry a look-alike label, with its evidence, misses in clear view counted
+against it, still clearly positive), and the robot stands within the success radius
 of its estimated centre with room to spare for both uncertainties: the estimate's sigma
 and the robot's own pose sigma, each counted twice, plus a fixed margin for a large object
 seen by its face (its centre lies behind the face the LiDAR ranged).
@@ -17,7 +17,7 @@ from runtime.nav.target_memory import Hypothesis
 from runtime.types import Pose
 
 MIN_HITS = 2
-MIN_CONFIDENCE = 0.3
+MIN_CONFIDENCE = 0.6
 FACE_MARGIN = 0.15
 LOOSE_MARGIN = 0.05
 
@@ -36,8 +36,7 @@ def loose_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> flo
 
 
 def grounded(h: Optional[Hypothesis]) -> bool:
-    return h is not None and h.confidence >= MIN_CONFIDENCE and h.hits >= MIN_HITS and \
-        h.hits >= h.misses
+    return h is not None and h.confidence >= MIN_CONFIDENCE and h.hits >= MIN_HITS
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,10 @@
 """Target memory: where the goal was seen, kept until there is evidence it is not there.
 
 A sighting (an ObjectObservation of the goal label) starts or strengthens a hypothesis:
-positions fuse by inverse variance, confidence by noisy-OR of the detector scores. A frame
+positions fuse by inverse variance; confidence is a log-odds sum: a detection is strong
+evidence (the detector rarely reports a goal that is not there: about +HIT_LOGODDS scaled
+by its score), a miss in clear view weak evidence (a visible object is missed often: small
+boxes, partial views; -MISS_LOGODDS), so twelve sightings are not undone by eight misses. A frame
 that does not show the goal lowers a hypothesis only when that spot was really visible
 from where the camera stood: inside the horizontal AND vertical field of view (an object
 on a table is above the view when the robot is close), within the look range, not behind
@@ -25,6 +28,13 @@ OCCLUDERS = ("dining table", "bed", "couch", "chair", "desk", "refrigerator", "o
              "toilet", "sink", "bench", "potted plant", "tv")
 ELEVATED_Z = 0.30        # an object centre higher than this stands on something
 ELEVATED_MIN_RANGE = 1.6  # closer than this, the support's top hides it from below
+PRIOR_LOGODDS = -1.5      # before any sighting
+HIT_LOGODDS = 3.0         # a detection at score 1 (scaled by the score)
+MISS_LOGODDS = 0.8        # a miss in clear view
+
+
+def _sigmoid(x: float) -> float:
+    return 1.0 / (1.0 + math.exp(-max(-30.0, min(30.0, x))))
 
 
 @dataclass
@@ -41,6 +51,7 @@ class Hypothesis:
     first_seen: float = 0.0
     last_seen: float = 0.0
     range_source: str = "lidar"
+    logodds: float = 0.0
 
     @property
     def xy(self) -> Tuple[float, float]:
@@ -59,7 +70,7 @@ class VisibilityCheck:
 
 class TargetMemory:
     def __init__(self, goal: str, hfov: float, vfov: float, camera_z: float,
-                 look_range: float, merge_radius: float = 0.6, miss_factor: float = 0.7,
+                 look_range: float, merge_radius: float = 0.6,
                  drop_below: float = 0.08) -> None:
         self.goal = goal
         self.hfov = float(hfov)
@@ -67,7 +78,6 @@ class TargetMemory:
         self.camera_z = float(camera_z)
         self.look_range = float(look_range)
         self.merge_radius = float(merge_radius)
-        self.miss_factor = float(miss_factor)
         self.drop_below = float(drop_below)
         self.hypotheses: List[Hypothesis] = []
         self.dropped: List[Hypothesis] = []
@@ -87,8 +97,9 @@ class TargetMemory:
                 if d <= max(self.merge_radius, 2.0 * math.hypot(h.sigma, sig)) and d < bd:
                     best, bd = h, d
             if best is None:
-                best = Hypothesis(self._next, x, y, z, sig, float(o.score), 1, 0,
-                                  float(o.score), stamp, stamp, o.range_source)
+                lo = PRIOR_LOGODDS + HIT_LOGODDS * float(o.score)
+                best = Hypothesis(self._next, x, y, z, sig, _sigmoid(lo), 1, 0,
+                                  float(o.score), stamp, stamp, o.range_source, lo)
                 self._next += 1
                 self.hypotheses.append(best)
             else:
@@ -98,7 +109,8 @@ class TargetMemory:
                 best.y += k * (y - best.y)
                 best.z += k * (z - best.z)
                 best.sigma = max(math.sqrt(v0 * v1 / (v0 + v1)), 0.03)
-                best.confidence = 1.0 - (1.0 - best.confidence) * (1.0 - float(o.score))
+                best.logodds = min(best.logodds + HIT_LOGODDS * float(o.score), 12.0)
+                best.confidence = _sigmoid(best.logodds)
                 best.hits += 1
                 best.best_score = max(best.best_score, float(o.score))
                 best.last_seen = stamp
@@ -151,10 +163,11 @@ class TargetMemory:
                 continue
             if not self.visibility(h, camera, scan, lidar_pose, occluders).visible:
                 continue
-            h.confidence *= self.miss_factor
+            h.logodds -= MISS_LOGODDS
+            h.confidence = _sigmoid(h.logodds)
             h.misses += 1
             out.append(h.id)
-            if h.confidence < self.drop_below and h.misses >= max(3, 2 * h.hits):
+            if h.confidence < self.drop_below and h.misses >= 3:
                 self.hypotheses.remove(h)
                 self.dropped.append(h)
         return out
