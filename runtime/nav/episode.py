@@ -51,20 +51,34 @@ NO_PLAN_LIMIT = 25       # decisions in a row without a primitive: give up
 _WARM = False
 
 
+def _warm_path_field() -> None:
+    path_distance(np.ones((8, 8)), (1, 1), 0.05)
+
+
 def warm_up() -> None:
-    """Compile / load every kernel the loop calls (once per process)."""
+    """Compile / load every kernel the loop calls (once per process): the shared registry
+    (runtime/warmup.py) when present, else the mapping / planning / symbolic warm-ups.
+    The simulator's own kernels are the caller's (the core never imports drivers/)."""
     global _WARM
     if _WARM:
         return
-    from runtime.mapping.warmup import warm_up as warm_mapping
-    from runtime.memory.layer import SymbolicLayer
-    warm_mapping()
-    SymbolicLayer.warmup()
-    cost = np.ones((8, 8))
-    path_distance(cost, (1, 1), 0.05)
+    try:
+        from runtime import warmup as registry
+    except ImportError:
+        registry = None
+    if registry is not None and hasattr(registry, "warm_up_all"):
+        registry.register("nav.path_field", _warm_path_field)
+        registry.warm_up_all()
+    else:
+        from runtime.mapping.warmup import warm_up as warm_mapping
+        from runtime.memory.layer import SymbolicLayer
+        warm_mapping()
+        SymbolicLayer.warmup()
+        _warm_path_field()
     _WARM = True
 
 
+CENTRE_WEIGHT = 1.0      # m of path worth one m closer to the goal's centre
 ESCAPE_RADIUS = 0.25     # m around the robot where inflation may be crossed to get out
 ESCAPE_COST = 8.0        # cost multiplier of such a cell
 
@@ -145,8 +159,12 @@ class _Context:
         rr, cc = np.mgrid[r0:r1, c0:c1]
         cx = g.origin[0] + (cc + 0.5) * g.resolution
         cy = g.origin[1] + (rr + 0.5) * g.resolution
-        inside = (cx - xy[0]) ** 2 + (cy - xy[1]) ** 2 <= radius * radius
-        d = np.where(inside & g.free()[r0:r1, c0:c1], self.dist[r0:r1, c0:c1], np.inf)
+        d2 = (cx - xy[0]) ** 2 + (cy - xy[1]) ** 2
+        inside = d2 <= radius * radius
+        # path cost plus the distance left to the centre: a cell deeper inside the radius
+        # is worth a little more driving (the estimate and the pose are uncertain)
+        d = np.where(inside & g.free()[r0:r1, c0:c1],
+                     self.dist[r0:r1, c0:c1] + CENTRE_WEIGHT * np.sqrt(d2), np.inf)
         if not np.isfinite(d).any():
             return None
         i = int(np.argmin(d))

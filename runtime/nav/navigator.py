@@ -138,6 +138,12 @@ class Navigator:
                 return Decision(GO_TO_RELAY, "continue to relay %s (%s)" % (r.label, r.reason),
                                 r.cell, r.xy, target=r.label)
         choice = self.relays.choose(ctx.grid, (pose.x, pose.y), ctx.dist, ctx.view_gain)
+        if choice is not None and self.relays.policy == "scored":
+            # a scored relay competes with the best exploration goal in the same units
+            rival = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
+                                         ctx.prior_at, self.nav.forward_step, ctx.turns())
+            if rival is not None and rival.utility > choice.score:
+                choice = None
         if choice is not None:
             self.relay = choice
             self._new_goal()
@@ -150,9 +156,16 @@ class Navigator:
 
     def _goal_decision(self, ctx: Any, h: Hypothesis) -> Optional[Decision]:
         pose = ctx.pose
-        v = stop_rule.verdict(h, pose, ctx.pose_sigma, self.nav.success_radius)
-        r = stop_rule.approach_radius(self.nav.success_radius, h, ctx.pose_sigma)
-        if v.distance <= r:
+        sr = self.nav.success_radius
+        r = stop_rule.approach_radius(sr, h, ctx.pose_sigma)
+        cell = ctx.cell_near(h.xy, r)
+        if cell is None:  # a large object: its centre is farther from any free cell
+            r = stop_rule.loose_radius(sr, h, ctx.pose_sigma)
+            cell = ctx.cell_near(h.xy, r)
+        # the lattice of forward steps ends within half a step of the chosen cell
+        arrive = r + 0.5 * self.nav.forward_step
+        v = stop_rule.verdict(h, pose, ctx.pose_sigma, sr, arrive)
+        if v.distance <= arrive:
             bearing = math.atan2(h.y - pose.y, h.x - pose.x)
             off = (bearing - pose.theta + math.pi) % (2 * math.pi) - math.pi
             # with coarse rotations, within half a step is as faced as it gets
@@ -174,6 +187,10 @@ class Navigator:
                                 goal_xy=h.xy, target=self.memory.goal)
             # faced, in view, but not seen in the latest frame (or not grounded): look
             # again (frames cost no primitive); a wrong estimate collects misses
+            if not visible.visible and not v.declare:
+                # it cannot be seen from here and is not grounded yet: look for it
+                # elsewhere (exploration and the approach cells will bring new views)
+                return None
             self.verify_frames += 1
             if self.verify_frames <= VERIFY_FRAMES:
                 self.state = FACE
@@ -185,7 +202,6 @@ class Navigator:
             self.verify_frames = 0
             return None
         # approach: the reachable cell within the radius nearest by path
-        cell = ctx.cell_near(h.xy, r)
         if cell is None:
             n = self.approach_failures.get(h.id, 0) + 1
             self.approach_failures[h.id] = n

@@ -1,8 +1,8 @@
 """When may the robot declare success? (The evaluation judges it afterwards.)
 
 Only when the goal hypothesis is grounded confidently (seen in at least two frames, since
-one frame can carry a look-alike label, and seen more often than it was missed in clear
-view), and the robot stands within the success radius
+one frame can carry a look-alike label, with its evidence, misses in clear view counted
+against it, still clearly positive), and the robot stands within the success radius
 of its estimated centre with room to spare for both uncertainties: the estimate's sigma
 and the robot's own pose sigma, each counted twice, plus a fixed margin for a large object
 seen by its face (its centre lies behind the face the LiDAR ranged).
@@ -17,8 +17,9 @@ from runtime.nav.target_memory import Hypothesis
 from runtime.types import Pose
 
 MIN_HITS = 2
-MIN_CONFIDENCE = 0.3
+MIN_CONFIDENCE = 0.6
 FACE_MARGIN = 0.15
+LOOSE_MARGIN = 0.05
 
 
 def approach_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> float:
@@ -27,9 +28,15 @@ def approach_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> 
     return max(0.25, min(success_radius - slack, 0.8 * success_radius))
 
 
+def loose_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> float:
+    """The radius used when nothing reachable lies within approach_radius (a bed or a
+    couch: its centre is farther than that from any free cell): one sigma each."""
+    return max(approach_radius(success_radius, h, pose_sigma),
+               success_radius - LOOSE_MARGIN - h.sigma - pose_sigma)
+
+
 def grounded(h: Optional[Hypothesis]) -> bool:
-    return h is not None and h.confidence >= MIN_CONFIDENCE and h.hits >= MIN_HITS and \
-        h.hits >= h.misses
+    return h is not None and h.confidence >= MIN_CONFIDENCE and h.hits >= MIN_HITS
 
 
 @dataclass(frozen=True)
@@ -40,14 +47,14 @@ class StopVerdict:
 
 
 def verdict(h: Optional[Hypothesis], pose: Pose, pose_sigma: float,
-            success_radius: float) -> StopVerdict:
+            success_radius: float, radius: Optional[float] = None) -> StopVerdict:
     if h is None:
         return StopVerdict(False, "goal not seen", math.inf)
     d = math.hypot(h.x - pose.x, h.y - pose.y)
     if not grounded(h):
         return StopVerdict(False, "goal seen %d time(s), confidence %.2f: not grounded yet"
                            % (h.hits, h.confidence), d)
-    r = approach_radius(success_radius, h, pose_sigma)
+    r = approach_radius(success_radius, h, pose_sigma) if radius is None else radius
     if d > r:
         return StopVerdict(False, "%.2f m from the goal estimate (need <= %.2f m)" % (d, r), d)
     return StopVerdict(True, "goal grounded (%d hits, confidence %.2f) and %.2f m from its "
