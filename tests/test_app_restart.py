@@ -100,15 +100,20 @@ def test_restart_elsewhere_starts_clean_and_the_shell_can_resume(tmp_path):
 def test_grip_hil_target_runs_one_short_episode(tmp_path):
     env = dict(os.environ, PYTHONPATH=ROOT)
     p = subprocess.run([sys.executable, "-m", "runtime", "hil", "--seed", "1", "--target",
-                        "tv", "--time-scale", "3", "--max-steps", "6", "--json",
-                        "--no-compare"], cwd=ROOT, env=env, capture_output=True, text=True,
+                        "tv", "--time-scale", "3", "--max-steps", "6", "--json"], cwd=ROOT, env=env, capture_output=True, text=True,
                        timeout=360)
     assert p.returncode == 0, p.stderr[-3000:]
-    out = json.loads(p.stdout.strip().splitlines()[-1])["hil"]
+    both = json.loads(p.stdout.strip().splitlines()[-1])
+    out = both["hil"]
     assert out["target"] == "tv" and out["seed"] == 1
     assert out["end_reason"] in ("declared", "step_budget", "time_budget", "gave_up")
     assert 1 <= out["primitives"] <= 6
     assert "HIL " in p.stdout and "episode tv:" in p.stderr
+    # `grip sim episode`'s result for the same seed, target and start sits beside it
+    sim = both["sim"]
+    assert sim["end_reason"] in ("declared", "step_budget", "time_budget", "gave_up")
+    assert 1 <= sim["primitives"] <= 6
+    assert "SIM " in p.stdout
 
 
 def test_sigterm_to_the_process_mid_primitive_exits_0_motors_first(tmp_path):
