@@ -41,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", metavar="WORDS", nargs="+",
                    help="run one find-the-object episode through the service instead of "
                    "--moves")
-    p.add_argument("--max-steps", type=int, metavar="N",
+    p.add_argument("--max-steps", type=config_number_arg("nav.max_steps"), metavar="N",
                    help="primitive budget of the --target episode (default nav.max_steps)")
     p.add_argument("--no-compare", action="store_true",
                    help="with --target: skip the `grip sim episode` run for comparison")

@@ -10,7 +10,7 @@ import argparse
 import shlex
 import sys
 
-from runtime.cli.common import add_config_arg
+from runtime.cli.common import add_config_arg, number_arg
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the service's socket (default: shell.socket_path), or HOST:PORT "
                    "when the service serves TCP")
     p.add_argument("--json", action="store_true", help="print the answers as JSON")
-    p.add_argument("--timeout", type=float, default=30.0, metavar="S",
+    p.add_argument("--timeout", type=number_arg(float, lo=0.1, hi=3600.0), default=30.0, metavar="S",
                    help="seconds to wait for an answer (default 30)")
     p.add_argument("words", nargs=argparse.REMAINDER, metavar="COMMAND",
                    help="a command and its arguments (interactive without)")
