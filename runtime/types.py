@@ -1,7 +1,7 @@
 """Shared messages between the devices (through a Robot) and the navigation core.
 
-Conventions (DESIGN.md): SI units, world frame x forward at start, y left, theta
-counter-clockwise. Every stamp is in seconds on the Robot's injected clock.
+Conventions (docs/architecture.md, "Cross-cutting rules"): SI units, world frame x forward
+at start, y left, theta counter-clockwise. Every stamp is in seconds on the Robot's injected clock.
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""World side of the firmware's plant link (hardware-in-the-loop, DESIGN.md).
+"""World side of the firmware's plant link (hardware-in-the-loop, docs/architecture.md).
 
 The firmware's simulated HAL (firmware/rp2040/hal_sim.py) sends one UDP datagram per
 control tick and the world answers each one (ASCII, one message per datagram, SI units):

@@ -3,8 +3,8 @@
 A scene is an apartment: an outline polygon, rooms (typed polygons), walls (thick segments,
 already split around their doorways), doorways (which rooms they join), non-COCO
 furniture (counters, desks, shelves... obstacles the detector never reports) and COCO
-objects (what the camera can detect). World frame of DESIGN.md: metres, x/y on the floor,
-z up from the floor, yaw CCW.
+objects (what the camera can detect). World frame of docs/architecture.md: metres, x/y on
+the floor, z up from the floor, yaw CCW.
 
 Bodies (furniture and objects) share one geometry description: ``position`` is the centre
 of the body's 3D box (x, y, z), ``size`` = (w, d, h) with w along the body's yaw, d across

@@ -2,7 +2,8 @@
 
 One world serves three clients: SimRobot (in process, virtual time), and the HIL rig's
 device fakes (RPLIDAR, MPU-9250, camera pipe) plus the firmware's plant link, which moves
-the wheels. Everything is SI and in the world frame of DESIGN.md (metres, radians, CCW).
+the wheels. Everything is SI and in the world frame of docs/architecture.md (metres,
+radians, CCW).
 
 What it exposes:
 

@@ -6,9 +6,10 @@
 # counter. Time may run faster than real time (sim_time_scale) so tests are quick; the
 # firmware only ever sees now_ms().
 #
-# Plant link (hardware-in-the-loop, DESIGN.md; the world side is drivers/sim/plant_link.py,
-# whose docstring is the reference for the datagrams). Every control tick the HAL sends the
-# travel each wheel's drive turns in that tick (the intended travel) with the applied duty:
+# Plant link (hardware-in-the-loop, docs/architecture.md; the world side is
+# drivers/sim/plant_link.py, whose docstring is the reference for the datagrams). Every
+# control tick the HAL sends the travel each wheel's drive turns in that tick (the intended
+# travel) with the applied duty:
 #   firmware -> world  W,<n>,<t_ms>,<d_left_m>,<d_right_m>,<duty_left>,<duty_right>
 #                      E,<t_ms>,<name>,<detail>       (events: BOOT, DONE, WATCHDOG, FAULT,
 #                                                       PLANT timeouts)
