@@ -341,3 +341,14 @@ def test_masked_scan_arrays_are_refused_not_unmasked():
     with pytest.raises(ValueError, match="ranges is a masked array"):
         g.integrate_scan(Scan(0.0, np.array([0.0, 0.5]), r, np.array([30, 30])), Pose())
     assert not g.logodds.any()
+
+
+def test_negative_integer_quality_is_refused_not_taken_for_a_return():
+    # The kernel treats any non-zero quality as a return (a hit at the range) while the
+    # grid's growth and the incremental layers' dirty box count only quality > 0: a
+    # negative quality must be an error, not a hit outside what the layers update.
+    g = SemanticGrid(MappingConfig(size=4.0))
+    s = Scan(0.0, np.array([0.0, 0.5]), np.array([1.0, 1.5]), np.array([30, -1]))
+    with pytest.raises(ValueError, match="quality must be whole numbers.*-1.* at beam 1"):
+        g.integrate_scan(s, Pose())
+    assert not g.logodds.any()    # nothing written

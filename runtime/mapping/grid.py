@@ -86,11 +86,14 @@ def _decay_kernel(logodds, tref, stamp, half_life):
 def _quality(q) -> np.ndarray:
     """Scan quality as int64, refusing what a cast would silently change (0.5 -> 0)."""
     a = np.asarray(q)
-    if a.dtype.kind in "iub":
-        return np.ascontiguousarray(a, dtype=np.int64)
-    if a.dtype.kind != "f":
+    if a.dtype.kind not in "iubf":
         raise ValueError("scan quality must be whole numbers 0..63, got dtype %s" % a.dtype)
-    bad = ~(np.isfinite(a) & (a == np.floor(a)) & (a >= 0))
+    # negative: the kernel would take it for a return (!= 0), growth and the layers'
+    # dirty box for none (> 0), so its hit could land outside what the layers update
+    if a.dtype.kind == "f":
+        bad = ~(np.isfinite(a) & (a == np.floor(a)) & (a >= 0))
+    else:
+        bad = a < 0
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError("scan quality must be whole numbers 0..63 (0 = no return), got %r "
