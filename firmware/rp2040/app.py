@@ -45,11 +45,11 @@ def run(cfg, hal):
     last = now
     next_t = now + period
     # The watchdog counts from a frame's arrival. The loop cannot see when buffered bytes
-    # came, only that the input was empty (drained_at): while it is caught up a frame read
-    # now arrived since the previous pass; while behind (a host flooding the line) it may
-    # have waited since drained_at, and that is what feeds the watchdog.
+    # came, only when the input was last seen empty (drained_at): a frame read now arrived
+    # after that, at the earliest then, and that is what feeds the watchdog. While caught
+    # up that is the previous pass (one period, or however long the loop stalled); while
+    # behind (a host flooding the line) the last time the line was drained.
     drained_at = now
-    caught_up = True
     send("EVT,0,BOOT,fw=%s,proto=%d" % (fwconfig.FW_VERSION, fwconfig.PROTOCOL_VERSION))
     hal.log("boot: fw %s protocol %d" % (fwconfig.FW_VERSION, fwconfig.PROTOCOL_VERSION))
     try:
@@ -58,9 +58,8 @@ def run(cfg, hal):
                 t_read = hal.now_ms()
                 data = port.read(READ_LIMIT)
                 if data:
-                    arrived = t_read if caught_up else drained_at
                     for body in rx.feed(data, t_read):
-                        disp.handle(body, hal.now_ms(), arrived)
+                        disp.handle(body, hal.now_ms(), drained_at)
                 caught_up = len(data) < READ_LIMIT
                 if caught_up:
                     drained_at = t_read

@@ -84,9 +84,10 @@ class Dispatcher:
     def handle(self, body, now_ms, arrived_ms=None):
         """Act on one valid frame body (checksum already verified).
 
-        arrived_ms: the earliest the frame can have arrived (app.run: while the loop is
-        behind on its input, frames read now may have waited long in the line's buffer);
-        the watchdog counts from there, so a backlog cannot keep the motors driven."""
+        arrived_ms: the earliest the frame can have arrived (app.run: when the line was
+        last seen empty; frames read now may have waited in its buffer while the loop was
+        behind or stalled); the watchdog counts from there, so neither a backlog nor a
+        stall can keep the motors driven."""
         self.c["rx"] += 1
         try:
             kind, seq, args = protocol.split_body(body)

@@ -290,3 +290,36 @@ def test_partial_frame_does_not_survive_silence_in_the_loop():
     i = bodies.index("ACK,20")
     assert "ACK,21" in bodies[i:], bodies
     assert hal.motors.duty == [0.0, 0.0]
+
+
+class StallHal(FloodHal):
+    """The loop stalls once (a blocked write, a slow plant tick): after the pass at
+    stall_at the next pass runs stall_ms later; the line's bytes keep arriving."""
+
+    def __init__(self, cfg, script, stall_at, stall_ms):
+        FloodHal.__init__(self, cfg, script)
+        self.stall_at, self.stall_ms = stall_at, stall_ms
+
+    def wait(self, ms):
+        FloodHal.wait(self, ms)
+        if self.stall_at is not None and self.t >= self.stall_at:
+            self.stall_at = None
+            self.t += self.stall_ms
+
+
+def test_a_frame_read_after_a_stall_counts_from_when_it_may_have_arrived():
+    # The host's last heartbeat comes at 100 ms, while the loop is stalled from ~95 ms to
+    # ~1095 ms. The loop cannot know when during the stall it arrived: the watchdog must
+    # count from the earliest (the previous read), not from when it was read, or the
+    # motors run on for the watchdog's 300 ms after the stall, 1.3 s after the last write.
+    script = [(0, P.frame("HELLO,1,1")), (10, P.frame("FWD,2,1500")),
+              (50, P.frame("HB,3")), (100, P.frame("HB,4")),
+              (14900, P.frame("HELLO,9000,1")), (15000, P.frame("REPL,9001"))]
+    hal = StallHal(config(), script, stall_at=95, stall_ms=1000)
+    app.run(hal.cfg, hal)
+    done = [b for b in hal.port.bodies() if b.startswith("DONE,2,")]
+    assert done, hal.port.bodies()[-5:]
+    f = done[0].split(",")
+    assert f[2] == "aborted" and f[6] == "watchdog", done[0]
+    # started at 10 ms; the first pass after the stall (~1095 ms) must stop it
+    assert int(f[5]) <= 1100 + 2 * 10 - 10, done[0]
