@@ -346,7 +346,11 @@ async def test_rejected_primitive_is_the_same_error_as_on_sim_robot(link, plant)
     from runtime.primitive_limits import PrimitiveLimits
     settings = Settings()
     link.limits = PrimitiveLimits.from_nav(settings.nav)
-    robot = SimRobot(settings, scene=room_scene(depth=6.0, width=6.0), noise=False)
+    # Built off the event loop: building the world takes about a second of CPU (more on a
+    # busy machine), and a blocked loop sends no heartbeats, so the firmware (SCALE times
+    # faster) would end the session before the first primitive.
+    robot = await asyncio.get_running_loop().run_in_executor(
+        None, lambda: SimRobot(settings, scene=room_scene(depth=6.0, width=6.0), noise=False))
     await robot.start()
     try:
         for p in _BAD:
