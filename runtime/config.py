@@ -286,8 +286,8 @@ class MemoryConfig:
 @dataclass
 class NavConfig:
     forward_step: float = _f(0.10, "forward primitive length", lo=0.01, hi=1.0, unit="m")
-    rotate_step_deg: float = _f(90.0, "rotation primitive angle (a turn under 5 deg is below "
-                                "what the drive can execute)", lo=5.0, hi=180.0, unit="deg")
+    rotate_step_deg: float = _f(90.0, "rotation primitive angle (a turn under 8 deg is below "
+                                "what the drive can execute)", lo=8.0, hi=180.0, unit="deg")
     success_radius: float = _f(1.0, "episode succeeds within this distance of the goal",
                                lo=0.1, hi=5.0, unit="m")
     max_steps: int = _f(500, "primitive budget per episode", lo=1, hi=100000)
@@ -299,7 +299,7 @@ class NavConfig:
                               lo=0.01, hi=2.0, unit="m")
     max_rotation_deg: float = _f(180.0, "largest rotation primitive any robot accepts (the "
                                  "firmware's own 360 deg limit is a backstop)",
-                                 lo=5.0, hi=360.0, unit="deg")
+                                 lo=8.0, hi=360.0, unit="deg")
     # Variants of the same loop (runtime/eval names them); defaults are GRIP-R full.
     relay_policy: str = _f("scored", "how relay anchors are chosen: scored (goal likelihood "
                            "near the anchor, confidence, reachability, path cost), "

@@ -15,12 +15,15 @@ from typing import Any, Optional
 from runtime.types import Outcome, Primitive, PrimitiveKind, PrimitiveResult
 
 
-# The smallest moves the drive executes. Below about 4 mm of wheel travel the motors'
-# duty stays under their deadband: the wheels hum until the firmware's deadline (a
-# TIMEOUT two seconds later) instead of moving. The firmware refuses under 5 mm of wheel
-# travel (fwconfig min_travel_mm); a 5 deg turn is 5.2 mm on the 120 mm wheel base.
-MIN_FORWARD_M = 0.005
-MIN_ROTATION_DEG = 5.0
+# The smallest moves the drive executes. Short of the target the motors' duty falls under
+# their deadband: the wheels hum until the firmware's deadline (a TIMEOUT two seconds
+# later) instead of finishing. Over the firmware in the loop (FirmwareSim + plant link,
+# 24 tries each) that ended 7 of 24 forward moves of 5 mm, 2 of 6 mm, none of 7 or 8 mm,
+# and 4 of 24 turns of 5 deg, none of 6 to 8 deg. The firmware refuses under 7 mm of
+# wheel travel (fwconfig min_travel_mm); these keep a margin above it (an 8 deg turn is
+# 8.4 mm on the 120 mm wheel base).
+MIN_FORWARD_M = 0.008
+MIN_ROTATION_DEG = 8.0
 
 
 @dataclass(frozen=True)

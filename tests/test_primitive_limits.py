@@ -11,7 +11,11 @@ from runtime.types import Outcome, Primitive
 
 @pytest.mark.parametrize("p", [Primitive.forward(0.004), Primitive.forward(-0.003),
                                Primitive.rotate(math.radians(3.0)),
-                               Primitive.rotate(math.radians(-4.9)), Primitive.forward(0.0)])
+                               Primitive.rotate(math.radians(-4.9)), Primitive.forward(0.0),
+                               # accepted once, and a third of them timed out on the HIL
+                               Primitive.forward(0.005), Primitive.forward(-0.0079),
+                               Primitive.rotate(math.radians(5.0)),
+                               Primitive.rotate(math.radians(-7.9))])
 def test_moves_below_the_deadband_are_refused_with_the_reason(p):
     err = check_primitive(p, PrimitiveLimits())
     assert err is not None and "below what the drive can execute" in err, err
@@ -21,12 +25,12 @@ def test_moves_below_the_deadband_are_refused_with_the_reason(p):
 
 def test_the_smallest_executable_moves_pass():
     lim = PrimitiveLimits()
-    for p in (Primitive.forward(0.005), Primitive.forward(-0.005),
-              Primitive.rotate(math.radians(5.0)), Primitive.rotate(math.radians(-5.0)),
+    for p in (Primitive.forward(0.008), Primitive.forward(-0.008),
+              Primitive.rotate(math.radians(8.0)), Primitive.rotate(math.radians(-8.0)),
               Primitive.forward(1.0), Primitive.rotate(math.pi)):
         assert check_primitive(p, lim) is None, p
     err = check_primitive(Primitive.forward(1.5), lim)
-    assert "0.005 <= |d| <= 1 m" in err and "deadband" not in err, err
+    assert "0.008 <= |d| <= 1 m" in err and "deadband" not in err, err
 
 
 def _problems(data):

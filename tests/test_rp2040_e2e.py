@@ -357,16 +357,19 @@ async def test_rejected_primitive_is_the_same_error_as_on_sim_robot(link, plant)
             hw, sim = await link.execute(p), await robot.execute(p)
             assert hw.outcome is sim.outcome is Outcome.ERROR, (p, hw, sim)
             assert hw.detail == sim.detail and hw.detail.startswith("rejected: "), (hw, sim)
-        # Both accept the limits themselves.
-        for p in (Primitive.rotate(math.pi), Primitive.forward(-0.05)):
+        # Both accept the limits themselves, and the firmware executes them (the smallest
+        # too: its own deadband floor, fwconfig min_travel_mm, is below the shared one).
+        for p in (Primitive.rotate(math.pi), Primitive.forward(-0.05),
+                  Primitive.forward(PrimitiveLimits().min_forward),
+                  Primitive.rotate(-PrimitiveLimits().min_rotation)):
             hw, sim = await link.execute(p), await robot.execute(p)
             assert hw.outcome is Outcome.DONE, (p, hw)
             assert sim.outcome is not Outcome.ERROR, (p, sim)
     finally:
         await robot.close()
     st = await link.query_status()
-    # Nothing of the refused ones reached the firmware: no NAK, only the two motions.
-    assert st["motions"] == 2 and st["nak"] == 0, st
+    # Nothing of the refused ones reached the firmware: no NAK, only the four motions.
+    assert st["motions"] == 4 and st["nak"] == 0, st
 
 
 async def test_firmware_limits_stay_a_second_line_of_defence(link, plant):

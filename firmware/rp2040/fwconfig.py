@@ -43,7 +43,7 @@ DEFAULTS = {
     "settle_ms": 150,            # after both wheels arrive: wait for them to stop
     "max_distance_mm": 2000.0,   # largest FWD accepted
     "max_angle_deg": 360.0,      # largest ROT accepted
-    "min_travel_mm": 5.0,        # smaller wheel travel is refused (E_RANGE): below the
+    "min_travel_mm": 7.0,        # smaller wheel travel is refused (E_RANGE): below the
                                  # motors' deadband it would only hum until the deadline
     # --- safety
     "watchdog_ms": 300,          # no valid frame for this long while moving: stop

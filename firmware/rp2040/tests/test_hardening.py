@@ -98,14 +98,17 @@ def test_hello_nonce_must_be_a_short_word():
 def test_moves_below_the_deadband_are_refused_not_hummed():
     rig = Rig()
     rig.hello()
+    # 5 mm and 5 deg (5.2 mm of wheel travel) were accepted, and over the plant link a
+    # third of them hummed short of the target until the deadline
     for i, body in enumerate(("FWD,%d,3", "FWD,%d,-4.9", "ROT,%d,4", "ROT,%d,-2",
-                              "FWD,%d,0", "ROT,%d,0")):
+                              "FWD,%d,0", "ROT,%d,0", "FWD,%d,5", "FWD,%d,-6.9",
+                              "ROT,%d,5", "ROT,%d,-6.5")):
         seq = 10 + i
         rig.cmd(body % seq)
         assert rig.sent[-1] == "NAK,%d,E_RANGE" % seq, (body, rig.sent[-1])
     rig.step(300)
     assert rig.hal.nonzero_duty == 0
-    for seq, body in ((20, "FWD,20,5"), (21, "ROT,21,5")):
+    for seq, body in ((20, "FWD,20,7"), (21, "ROT,21,7")):
         rig.cmd(body)
         assert rig.sent[-1] == "ACK,%d" % seq
         d = rig.run_until_done(seq)
