@@ -2,12 +2,9 @@
 
 semantic (default): every reachable free cell (on a 3-cell lattice) is a candidate
     viewpoint. Its utility is information per primitive,
-        min(gain, GAIN_CAP) / GAIN_CAP x (1 + W_PRIOR x prior)
-            / (path / forward_step + COST_OFFSET)
-    with gain the floor within GAIN_RADIUS the camera has not looked at plus FRONTIER_DEPTH
-    per metre of LiDAR frontier there (m^2, the information the next views can add; capped
-    so the nearest informative place wins, as nearest-frontier exploration does, and
-    candidates below MIN_GAIN are ignored), path the distance
+        gain x (1 + W_PRIOR x prior) / (path / forward_step + COST_OFFSET)
+    with gain the floor within GAIN_RADIUS the camera has not looked at plus half the
+    unknown area there (m^2, the information the next views can add), path the distance
     the robot must drive (path_field, not Euclidean) and prior the co-occurrence of what
     the scene graph saw near the candidate with the goal (P(goal | label) x confidence,
     within PRIOR_RADIUS). Turning in place is a candidate too: the unlooked floor the
@@ -34,8 +31,7 @@ COST_OFFSET = 6.0      # primitives: turning towards a far goal and settling cos
 W_PRIOR = 3.0
 PRIOR_RADIUS = 2.0     # m
 MIN_GAIN = 1.0         # m^2: less than this is not worth driving to
-GAIN_CAP = 2.0         # m^2: more gain than this does not make a place more urgent
-MIN_TURN_GAIN = 1.0    # m^2 a turn in place must uncover
+MIN_TURN_GAIN = 0.5    # m^2 a turn in place must uncover
 LATTICE = 3            # candidate every 3rd cell
 
 
@@ -128,8 +124,7 @@ class Explorer:
             xs = grid.origin[0] + (cols + 0.5) * res
             ys = grid.origin[1] + (rows + 0.5) * res
             pr = prior_at(xs, ys) if prior_at is not None else np.zeros(rows.size)
-            util = np.minimum(g, GAIN_CAP) / GAIN_CAP * (1.0 + W_PRIOR * pr) / (
-                d / step + COST_OFFSET)
+            util = g * (1.0 + W_PRIOR * pr) / (d / step + COST_OFFSET)
             order = np.argsort(-util)
             k = int(order[0])
             alts = [{"xy": [round(float(xs[j]), 2), round(float(ys[j]), 2)],
@@ -142,7 +137,7 @@ class Explorer:
         for angle, tg, n in turns:
             if tg < MIN_TURN_GAIN:
                 continue
-            tu = min(tg, GAIN_CAP) / GAIN_CAP / (float(n) + 1.0)  # rotation(s), one look
+            tu = tg / (float(n) + 1.0)   # the rotation(s), then one frame's worth
             alts.append({"turn_deg": round(math.degrees(angle)), "utility": round(tu, 3),
                          "gain_m2": round(tg, 2)})
             if best is None or tu > best.utility:
@@ -160,8 +155,7 @@ class Explorer:
         gain = float(self.gain_map(grid, looked)[r, c])
         if gain < MIN_GAIN:
             return 0.0
-        return min(gain, GAIN_CAP) / GAIN_CAP * (1.0 + W_PRIOR * prior) / (
-            float(dist[r, c]) / step + COST_OFFSET)
+        return gain * (1.0 + W_PRIOR * prior) / (float(dist[r, c]) / step + COST_OFFSET)
 
     def _nearest(self, grid: Any, dist: np.ndarray) -> Optional[ExploreGoal]:
         best = None

@@ -2,9 +2,8 @@
 
 scored (default): every anchor the scene graph holds (not the goal, not visited) is scored
     in the exploration's units (information per primitive):
-        min(view gain near it, GAIN_CAP) / GAIN_CAP
-            x (1 + W_RELAY x P(goal near anchor) x confidence)
-            / (path / forward_step + COST_OFFSET)
+        view gain near it x (1 + W_RELAY x P(goal near anchor) x confidence)
+        / (path / forward_step + COST_OFFSET)
     so the navigator can weigh it against the best frontier; P is the conditional
     co-occurrence
     co_freq(anchor, goal) / scenes(anchor) of the knowledge graph (the last hop of a
@@ -125,8 +124,8 @@ class RelayPolicy:
                 entry["dropped"] = "unreachable: no reachable free cell near it"
                 continue
             conf = g.confidence(n)
-            from runtime.nav.exploration import COST_OFFSET, GAIN_CAP
-            score = min(gain, GAIN_CAP) / GAIN_CAP * (1.0 + W_RELAY * p * conf) / (
+            from runtime.nav.exploration import COST_OFFSET
+            score = gain * (1.0 + W_RELAY * p * conf) / (
                 d / self.settings.nav.forward_step + COST_OFFSET)
             if n.label in pref:
                 score *= 1.5 + 0.5 / (1 + pref[n.label])
