@@ -689,8 +689,8 @@ class SemanticGrid:
         sub = self.logodds[r0:r1, c0:c1]
         changed = disc & (sub < np.float32(self.cfg.l_max))
         sub[disc] = np.float32(self.cfg.l_max)
-        if changed.any():
-            self.version += 1
+        if changed.any():  # only this box changed: the derived layers update in place
+            self._occupancy_changed((r0, r1, c0, c1))
         return int(disc.sum())
 
     def reassert_marks(self, stamp: float, hold_s: float) -> int:
