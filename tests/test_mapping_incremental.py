@@ -62,8 +62,9 @@ def test_incremental_layers_match_full_recomputation(seed, through_unknown, band
                 g.add_observation(ObjectObservation("cup", 0.7, (p.x, p.y, 0.5), 0.1, t))
         if rng.random() < 0.4:   # a bump mark (runtime/nav) updates only its box
             bx, by = rng.uniform(-w / 2, w / 2), rng.uniform(-h / 2, h / 2)
+            br = float(rng.uniform(0.05, 0.3))
             for g in (new, ref):
-                g.mark_blocked(bx, by, float(rng.uniform(0.05, 0.3)), t)
+                g.mark_blocked(bx, by, br, t)
                 g.reassert_marks(t, 300.0)
         if decay and rng.random() < 0.3:
             new.decay(t + 1.0)
