@@ -314,8 +314,9 @@ class NavConfig:
     dynamic_replan: bool = _f(True, "re-plan relay chains as the scene graph changes (off: "
                               "the chain chosen at start is followed, GRIP-L)")
     look_step_deg: float = _f(90.0, "rotation step of look-around and turn-to-face (the "
-                              "paper's 90 deg; finer steps cost more primitives per turn)",
-                              lo=5.0, hi=180.0, unit="deg")
+                              "paper's 90 deg; finer steps cost more primitives per turn; at least the "
+                              "drive's smallest turn, runtime/primitive_limits.py)",
+                              lo=8.0, hi=180.0, unit="deg")
     blocked_mark_s: float = _f(300.0, "how long a bump / stall keeps its obstacle mark (the "
                                "LiDAR cannot see it; it may have been moved away)",
                                lo=0.0, hi=1e6, unit="s")
