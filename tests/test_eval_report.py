@@ -95,3 +95,12 @@ def test_report_paired_keeps_only_episodes_every_variant_ran(eval_dirs, tmp_path
     with open(str(cut / "summary.json")) as fh:
         summary = json.load(fh)["variants"]
     assert summary["full"]["all"]["n"] == summary["frontier"]["all"]["n"] == 3
+
+
+def test_compare_two_variants_of_one_run(eval_dirs, capsys):
+    _, b = eval_dirs
+    assert main(["eval", "compare", b, "--variant", "full,frontier"]) == 0
+    out = capsys.readouterr().out
+    assert "frontier - full" in out and "4 shared episodes" in out and "diff  +0.0" in out
+    assert main(["eval", "compare", b, "--variant", "full,nope"]) == 1
+    assert "no variant 'nope'" in capsys.readouterr().err

@@ -7,6 +7,7 @@
                                              ball, backpack; 15 trials each)
     grip eval report DIR [--paired]          summary.json, report.md, PNGs from episodes.jsonl
     grip eval compare A B [--variant NAME]   B - A with bootstrap intervals
+    grip eval compare DIR --variant V1,V2    V2 - V1 within one run (paired by episode)
     grip eval variants                       what each variant name means
 
 SEEDS: a range such as 5000-5019 or a comma list. Episodes are appended to DIR/episodes.jsonl
@@ -53,7 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="primitive budget per episode (default nav.max_steps)")
     p.add_argument("--paper-table", action="store_true",
                    help="the paper's real-robot table replica (test split, 15 per target)")
-    p.add_argument("--variant", default=None, help="compare: only this variant")
+    p.add_argument("--variant", default=None, help="compare: only this variant (two dirs), "
+                   "or V1,V2 to compare two variants of one dir")
     p.add_argument("--paired", action="store_true", help="report: only the episodes every "
                    "variant finished (after a run was cut short)")
     p.add_argument("--config", default=None, help="config file (default: $GRIP_CONFIG)")
@@ -94,9 +96,14 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
+    from runtime.eval.report import compare_dirs, compare_variants
+    if len(args.dirs) == 1 and args.variant and args.variant.count(",") == 1:
+        a, b = [v.strip() for v in args.variant.split(",")]
+        sys.stdout.write("\n".join(compare_variants(args.dirs[0], a, b)) + "\n")
+        return 0
     if len(args.dirs) != 2:
-        return _fail("compare: expected two directories A B, got %d" % len(args.dirs))
-    from runtime.eval.report import compare_dirs
+        return _fail("compare: expected two directories A B (or one DIR with --variant A,B), "
+                     "got %d" % len(args.dirs))
     sys.stdout.write("\n".join(compare_dirs(args.dirs[0], args.dirs[1], args.variant)) + "\n")
     return 0
 

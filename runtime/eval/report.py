@@ -344,19 +344,42 @@ def compare_dirs(a: str, b: str, variant: Optional[str] = None) -> List[str]:
             a, b, " %r" % variant if variant else "", ", ".join(ra), ", ".join(rb)))
     lines = ["B - A  (A = %s, B = %s; 95 %% bootstrap interval of the difference)" % (a, b)]
     for n in names:
-        d = M.compare(ra[n], rb[n])
-        lines.append("%s  (n %d vs %d, %s)" % (n, d["sr"]["n_a"], d["sr"]["n_b"],
-                                                "paired by episode" if d["sr"]["paired"]
-                                                else "unpaired"))
-        for k in ("sr", "spl", "sae"):
-            e = d[k]
-            lines.append("  %-3s  A %5.1f  B %5.1f  diff %+5.1f  [%+5.1f, %+5.1f]%s" % (
-                k.upper(), 100 * e["a"], 100 * e["b"], 100 * e["diff"], 100 * e["ci"][0],
-                100 * e["ci"][1], "  *" if e["significant"] else ""))
+        lines += _diff_lines(n, ra[n], rb[n])
     lines.append("(* the interval excludes 0)")
     return lines
 
 
+def compare_variants(directory: str, a: str, b: str) -> List[str]:
+    """Lines describing variant b - variant a within one run (paired by episode)."""
+    groups = by_variant(load_records(directory))
+    for n in (a, b):
+        if n not in groups:
+            raise ValueError("%s has no variant %r (it has: %s)" % (directory, n,
+                                                                    ", ".join(groups)))
+    ids = {r.episode_id for r in groups[a]} & {r.episode_id for r in groups[b]}
+    ra = [r for r in groups[a] if r.episode_id in ids]
+    rb = [r for r in groups[b] if r.episode_id in ids]
+    lines = ["%s - %s in %s (%d shared episodes; 95 %% bootstrap interval of the "
+             "difference)" % (b, a, directory, len(ids))]
+    lines += _diff_lines("%s vs %s" % (b, a), ra, rb)
+    lines.append("(* the interval excludes 0)")
+    return lines
+
+
+def _diff_lines(name: str, ra: Sequence[EpisodeRecord], rb: Sequence[EpisodeRecord]
+                ) -> List[str]:
+    d = M.compare(ra, rb)
+    lines = ["%s  (n %d vs %d, %s)" % (name, d["sr"]["n_a"], d["sr"]["n_b"],
+                                        "paired by episode" if d["sr"]["paired"]
+                                        else "unpaired")]
+    for k in ("sr", "spl", "sae"):
+        e = d[k]
+        lines.append("  %-3s  A %5.1f  B %5.1f  diff %+5.1f  [%+5.1f, %+5.1f]%s" % (
+            k.upper(), 100 * e["a"], 100 * e["b"], 100 * e["diff"], 100 * e["ci"][0],
+            100 * e["ci"][1], "  *" if e["significant"] else ""))
+    return lines
+
+
 __all__ = ["append_record", "load_records", "load_run", "render", "summarize", "paired_only",
-           "compare_dirs", "markdown", "by_variant", "failure_kind", "write_json",
+           "compare_dirs", "compare_variants", "markdown", "by_variant", "failure_kind", "write_json",
            "EPISODES", "RUN", "SUMMARY", "REPORT"]
