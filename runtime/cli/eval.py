@@ -35,7 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dirs", nargs="*", help="report: DIR; compare: A B")
     p.add_argument("--split", default="val",
                    help="train, val, test, a seed range 5000-5019 or a comma list (default val)")
-    p.add_argument("--episodes", type=int, default=150, help="episodes per variant (150)")
+    p.add_argument("--episodes", type=int, default=None,
+                   help="episodes per variant (150; with --paper-table: trials per target, 15)")
     p.add_argument("--variants", default="full",
                    help="comma list of variant names, or 'all' (see `grip eval variants`)")
     p.add_argument("--noise", default="realistic", help="clean, realistic or harsh")
@@ -148,13 +149,14 @@ def _run(args: argparse.Namespace) -> int:
     if args.paper_table:
         split = "test"
         specs = paper_table_episodes(settings, base_seed=args.seed,
-                                     trials=args.episodes if args.episodes != 150
-                                     else PAPER_TABLE_TRIALS)
+                                     trials=PAPER_TABLE_TRIALS if args.episodes is None
+                                     else args.episodes)
         seeds = sorted({sp.seed for sp in specs})
     else:
         split = args.split
         seeds = parse_seeds(args.split)
-        specs = generate_episodes(seeds, args.episodes, settings, base_seed=args.seed,
+        specs = generate_episodes(seeds, 150 if args.episodes is None else args.episodes,
+                                  settings, base_seed=args.seed,
                                   targets=targets or None)
     from drivers.sim.splits import split_of
     if split == "test" or any(split_of(s) == "test" for s in seeds):
