@@ -84,3 +84,12 @@ def test_variants_are_valid_settings_of_the_same_runtime():
     with pytest.raises(ValueError, match="variant 'fulll'"):
         parse_variants("full,fulll")
     assert [v.name for v in parse_variants("full, frontier,full")] == ["full", "frontier"]
+
+
+def test_starts_the_action_lattice_cannot_leave_are_drawn_again():
+    # seed 7's fork start in apt-01009 first lands where the 10 cm / 90 deg lattice from its
+    # heading cannot reach the fork: such a start has no minimal primitive count (no SAE)
+    eps = generate_episodes(parse_seeds("val"), 3, Settings(), base_seed=7)
+    fork = [e for e in eps if e.episode_id == "s1009-fork-00"]
+    assert fork and fork[0].min_primitives >= 5
+    assert all(e.min_primitives >= 5 for e in eps)

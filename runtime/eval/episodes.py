@@ -163,12 +163,8 @@ def generate_episodes(seeds: Sequence[int], n: int, settings: Settings, base_see
         k = count[label]
         count[label] = k + 1
         seed = scene_order[label][k % len(scene_order[label])]
-        gt = cache.ground_truth(seed)
-        pose_seed = derive_seed("start", base_seed, seed, label, k)
-        pose = gt.sample_start_poses(1, seed=pose_seed, label=label, success_radius=radius,
-                                     min_distance=min_geodesic)[0]
-        geo = gt.distance(pose, label, radius)
-        prims = gt.min_primitives(pose, label, radius, step)
+        pose, geo, prims = _sample_start(cache.ground_truth(seed), label, radius, step,
+                                         min_geodesic, ("start", base_seed, seed, label, k))
         out.append(EpisodeSpec("s%d-%s-%02d" % (seed, label.replace(" ", "_"), k), seed,
                                label, (pose.x, pose.y, pose.theta),
                                derive_seed("world", base_seed, seed, label, k), geo, prims))
@@ -193,9 +189,8 @@ def single_episode(seed: int, target: str, settings: Settings,
         raise ValueError("--target %r: no instance in %s can be reached within %g m"
                          % (target, gt.scene.name, radius))
     if start is None:
-        pose = gt.sample_start_poses(1, seed=derive_seed("start", base_seed, seed, target, 0),
-                                     label=target, success_radius=radius,
-                                     min_distance=MIN_GEODESIC_M)[0]
+        pose = _sample_start(gt, target, radius, settings.nav.forward_step, MIN_GEODESIC_M,
+                             ("start", base_seed, seed, target, 0))[0]
     else:
         pose = Pose(*start)
         if not gt.is_free(pose.x, pose.y):
@@ -205,11 +200,32 @@ def single_episode(seed: int, target: str, settings: Settings,
     geo = gt.distance(pose, target, radius)
     prims = gt.min_primitives(pose, target, radius, settings.nav.forward_step)
     if not math.isfinite(geo) or prims < 0:
-        raise ValueError("--target %r cannot be reached from (%.2f, %.2f)"
+        raise ValueError("--target %r cannot be reached from (%.2f, %.2f) (on the robot's "
+                         "10 cm / 90 deg action lattice from that heading)"
                          % (target, pose.x, pose.y))
     return EpisodeSpec("s%d-%s-x" % (seed, target.replace(" ", "_")), seed, target,
                        (pose.x, pose.y, pose.theta),
                        derive_seed("world", base_seed, seed, target, 0), geo, prims)
+
+
+MAX_START_DRAWS = 50
+
+
+def _sample_start(gt, label: str, radius: float, step: float, min_geodesic: float,
+                  key: tuple):
+    """(pose, geodesic, min primitives) of a seeded start. A start from which the robot's
+    own lattice (its start heading, 90 deg turns, `step` forward) cannot reach the success
+    region has no minimal primitive count and no SAE: it is drawn again (draw 0 keeps the
+    plain key, so episodes without such a start never change)."""
+    for attempt in range(MAX_START_DRAWS):
+        k = key if attempt == 0 else key + (attempt,)
+        pose = gt.sample_start_poses(1, seed=derive_seed(*k), label=label,
+                                     success_radius=radius, min_distance=min_geodesic)[0]
+        prims = gt.min_primitives(pose, label, radius, step)
+        if prims >= 0:
+            return pose, gt.distance(pose, label, radius), prims
+    raise ValueError("scene %s: no start for %r among %d draws reaches it on the action "
+                     "lattice" % (gt.scene.name, label, MAX_START_DRAWS))
 
 
 def three_room_seeds(seeds: Sequence[int], cache: SceneCache) -> List[int]:
