@@ -264,12 +264,15 @@ def _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall, trace
                   spec.episode_id, result.primitives, n_prims)
     ident = spec.episode_id
     est = result.final_pose if result is not None else None
-    try:
-        spl = spl_term(success, spec.geodesic, truth.length, ident)
-    except MetricError as exc:
-        # Keep the record (nothing is lost); the report raises on it, naming the episode.
-        log.error("%s", exc)
-        spl = float("nan")
+    terms = []
+    for fn, args in ((spl_term, (spec.geodesic, truth.length)),
+                     (sae_term, (spec.min_primitives, n_prims))):
+        try:
+            terms.append(fn(success, *args, ident))
+        except MetricError as exc:
+            # Keep the record (nothing is lost); the report raises on it, naming the episode.
+            log.error("%s", exc)
+            terms.append(float("nan"))
     return EpisodeRecord(
         episode_id=spec.episode_id, seed=spec.seed, start=list(spec.start),
         target=spec.target, variant=variant.name, noise=noise, success=success,
@@ -280,8 +283,8 @@ def _judge(spec, s, variant, noise, gt, robot, truth, result, error, wall, trace
         wall_s=wall[0], cpu_s=wall[1],
         end_reason=result.end_reason if result is not None else "error",
         failure=failure, chain=list(result.chain) if result is not None else [],
-        spl=spl,
-        sae=sae_term(success, spec.min_primitives, n_prims, ident),
+        spl=terms[0],
+        sae=terms[1],
         forward_primitives=int(result.forward_primitives) if result is not None else 0,
         rotate_primitives=int(result.rotate_primitives) if result is not None else 0,
         blocked_primitives=truth.blocked,
