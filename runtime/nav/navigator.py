@@ -76,6 +76,7 @@ class Navigator:
         self.verify_frames = 0
         self.approach_failures: Dict[int, int] = {}
         self.recover_left = 0
+        self.retries = 0                  # blacklist resets before giving up
 
     def _look_count(self) -> int:
         step = self.nav.look_step_deg
@@ -137,6 +138,12 @@ class Navigator:
                 return Decision(GO_TO_RELAY, "continue to relay %s (%s)" % (r.label, r.reason),
                                 r.cell, r.xy, target=r.label)
         choice = self.relays.choose(ctx.grid, (pose.x, pose.y), ctx.dist, ctx.view_gain)
+        if choice is not None and self.relays.policy == "scored":
+            # a scored relay competes with the best exploration goal in the same units
+            rival = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
+                                         ctx.prior_at, self.nav.forward_step, ctx.turns())
+            if rival is not None and rival.utility > choice.score:
+                choice = None
         if choice is not None:
             self.relay = choice
             self._new_goal()
@@ -149,12 +156,22 @@ class Navigator:
 
     def _goal_decision(self, ctx: Any, h: Hypothesis) -> Optional[Decision]:
         pose = ctx.pose
-        v = stop_rule.verdict(h, pose, ctx.pose_sigma, self.nav.success_radius)
-        r = stop_rule.approach_radius(self.nav.success_radius, h, ctx.pose_sigma)
-        if v.distance <= r:
+        sr = self.nav.success_radius
+        r = stop_rule.approach_radius(sr, h, ctx.pose_sigma)
+        cell = ctx.cell_near(h.xy, r)
+        if cell is None:  # a large object: its centre is farther from any free cell
+            r = stop_rule.loose_radius(sr, h, ctx.pose_sigma)
+            cell = ctx.cell_near(h.xy, r)
+        # the lattice of forward steps ends within half a step of the chosen cell
+        arrive = r + 0.5 * self.nav.forward_step
+        v = stop_rule.verdict(h, pose, ctx.pose_sigma, sr, arrive)
+        if v.distance <= arrive:
             bearing = math.atan2(h.y - pose.y, h.x - pose.x)
             off = (bearing - pose.theta + math.pi) % (2 * math.pi) - math.pi
-            if abs(off) > FACE_TOLERANCE * self.hfov:
+            # with coarse rotations, within half a step is as faced as it gets
+            tol = max(FACE_TOLERANCE * self.hfov, 0.5 * math.radians(self.nav.look_step_deg)
+                      + math.radians(1.0))
+            if abs(off) > tol:
                 self.state = FACE
                 return Decision(FACE, "near the goal (%.2f m): turn to face it (%.0f deg)"
                                 % (v.distance, math.degrees(off)), face_xy=h.xy,
@@ -170,6 +187,10 @@ class Navigator:
                                 goal_xy=h.xy, target=self.memory.goal)
             # faced, in view, but not seen in the latest frame (or not grounded): look
             # again (frames cost no primitive); a wrong estimate collects misses
+            if not visible.visible and not v.declare:
+                # it cannot be seen from here and is not grounded yet: look for it
+                # elsewhere (exploration and the approach cells will bring new views)
+                return None
             self.verify_frames += 1
             if self.verify_frames <= VERIFY_FRAMES:
                 self.state = FACE
@@ -181,7 +202,6 @@ class Navigator:
             self.verify_frames = 0
             return None
         # approach: the reachable cell within the radius nearest by path
-        cell = ctx.cell_near(h.xy, r)
         if cell is None:
             n = self.approach_failures.get(h.id, 0) + 1
             self.approach_failures[h.id] = n
@@ -231,6 +251,12 @@ class Navigator:
             self.state = EXPLORE
             return Decision(EXPLORE, "continue exploring towards (%.1f, %.1f)" % keep.xy,
                             keep.cell, keep.xy, target=keep.kind)
+        if new is None and self.explorer.blacklist and self.retries < 2:
+            # everything left was blacklisted: the map has changed since, try them again
+            self.retries += 1
+            self.explorer.blacklist = []
+            new = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
+                                       ctx.prior_at, self.nav.forward_step, ctx.turns())
         if new is None:
             self.state = GIVE_UP
             return Decision(GIVE_UP, "nothing left to explore: no reachable %s"
