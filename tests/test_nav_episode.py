@@ -145,3 +145,25 @@ def test_map_survives_a_long_episode_without_decay():
     g2 = copy.deepcopy(g)
     g2.decay(g.last_stamp + 4 * s.mapping.decay_half_life_s)
     assert g2.free()[free_then].mean() < 0.5
+
+
+def test_random_choices_are_the_same_in_every_process():
+    # hash() of a str is salted per process; the episode's generator must not depend on
+    # it, or random-relay / random-walk records differ between serial, pool and Ray runs
+    import subprocess
+    import sys
+    code = ("from drivers.sim.simple_scenes import room_scene\n"
+            "from drivers.sim.sim_robot import SimRobot\n"
+            "from runtime.config import Settings\n"
+            "from runtime.nav import NavEpisode\n"
+            "s = Settings()\n"
+            "r = SimRobot(s, scene=room_scene(depth=3.0, width=3.0))\n"
+            "print(NavEpisode(r, s, 'backpack').rng.random())\n")
+    draws = set()
+    for salt in ("1", "2", "3"):
+        env = dict(__import__("os").environ, PYTHONHASHSEED=salt)
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env=env, timeout=120)
+        assert out.returncode == 0, out.stderr[-2000:]
+        draws.add(out.stdout.strip().splitlines()[-1])
+    assert len(draws) == 1, draws

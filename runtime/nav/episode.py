@@ -20,12 +20,13 @@ import logging
 import math
 import random
 import time
+import zlib
 from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
 from runtime.mapping.grid import SemanticGrid
-from runtime.memory.evidence import ViewCone
+from runtime.memory.evidence import view_for_frame
 from runtime.nav import navigator as nv
 from runtime.nav.coverage import CameraCoverage, hfov_of
 from runtime.nav.exploration import Explorer
@@ -230,7 +231,9 @@ class NavEpisode:
         self.goal_text = goal
         self.goal = self.symbolic.vocab.resolve(goal)
         nav = settings.nav
-        self.rng = random.Random(hash(self.goal) & 0xFFFF)
+        # seeded from the goal's bytes, not hash() (salted per process): the same episode
+        # gives the same random relays / walk serially, on a pool and on Ray
+        self.rng = random.Random(zlib.crc32(str(self.goal).encode("utf-8")))
         self.tracker = PoseTracker(settings)
         hfov, vfov = hfov_of(settings)
         self.hfov, self.vfov = hfov, vfov
@@ -367,7 +370,9 @@ class NavEpisode:
         if hit or missed:
             self._event("goal_memory", hit=hit, missed=missed,
                         hypotheses=[h.to_dict() for h in self.memory.hypotheses])
-        view = self._view_cone(cam, scan, lidar_pose)
+        # the 3-D view (vertical field of view, occlusion by LiDAR and grid): a node the
+        # camera could not really see loses no confidence
+        view = view_for_frame(self.settings, pose, scan=scan, grid=self.grid)
         try:
             self.symbolic.observe(obs, frame.stamp, view)
         except ValueError as exc:
@@ -376,14 +381,6 @@ class NavEpisode:
         t = time.perf_counter()
         self.coverage.record(cam, scan, lidar_pose)
         self._wall["mapping"] += time.perf_counter() - t
-
-    def _view_cone(self, cam: Pose, scan: Any, lidar_pose: Pose) -> ViewCone:
-        a = np.asarray(scan.angles, np.float64) + lidar_pose.theta - cam.theta
-        a = (a + math.pi) % (2 * math.pi) - math.pi
-        r = np.where(scan.valid, np.asarray(scan.ranges, np.float64), np.inf)
-        order = np.argsort(a)
-        return ViewCone(cam.x, cam.y, cam.theta, self.hfov,
-                        self.settings.robot.camera.max_range, 0.0, a[order], r[order])
 
     # --- motion -------------------------------------------------------------------
 
