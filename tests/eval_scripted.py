@@ -11,7 +11,10 @@ import math
 
 from drivers.sim.groundtruth import GroundTruth
 from runtime.nav.result import END_DECLARED, END_STEP_BUDGET, EpisodeResult
+from runtime.primitive_limits import MIN_ROTATION_DEG
 from runtime.types import Pose, Primitive, PrimitiveKind
+
+MIN_ROTATION = math.radians(MIN_ROTATION_DEG)
 
 
 class ScriptedEpisode:
@@ -42,7 +45,7 @@ class ScriptedEpisode:
             err = math.atan2(math.sin(h * math.pi / 2 - p.theta),
                              math.cos(h * math.pi / 2 - p.theta))
             r, c = gt.cell(p.x, p.y)
-            if abs(err) > 1e-3:
+            if abs(err) >= MIN_ROTATION:   # smaller turns are below the drive's deadband
                 prim = Primitive.rotate(err)
             elif field[h, r, c] == 0:
                 declared = True

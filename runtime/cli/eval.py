@@ -26,6 +26,7 @@ ACTIONS = ("run", "report", "compare", "variants")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from runtime.cli.common import config_number_arg, number_arg
     p = sub.add_parser("eval", help="evaluation harness: episodes, SR / SPL / SAE",
                        description=__doc__.split("\n\n", 1)[0],
                        epilog="Without an action, runs episodes (the run options below).",
@@ -35,14 +36,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dirs", nargs="*", help="report: DIR; compare: A B")
     p.add_argument("--split", default="val",
                    help="train, val, test, a seed range 5000-5019 or a comma list (default val)")
-    p.add_argument("--episodes", type=int, default=None,
+    p.add_argument("--episodes", type=number_arg(int, lo=1, hi=100000), default=None,
                    help="episodes per variant (150; with --paper-table: trials per target, 15)")
     p.add_argument("--variants", default="full",
                    help="comma list of variant names, or 'all' (see `grip eval variants`)")
     p.add_argument("--noise", default="realistic", help="clean, realistic or harsh")
     p.add_argument("--targets", default="", help="comma list: only these target labels")
-    p.add_argument("--seed", type=int, default=0, help="episode sampling seed (0)")
-    p.add_argument("--workers", type=int, default=1, help="parallel episodes (1: in process)")
+    p.add_argument("--seed", type=number_arg(int, lo=0, hi=2**31 - 1), default=0, help="episode sampling seed (0)")
+    p.add_argument("--workers", type=number_arg(int, lo=1, hi=256), default=1, help="parallel episodes (1: in process)")
     p.add_argument("--backend", default="local", choices=("local", "ray"),
                    help="local process pool (default) or a Ray cluster")
     p.add_argument("--address", default=None, help="Ray cluster address (default: local)")
@@ -51,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="append to an existing --out, skipping episodes already recorded")
     p.add_argument("--trace", action="store_true", help="write each episode's decision trace "
                    "under DIR/traces/")
-    p.add_argument("--max-steps", type=int, default=None,
+    p.add_argument("--max-steps", type=config_number_arg("nav.max_steps"), default=None,
                    help="primitive budget per episode (default nav.max_steps)")
     p.add_argument("--paper-table", action="store_true",
                    help="the paper's real-robot table replica (test split, 15 per target)")

@@ -57,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.set_defaults(func=_view)
 
     e = ssub.add_parser("episode", help="run one find-the-object episode on SimRobot")
-    e.add_argument("--seed", type=int, required=True, help="scene seed")
+    e.add_argument("--seed", type=config_number_arg("sim.scene_seed"), required=True, help="scene seed")
     e.add_argument("--target", required=True, help="what to find, in words "
                    "(e.g. 'backpack', 'my rucksack')")
     e.add_argument("--start", default=None, help="X,Y,THETA start pose (default: drawn from "
