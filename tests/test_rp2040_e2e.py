@@ -274,19 +274,31 @@ def _fuzz_items(rng, n, max_frame=120):
     return items
 
 
-async def test_fuzz_over_pty_no_motion_and_counted(link, plant):
-    rng = random.Random(7)
-    items = _fuzz_items(rng, 3000)
-    before = await link.query_status()
-    for i in range(0, len(items), 50):
-        link._write(b"".join(b for b, _ in items[i:i + 50]))
-        await asyncio.sleep(0.005)
-    await asyncio.sleep(0.3)
-    after = await link.query_status()
+@pytest.fixture(scope="module")
+def fuzz_batches():
+    """The fuzz data, built before any link connects: generating it takes 1-2 s of CPU,
+    and on the event loop of a live link that starves the heartbeat and the firmware
+    ends the session. (Module scope: pytest sets it up before the function-scoped link.)
+    Returns (50-item chunks of bytes, expected count per reason)."""
+    items = _fuzz_items(random.Random(7), 3000)
+    chunks = [b"".join(b for b, _ in items[i:i + 50]) for i in range(0, len(items), 50)]
     want = {}
     for _, reason in items:
         want[reason] = want.get(reason, 0) + 1
     want["bad_checksum"] += want["truncated"]      # the frame that cut each one short
+    return chunks, want
+
+
+async def test_fuzz_over_pty_no_motion_and_counted(fuzz_batches, link, plant):
+    chunks, want = fuzz_batches
+    before = await link.query_status()
+    for chunk in chunks:
+        link._write(chunk)
+        # Flow control: the round trip waits until the firmware has parsed this chunk, so
+        # its backlog never outgrows one chunk and a loaded machine cannot make the next
+        # ACK (or the heartbeat behind the garbage) late.
+        await link.query_status()
+    after = await link.query_status()
     for reason in ("noise", "bad_format", "bad_checksum", "oversize", "bad_char", "truncated"):
         assert after[reason] - before[reason] == want.get(reason, 0), (reason, before, after)
     assert after["motions"] == before["motions"] == 0
