@@ -29,6 +29,7 @@ COMMANDS = {
     "doctor": ("check what the robot needs and report", "the doctor checks"),
     "config": ("validate or show a config file", "config tools"),
     "firmware": ("RP2040 firmware: flash a board, run it simulated", "the RP2040 firmware"),
+    "warmup": ("compile the numba kernels into the cache (install time)", "the warm-up"),
 }
 
 EXIT_UNFINISHED = 2
