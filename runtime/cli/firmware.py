@@ -97,6 +97,7 @@ def _sim(args: argparse.Namespace) -> int:
                      "Log: %s\n" % (sim.pid, sim.boot_line, args.time_scale,
                                     ", plant " + args.plant if args.plant else "",
                                     sim.log_path))
+    sys.stderr.flush()   # Python < 3.9 block-buffers stderr into a pipe: say it now
     try:
         while sim.alive:
             time.sleep(0.2)
