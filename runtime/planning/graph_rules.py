@@ -26,6 +26,8 @@ from typing import Tuple
 import numpy as np
 from numba import njit
 
+from runtime.planning import numba_compat  # noqa: F401 (fast IR inlining on numba < 0.59)
+
 SQRT2 = math.sqrt(2.0)
 
 # Neighbour offsets: 4 orthogonal first, then 4 diagonal (the kernels rely on this order).

@@ -7,12 +7,22 @@ rather than per item: sifting then walks contiguous memory instead of chasing it
 which measured ~4x faster on a 400 x 400 grid. The size is size[0] (a 1-element array so
 kernels can change it in place). All functions inline into the calling kernel (numba IR
 inlining: LLVM does not inline across separately compiled numba functions, and the heap
-operations are the planners' innermost calls; measured 16 % faster).
+operations are the planners' innermost calls; measured 16 % faster) -- except, on numba
+older than 0.59, the two sift loops: its IR inliner copies a callee statement by
+statement, each copy dragging the whole variable scope along (quadratic in the callee's
+size; fixed in 0.59), and with the sifts inlined at a dozen sites D* Lite alone took ~10
+min to compile on numba 0.58 (the Jetson's Python 3.8). There they are ordinary calls:
+18 s instead of 59 s of CPU for both planners' first compile on numba 0.58 (BENCHMARKS.md).
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from runtime.planning.numba_compat import FAST_IR_INLINING
+
+# the sift loops: IR-inlined where numba's inliner is fast, an ordinary call elsewhere
+_SIFT_INLINE = "always" if FAST_IR_INLINING else "never"
 
 
 def allocate(n: int):
@@ -21,7 +31,7 @@ def allocate(n: int):
             np.zeros(1, np.int64))
 
 
-@njit(cache=True, _nrt=False, inline="always")
+@njit(cache=True, _nrt=False, inline=_SIFT_INLINE)
 def _sift_up(items, pos, k1, k2, i, item, a, b):
     while i > 0:
         parent = (i - 1) >> 1
@@ -41,7 +51,7 @@ def _sift_up(items, pos, k1, k2, i, item, a, b):
     pos[item] = i
 
 
-@njit(cache=True, _nrt=False, inline="always")
+@njit(cache=True, _nrt=False, inline=_SIFT_INLINE)
 def _sift_down(items, pos, k1, k2, i, n, item, a, b):
     while True:
         child = 2 * i + 1
@@ -68,18 +78,34 @@ def _sift_down(items, pos, k1, k2, i, n, item, a, b):
 
 
 @njit(cache=True, _nrt=False, inline="always")
+def _place(items, pos, k1, k2, i, n, item, a, b):
+    """Put item with key (a, b) into slot i of a heap of n slots, sifting up if it beats
+    its parent, else down. The one place push and remove sift from: every inline="always"
+    call site is another copy of the callee's IR to compile, so each heap operation
+    inlines one sift site, not two or three."""
+    if i > 0:
+        parent = (i - 1) >> 1
+        pa = k1[parent]
+        if a < pa or (a == pa and b < k2[parent]):
+            _sift_up(items, pos, k1, k2, i, item, a, b)
+            return
+    _sift_down(items, pos, k1, k2, i, n, item, a, b)
+
+
+@njit(cache=True, _nrt=False, inline="always")
 def push(items, pos, k1, k2, size, item, a, b):
     """Insert item with key (a, b), or move it to that key if already queued."""
     i = pos[item]
+    n = size[0]
     if i < 0:
-        n = size[0]
-        size[0] = n + 1
-        _sift_up(items, pos, k1, k2, n, item, a, b)
-        return
-    if a < k1[i] or (a == k1[i] and b < k2[i]):
-        _sift_up(items, pos, k1, k2, i, item, a, b)
-    else:
-        _sift_down(items, pos, k1, k2, i, size[0], item, a, b)
+        # a new last slot (it has no children, so "down" just places it there)
+        i = n
+        n += 1
+        size[0] = n
+    # A queued item's new key can only beat its parent's when it is lower than its old
+    # key (parent <= old key), and then none of its children's (old key <= children):
+    # up, down or stay is decided by the parent alone, as remove does.
+    _place(items, pos, k1, k2, i, n, item, a, b)
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -93,13 +119,7 @@ def remove(items, pos, k1, k2, size, item):
     size[0] = n
     if i == n:
         return
-    last = items[n]
-    a = k1[n]
-    b = k2[n]
-    if i > 0 and (a < k1[(i - 1) >> 1] or (a == k1[(i - 1) >> 1] and b < k2[(i - 1) >> 1])):
-        _sift_up(items, pos, k1, k2, i, last, a, b)
-    else:
-        _sift_down(items, pos, k1, k2, i, n, last, a, b)
+    _place(items, pos, k1, k2, i, n, items[n], k1[n], k2[n])
 
 
 @njit(cache=True, _nrt=False, inline="always")
