@@ -347,29 +347,40 @@ _BAD = [Primitive.forward(5.0), Primitive.forward(1.5), Primitive.forward(0.0),
         "forward"]
 
 
-async def test_rejected_primitive_is_the_same_error_as_on_sim_robot(link, plant):
-    # One validator (runtime/primitive_limits.py): what SimRobot refuses, the hardware link
-    # refuses before sending anything, with the same outcome and detail.
+@pytest.fixture
+async def room_robot():
+    """A started SimRobot whose world's kernels are loaded, all before the link fixture
+    connects: built on the loop of a live link, the world (and a cold compile of its
+    kernels) would hold the loop for seconds and starve the heartbeat."""
     from drivers.sim.sim_robot import SimRobot
     from drivers.sim.simple_scenes import room_scene
+    from drivers.sim.warmup import register_sim_kernels
     from runtime.config import Settings
-    from runtime.primitive_limits import PrimitiveLimits
+    from runtime.warmup import kernels, warm_up_some
+    register_sim_kernels()
+    warm_up_some([n for n in kernels(sim=True) if n in ("sim.lidar", "sim.motion")])
     settings = Settings()
-    link.limits = PrimitiveLimits.from_nav(settings.nav)
     robot = SimRobot(settings, scene=room_scene(depth=6.0, width=6.0), noise=False)
     await robot.start()
-    try:
-        for p in _BAD:
-            hw, sim = await link.execute(p), await robot.execute(p)
-            assert hw.outcome is sim.outcome is Outcome.ERROR, (p, hw, sim)
-            assert hw.detail == sim.detail and hw.detail.startswith("rejected: "), (hw, sim)
-        # Both accept the limits themselves.
-        for p in (Primitive.rotate(math.pi), Primitive.forward(-0.05)):
-            hw, sim = await link.execute(p), await robot.execute(p)
-            assert hw.outcome is Outcome.DONE, (p, hw)
-            assert sim.outcome is not Outcome.ERROR, (p, sim)
-    finally:
-        await robot.close()
+    yield robot, settings
+    await robot.close()
+
+
+async def test_rejected_primitive_is_the_same_error_as_on_sim_robot(room_robot, link, plant):
+    # One validator (runtime/primitive_limits.py): what SimRobot refuses, the hardware link
+    # refuses before sending anything, with the same outcome and detail.
+    from runtime.primitive_limits import PrimitiveLimits
+    robot, settings = room_robot
+    link.limits = PrimitiveLimits.from_nav(settings.nav)
+    for p in _BAD:
+        hw, sim = await link.execute(p), await robot.execute(p)
+        assert hw.outcome is sim.outcome is Outcome.ERROR, (p, hw, sim)
+        assert hw.detail == sim.detail and hw.detail.startswith("rejected: "), (hw, sim)
+    # Both accept the limits themselves.
+    for p in (Primitive.rotate(math.pi), Primitive.forward(-0.05)):
+        hw, sim = await link.execute(p), await robot.execute(p)
+        assert hw.outcome is Outcome.DONE, (p, hw)
+        assert sim.outcome is not Outcome.ERROR, (p, sim)
     st = await link.query_status()
     # Nothing of the refused ones reached the firmware: no NAK, only the two motions.
     assert st["motions"] == 2 and st["nak"] == 0, st
