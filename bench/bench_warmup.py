@@ -99,8 +99,7 @@ def main():
         warm, warm_wall, warm_cpu = _warmup_run(cache, args.sim)
     print("\n%-26s %10s %10s" % ("kernel", "cold s", "cached s"))
     for c, w in zip(cold["kernels"], warm["kernels"]):
-        print("%-26s %10.2f %10.2f%s" % (c["name"], c["seconds"], w["seconds"],
-                                         "" if c["compiled"] else "  (not compiled cold?)"))
+        print("%-26s %10.2f %10.2f" % (c["name"], c["seconds"], w["seconds"]))
     print("process total: cold %.1f s wall / %.1f s CPU, cached %.1f s wall / %.1f s CPU"
           % (cold_wall, cold_cpu, warm_wall, warm_cpu))
     d, a, r = planner_speed(args.repeat)
