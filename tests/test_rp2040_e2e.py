@@ -276,19 +276,31 @@ def _fuzz_items(rng, n, max_frame=120):
     return items
 
 
-async def test_fuzz_over_pty_no_motion_and_counted(link, plant):
-    rng = random.Random(7)
-    items = _fuzz_items(rng, 3000)
-    before = await link.query_status()
-    for i in range(0, len(items), 50):
-        link._write(b"".join(b for b, _ in items[i:i + 50]))
-        await asyncio.sleep(0.005)
-    await asyncio.sleep(0.3)
-    after = await link.query_status()
+@pytest.fixture(scope="module")
+def fuzz_batches():
+    """The fuzz data, built before any link connects: generating it takes 1-2 s of CPU,
+    and on the event loop of a live link that starves the heartbeat and the firmware
+    ends the session. (Module scope: pytest sets it up before the function-scoped link.)
+    Returns (50-item chunks of bytes, expected count per reason)."""
+    items = _fuzz_items(random.Random(7), 3000)
+    chunks = [b"".join(b for b, _ in items[i:i + 50]) for i in range(0, len(items), 50)]
     want = {}
     for _, reason in items:
         want[reason] = want.get(reason, 0) + 1
     want["bad_checksum"] += want["truncated"]      # the frame that cut each one short
+    return chunks, want
+
+
+async def test_fuzz_over_pty_no_motion_and_counted(fuzz_batches, link, plant):
+    chunks, want = fuzz_batches
+    before = await link.query_status()
+    for chunk in chunks:
+        link._write(chunk)
+        # Flow control: the round trip waits until the firmware has parsed this chunk, so
+        # its backlog never outgrows one chunk and a loaded machine cannot make the next
+        # ACK (or the heartbeat behind the garbage) late.
+        await link.query_status()
+    after = await link.query_status()
     for reason in ("noise", "bad_format", "bad_checksum", "oversize", "bad_char", "truncated"):
         assert after[reason] - before[reason] == want.get(reason, 0), (reason, before, after)
     assert after["motions"] == before["motions"] == 0
@@ -337,36 +349,43 @@ _BAD = [Primitive.forward(5.0), Primitive.forward(1.5), Primitive.forward(0.0),
         "forward"]
 
 
-async def test_rejected_primitive_is_the_same_error_as_on_sim_robot(link, plant):
-    # One validator (runtime/primitive_limits.py): what SimRobot refuses, the hardware link
-    # refuses before sending anything, with the same outcome and detail.
+@pytest.fixture
+async def room_robot():
+    """A started SimRobot whose world's kernels are loaded, all before the link fixture
+    connects: built on the loop of a live link, the world (and a cold compile of its
+    kernels) would hold the loop for seconds and starve the heartbeat."""
     from drivers.sim.sim_robot import SimRobot
     from drivers.sim.simple_scenes import room_scene
+    from drivers.sim.warmup import register_sim_kernels
     from runtime.config import Settings
-    from runtime.primitive_limits import PrimitiveLimits
+    from runtime.warmup import kernels, warm_up_some
+    register_sim_kernels()
+    warm_up_some([n for n in kernels(sim=True) if n in ("sim.lidar", "sim.motion")])
     settings = Settings()
-    link.limits = PrimitiveLimits.from_nav(settings.nav)
-    # Built off the event loop: building the world takes about a second of CPU (more on a
-    # busy machine), and a blocked loop sends no heartbeats, so the firmware (SCALE times
-    # faster) would end the session before the first primitive.
-    robot = await asyncio.get_running_loop().run_in_executor(
-        None, lambda: SimRobot(settings, scene=room_scene(depth=6.0, width=6.0), noise=False))
+    robot = SimRobot(settings, scene=room_scene(depth=6.0, width=6.0), noise=False)
     await robot.start()
-    try:
-        for p in _BAD:
-            hw, sim = await link.execute(p), await robot.execute(p)
-            assert hw.outcome is sim.outcome is Outcome.ERROR, (p, hw, sim)
-            assert hw.detail == sim.detail and hw.detail.startswith("rejected: "), (hw, sim)
-        # Both accept the limits themselves, and the firmware executes them (the smallest
-        # too: its own deadband floor, fwconfig min_travel_mm, is below the shared one).
-        for p in (Primitive.rotate(math.pi), Primitive.forward(-0.05),
-                  Primitive.forward(PrimitiveLimits().min_forward),
-                  Primitive.rotate(-PrimitiveLimits().min_rotation)):
-            hw, sim = await link.execute(p), await robot.execute(p)
-            assert hw.outcome is Outcome.DONE, (p, hw)
-            assert sim.outcome is not Outcome.ERROR, (p, sim)
-    finally:
-        await robot.close()
+    yield robot, settings
+    await robot.close()
+
+
+async def test_rejected_primitive_is_the_same_error_as_on_sim_robot(room_robot, link, plant):
+    # One validator (runtime/primitive_limits.py): what SimRobot refuses, the hardware link
+    # refuses before sending anything, with the same outcome and detail.
+    from runtime.primitive_limits import PrimitiveLimits
+    robot, settings = room_robot
+    link.limits = PrimitiveLimits.from_nav(settings.nav)
+    for p in _BAD:
+        hw, sim = await link.execute(p), await robot.execute(p)
+        assert hw.outcome is sim.outcome is Outcome.ERROR, (p, hw, sim)
+        assert hw.detail == sim.detail and hw.detail.startswith("rejected: "), (hw, sim)
+    # Both accept the limits themselves, and the firmware executes them (the smallest
+    # too: its own deadband floor, fwconfig min_travel_mm, is below the shared one).
+    for p in (Primitive.rotate(math.pi), Primitive.forward(-0.05),
+              Primitive.forward(PrimitiveLimits().min_forward),
+              Primitive.rotate(-PrimitiveLimits().min_rotation)):
+        hw, sim = await link.execute(p), await robot.execute(p)
+        assert hw.outcome is Outcome.DONE, (p, hw)
+        assert sim.outcome is not Outcome.ERROR, (p, sim)
     st = await link.query_status()
     # Nothing of the refused ones reached the firmware: no NAK, only the four motions.
     assert st["motions"] == 4 and st["nak"] == 0, st
