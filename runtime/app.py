@@ -59,22 +59,14 @@ def warm_up(settings: Any) -> Dict[str, float]:
     Runs in a daemon thread before READY=1. Seconds per part; a detector that cannot load is
     logged (navigation then has no detector: the camera's own detections, in sim, or
     nothing) but does not keep the service from starting: the shell says so."""
+    from runtime.warmup import warm_up_all
     out: Dict[str, float] = {}
     t0 = time.perf_counter()
-    try:
-        from runtime import warmup as registry   # the kernel registry, once it exists
-        fn = getattr(registry, "warm_up_all", None)
-    except ImportError:
-        fn = None
-    if fn is not None:   # runtime/warmup.py: warm_up_all(sim=False) -> {kernel: seconds}
-        import inspect
-        sim = settings.hardware.backend == "sim"
-        per = fn(sim=sim) if "sim" in inspect.signature(fn).parameters else fn()
-        if isinstance(per, dict):
-            out["kernels"] = len(per)  # type: ignore[assignment]
-    else:   # the navigation loop's own list: mapping, planning, symbolic, path field
-        from runtime.nav.episode import warm_up as nav_warm_up
-        nav_warm_up()
+    sim = settings.hardware.backend == "sim"
+    if sim:   # the HIL rig's fakes run the simulator's kernels in this process too
+        from drivers.sim.warmup import register_sim_kernels
+        register_sim_kernels()
+    out["kernels"] = len(warm_up_all(sim=sim))  # type: ignore[assignment]
     out["kernels_s"] = time.perf_counter() - t0
     if settings.hardware.backend != "sim" or settings.hardware.camera.source != "sim":
         t1 = time.perf_counter()

@@ -110,13 +110,12 @@ def default_episode_factory() -> Callable:
 
 
 def warm_up() -> None:
-    """Compile / load the loop's kernels once per process, so no episode's wall time pays
-    for compilation (runtime.nav.warm_up when the loop provides one)."""
-    try:
-        from runtime.nav import warm_up as nav_warm_up  # type: ignore[attr-defined]
-    except ImportError:
-        return
-    nav_warm_up()
+    """Compile / load every kernel once per process, the simulator's with the loop's, so
+    no episode's wall time pays for compilation."""
+    from drivers.sim.warmup import register_sim_kernels
+    from runtime.warmup import warm_up_all
+    register_sim_kernels()
+    warm_up_all(sim=True)
 
 
 class _TrueTrajectory:
