@@ -12,10 +12,10 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
-from typing import Any, List, Optional
+from typing import Any, Optional
 
-from runtime.robot import Robot
-from runtime.types import Frame, ImuSample, Primitive, PrimitiveResult, Scan
+from runtime.robot import RobotProxy
+from runtime.types import Frame
 
 log = logging.getLogger(__name__)
 
@@ -26,10 +26,9 @@ def needs_labels(settings: Any) -> bool:
         not os.path.exists(resolve(settings.perception.model_path))
 
 
-class SimLabelledFrames(Robot):
+class SimLabelledFrames(RobotProxy):
     def __init__(self, inner: Any) -> None:
-        self.inner = inner
-        self.clock = inner.clock
+        super().__init__(inner)
         self.labelled = 0
 
     @property
@@ -48,19 +47,6 @@ class SimLabelledFrames(Robot):
         await self.inner.start()
         log.warning("no detector model: HIL frames are labelled by the simulated detector")
 
-    async def close(self) -> None:
-        await self.inner.close()
-
-    async def execute(self, primitive: Primitive) -> PrimitiveResult:
-        return await self.inner.execute(primitive)
-
-    async def stop(self) -> None:
-        await self.inner.stop()
-
-    async def next_scan(self, timeout: Optional[float] = None,
-                        since: Optional[float] = None) -> Scan:
-        return await self.inner.next_scan(timeout, since)
-
     async def next_frame(self, timeout: Optional[float] = None,
                          since: Optional[float] = None) -> Frame:
         frame = await self.inner.next_frame(timeout, since)
@@ -71,9 +57,6 @@ class SimLabelledFrames(Robot):
             dets = tuple(rig.world.detections(frame.stamp))
         self.labelled += 1
         return dataclasses.replace(frame, detections=dets)
-
-    def imu_since(self, stamp: float) -> List[ImuSample]:
-        return self.inner.imu_since(stamp)
 
     def health(self) -> dict:
         out = dict(self.inner.health())

@@ -11,16 +11,15 @@ import asyncio
 import logging
 from typing import Callable, List, Optional
 
-from runtime.robot import Robot
-from runtime.types import Frame, ImuSample, Outcome, Pose, Primitive, PrimitiveResult, Scan
+from runtime.robot import Robot, RobotProxy
+from runtime.types import Outcome, Pose, Primitive, PrimitiveResult
 
 log = logging.getLogger(__name__)
 
 
-class GatedRobot(Robot):
+class GatedRobot(RobotProxy):
     def __init__(self, inner: Robot) -> None:
-        self.inner = inner
-        self.clock = inner.clock
+        super().__init__(inner)
         self.blocked: str = ""                 # why motion is refused ("" = allowed)
         self.current: Optional[Primitive] = None
         self.executed = 0
@@ -38,9 +37,6 @@ class GatedRobot(Robot):
         if self.blocked:
             log.info("motion enabled again (was: %s)", self.blocked)
         self.blocked = ""
-
-    async def start(self) -> None:
-        await self.inner.start()
 
     async def close(self) -> None:
         self.block("closing")
@@ -69,23 +65,6 @@ class GatedRobot(Robot):
             except Exception:  # a listener's bug never fails a primitive
                 log.exception("primitive listener failed")
         return result
-
-    async def stop(self) -> None:
-        await self.inner.stop()
-
-    async def next_scan(self, timeout: Optional[float] = None,
-                        since: Optional[float] = None) -> Scan:
-        return await self.inner.next_scan(timeout, since)
-
-    async def next_frame(self, timeout: Optional[float] = None,
-                         since: Optional[float] = None) -> Frame:
-        return await self.inner.next_frame(timeout, since)
-
-    def imu_since(self, stamp: float) -> List[ImuSample]:
-        return self.inner.imu_since(stamp)
-
-    def health(self) -> dict:
-        return self.inner.health()
 
     async def stop_now(self, timeout: float) -> bool:
         """Stop the motors within `timeout` real seconds; False if the board did not

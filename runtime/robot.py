@@ -74,3 +74,38 @@ class Robot(abc.ABC):
     def health(self) -> dict:
         """Per-device status for `grip doctor`, the shell and sd_notify. Override."""
         return {}
+
+
+class RobotProxy(Robot):
+    """A Robot that forwards everything to `inner`; wrappers (the service's motion gate,
+    the HIL rig's frame labeller) subclass it and override only what they change."""
+
+    def __init__(self, inner: Robot) -> None:
+        self.inner = inner
+        self.clock = inner.clock
+
+    async def start(self) -> None:
+        await self.inner.start()
+
+    async def close(self) -> None:
+        await self.inner.close()
+
+    async def execute(self, primitive: Primitive) -> PrimitiveResult:
+        return await self.inner.execute(primitive)
+
+    async def stop(self) -> None:
+        await self.inner.stop()
+
+    async def next_scan(self, timeout: Optional[float] = None,
+                        since: Optional[float] = None) -> Scan:
+        return await self.inner.next_scan(timeout, since)
+
+    async def next_frame(self, timeout: Optional[float] = None,
+                         since: Optional[float] = None) -> Frame:
+        return await self.inner.next_frame(timeout, since)
+
+    def imu_since(self, stamp: float) -> List[ImuSample]:
+        return self.inner.imu_since(stamp)
+
+    def health(self) -> dict:
+        return self.inner.health()
