@@ -60,43 +60,42 @@ class SensorWatch:
         self.latest_scan: Any = None
         self.scan_listeners: List[Any] = []
 
-    async def watch_lidar(self) -> None:
+    async def _watch(self, stream: "_Stream", fetch: Any, on_item: Any) -> None:
+        """Wait for each item from `fetch(timeout=...)` and hand it to `on_item`; a
+        timeout is not an error, a driver error is health (counted), never a crash."""
         while True:
             try:
-                scan = await self.robot.next_scan(timeout=1.0)
-            except asyncio.TimeoutError:
-                continue
-            except asyncio.CancelledError:
-                raise
-            except Exception as exc:  # a driver error is health, not a crash
-                self.lidar.errors += 1
-                log.debug("lidar watch: %s", exc)
-                await self.clock.sleep(0.5)
-                continue
-            valid = scan.ranges[scan.valid]
-            self.latest_scan = scan
-            self.lidar.seen(self.clock.now(), {
-                "beams": int(len(scan.ranges)), "returns": int(len(valid)),
-                "nearest_m": round(float(valid.min()), 3) if len(valid) else None})
-            for fn in list(self.scan_listeners):
-                fn(scan)
-
-    async def watch_camera(self) -> None:
-        while True:
-            try:
-                frame = await self.robot.next_frame(timeout=1.0)
+                item = await fetch(timeout=1.0)
             except asyncio.TimeoutError:
                 continue
             except asyncio.CancelledError:
                 raise
             except Exception as exc:
-                self.camera.errors += 1
-                log.debug("camera watch: %s", exc)
+                stream.errors += 1
+                log.debug("%s watch: %s", stream.name, exc)
                 await self.clock.sleep(0.5)
                 continue
-            self.camera.seen(self.clock.now(), {
-                "seq": frame.seq, "size": list(frame.size),
-                "detections": None if frame.detections is None else len(frame.detections)})
+            on_item(item)
+
+    async def watch_lidar(self) -> None:
+        await self._watch(self.lidar, self.robot.next_scan, self._on_scan)
+
+    def _on_scan(self, scan: Any) -> None:
+        valid = scan.ranges[scan.valid]
+        self.latest_scan = scan
+        self.lidar.seen(self.clock.now(), {
+            "beams": int(len(scan.ranges)), "returns": int(len(valid)),
+            "nearest_m": round(float(valid.min()), 3) if len(valid) else None})
+        for fn in list(self.scan_listeners):
+            fn(scan)
+
+    async def watch_camera(self) -> None:
+        await self._watch(self.camera, self.robot.next_frame, self._on_frame)
+
+    def _on_frame(self, frame: Any) -> None:
+        self.camera.seen(self.clock.now(), {
+            "seq": frame.seq, "size": list(frame.size),
+            "detections": None if frame.detections is None else len(frame.detections)})
 
     async def watch_imu(self, period: float = 0.2) -> None:
         last = self.clock.now()
