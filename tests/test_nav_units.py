@@ -80,10 +80,15 @@ def test_goal_on_a_table_is_not_dropped_when_close_or_hidden():
         m.missed(Pose(0.5, 0.0, 0.0), None, None, [], 20.0 + k, occluders=[(2.3, 0.1)])
     assert m.best() is h and h.confidence == conf0
     # in clear view on the floor and not detected: that is evidence, it fades and goes
+    # (from several places: frames from one spot share their occlusion, counted once)
     m2 = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
     m2.observe([_obs("backpack", 2.0, 0.0, 0.2)], 1.0)
+    h2 = m2.best()
     for k in range(12):
         m2.missed(Pose(0.0, 0.0, 0.0), None, None, [], 2.0 + k)
+    assert h2.misses == 1 and m2.best() is h2
+    for k in range(12):
+        m2.missed(Pose(-0.3 * (k + 1), 0.05 * (k % 2), 0.0), None, None, [], 20.0 + k)
     assert m2.best() is None and m2.dropped
 
 
@@ -198,3 +203,98 @@ def test_recovery_applies_a_rule_repair_without_touching_map_or_graph():
     assert nav.relay is None and any("drop anchor bed" == d for d in done)
     assert sym.graph.nodes == nodes_before      # the scene graph is kept
     assert not rec.due(110, 1000, new_failure=True)  # cool-down between repairs
+
+
+class _Ctx:
+    """What Navigator.decide reads, over a real grid and the real visibility rules."""
+
+    def __init__(self, grid, memory, pose, stamp, occluders=()):
+        from runtime.nav.path_field import path_distance
+        self.grid, self.memory, self.pose = grid, memory, pose
+        self.pose_sigma = 0.02
+        self.dist = path_distance(grid.traversability(), grid.world_to_cell(pose.x, pose.y),
+                                  grid.resolution)
+        self.looked = np.zeros(grid.shape)
+        self.last_frame_stamp = stamp
+        self.occluders = list(occluders)
+
+    def cell_near(self, xy, radius, inner=0.0):
+        g = self.grid
+        best = None
+        for r in range(g.shape[0]):
+            for c in range(g.shape[1]):
+                x, y = g.cell_to_world(r, c)
+                d = math.hypot(x - xy[0], y - xy[1])
+                if inner <= d <= radius and g.free()[r, c] and np.isfinite(self.dist[r, c]):
+                    if best is None or self.dist[r, c] < best[0]:
+                        best = (self.dist[r, c], (r, c))
+        return None if best is None else best[1]
+
+    def can_see(self, h):
+        return self.memory.visibility(h, self.pose, None, None, self.occluders)
+
+    def prior_at(self, xs, ys):
+        return np.zeros(np.shape(xs))
+
+    def turns(self):
+        return []
+
+    def view_gain(self, xy, radius):
+        return 0.0
+
+    def visit(self, *a):
+        pass
+
+
+def test_a_sighting_that_cannot_be_confirmed_is_parked_not_chased_in_a_loop():
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import Explorer
+    s = Settings()
+    g = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
+    mount = PoseTracker(s).mount
+    for _ in range(4):
+        g.integrate_scan(box_scan(Pose(1.0, 1.0, 0.0).compose(mount)), Pose().compose(mount))
+    cam = s.robot.camera
+    mem = TargetMemory("laptop", math.radians(62), math.radians(48), cam.z, 4.0)
+    # seen once, on a table top 0.3 m ahead (too close and too high to frame from here)
+    mem.observe([_obs("laptop", 0.3, 0.0, 0.76, score=0.7)], 1.0)
+    h = mem.best()
+    sym = _symbolic_with([], s)
+    nav = nv.Navigator(s, Explorer("semantic"), RelayPolicy("scored", "laptop", sym, s),
+                       mem, math.radians(62))
+    nav.state = nv.EXPLORE
+    d = nav.decide(_Ctx(g, mem, Pose(0.0, 0.0, 0.0), stamp=2.0))
+    # not "face it" from under the table: back off to where a low camera can frame it
+    lo, hi = nav.view_ring(h)
+    assert d.state == nv.APPROACH and lo >= 1.6
+    gx, gy = d.goal_xy
+    assert lo - 0.05 <= math.hypot(gx - h.x, gy - h.y) <= hi + 0.05
+    # from that spot a known table stands in the line of sight: park it, and explore on
+    # instead of turning back to it decision after decision
+    at = Pose(gx, gy, math.atan2(h.y - gy, h.x - gx))
+    occ = [(0.5 * (gx + h.x), 0.5 * (gy + h.y))]
+    states = [nav.decide(_Ctx(g, mem, at, stamp=3.0 + k, occluders=occ)).state
+              for k in range(6)]
+    assert h.id in nav.parked and nv.FACE not in states and nv.APPROACH not in states
+    assert any(e["kind"] == "park" for e in nav.events)
+    # a new sighting unparks it
+    mem.observe([_obs("laptop", 0.3, 0.0, 0.76, score=0.7)], 10.0)
+    assert nav.active_hypothesis() is h and h.id not in nav.parked
+
+
+def test_two_weak_sightings_do_not_ground_a_goal_but_a_clear_one_does():
+    from runtime.nav import stop_rule
+    cam = Settings().robot.camera
+    m = TargetMemory("clock", math.radians(62), math.radians(48), cam.z, 4.0)
+    # two false-positive-like boxes (score 0.45) projected to the same spot
+    m.observe([_obs("clock", 2.0, 0.0, 0.5, score=0.45)], 1.0)
+    m.observe([_obs("clock", 2.0, 0.0, 0.5, score=0.45)], 2.0)
+    h = m.best()
+    assert h.hits == 2 and h.confidence >= stop_rule.MIN_CONFIDENCE
+    assert not stop_rule.grounded(h)
+    m.observe([_obs("clock", 2.0, 0.0, 0.5, score=0.45)], 3.0)
+    assert stop_rule.grounded(h)
+    m2 = TargetMemory("clock", math.radians(62), math.radians(48), cam.z, 4.0)
+    m2.observe([_obs("clock", 2.0, 0.0, 0.5, score=0.8)], 1.0)
+    m2.observe([_obs("clock", 2.0, 0.0, 0.5, score=0.45)], 2.0)
+    assert stop_rule.grounded(m2.best())

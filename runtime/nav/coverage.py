@@ -14,7 +14,7 @@ SemanticGrid and follows it when the grid grows.
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Tuple
+from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -84,7 +84,32 @@ class CameraCoverage:
             self.grid.free()[r0:r0 + hh, c0:c0 + ww]
         return float(new.sum()) * self.grid.resolution ** 2
 
-    def _wedge(self, camera_pose: Pose, scan: Optional[Scan], lidar_pose: Optional[Pose]):
+    def unlooked_by_heading(self, viewer: Pose, headings: Sequence[float],
+                            scan: Optional[Scan], lidar_pose: Optional[Pose] = None
+                            ) -> List[float]:
+        """unlooked_in_view for a camera at viewer's position turned to each of `headings`
+        (world angles): the distances, bearings and LiDAR free ranges of the window are
+        computed once and only the field-of-view mask differs per heading (the camera's
+        few cm of offset between headings is ignored: this ranks turns, it records
+        nothing)."""
+        w = self._wedge(Pose(viewer.x, viewer.y, 0.0), scan, lidar_pose, full_circle=True)
+        if w is None:
+            return [0.0 for _ in headings]
+        r0, c0, ok, _dist, bearing = w
+        hh, ww = ok.shape
+        base = ok & (self.looked[r0:r0 + hh, c0:c0 + ww] < 1.0) & \
+            self.grid.free()[r0:r0 + hh, c0:c0 + ww]
+        rows, cols = np.nonzero(base)
+        b = bearing[rows, cols]
+        a2 = self.grid.resolution ** 2
+        out = []
+        for th in headings:
+            rel = (b - th + math.pi) % (2 * math.pi) - math.pi
+            out.append(float(np.count_nonzero(np.abs(rel) <= 0.5 * self.hfov)) * a2)
+        return out
+
+    def _wedge(self, camera_pose: Pose, scan: Optional[Scan], lidar_pose: Optional[Pose],
+               full_circle: bool = False):
         self._follow()
         g = self.grid
         res = g.resolution
@@ -104,11 +129,15 @@ class CameraCoverage:
         dy = ys[:, None] - camera_pose.y
         dist = np.hypot(dx, dy)
         bearing = np.arctan2(dy, dx)
-        rel = (bearing - camera_pose.theta + math.pi) % (2 * math.pi) - math.pi
-        ok = (np.abs(rel) <= 0.5 * self.hfov) & (dist <= R) & (dist >= self.min_range)
+        ok = (dist <= R) & (dist >= self.min_range)
+        if not full_circle:
+            rel = (bearing - camera_pose.theta + math.pi) % (2 * math.pi) - math.pi
+            ok &= np.abs(rel) <= 0.5 * self.hfov
         if scan is not None and lidar_pose is not None:
             free = free_range_at(scan, lidar_pose, bearing, camera_pose)
             ok &= dist <= free + 0.5 * res
+        if full_circle:
+            return r0, c0, ok, dist, bearing
         return r0, c0, ok, dist
 
 

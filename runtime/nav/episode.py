@@ -133,8 +133,10 @@ class _Context:
         free = g.free()[r0:r1, c0:c1] & (self.looked[r0:r1, c0:c1] < 1.0)
         return float(free.sum()) * g.resolution ** 2
 
-    def cell_near(self, xy: Tuple[float, float], radius: float) -> Optional[Tuple[int, int]]:
-        """The reachable cell within radius of xy that is nearest the robot by path."""
+    def cell_near(self, xy: Tuple[float, float], radius: float,
+                  inner: float = 0.0) -> Optional[Tuple[int, int]]:
+        """The reachable cell within radius of xy (and at least `inner` from it) that is
+        nearest the robot by path."""
         g = self.grid
         r, c = g.world_to_cell(*xy)
         k = int(math.ceil(radius / g.resolution))
@@ -146,7 +148,7 @@ class _Context:
         cx = g.origin[0] + (cc + 0.5) * g.resolution
         cy = g.origin[1] + (rr + 0.5) * g.resolution
         d2 = (cx - xy[0]) ** 2 + (cy - xy[1]) ** 2
-        inside = d2 <= radius * radius
+        inside = (d2 <= radius * radius) & (d2 >= inner * inner)
         # path cost plus the distance left to the centre: a cell deeper inside the radius
         # is worth a little more driving (the estimate and the pose are uncertain)
         d = np.where(inside & g.free()[r0:r1, c0:c1],
@@ -165,18 +167,16 @@ class _Context:
         if ep.last_scan is None:
             return []
         step = math.radians(ep.settings.nav.rotate_step_deg)
-        out = []
         n_max = max(1, int(round(math.pi / step)))
-        lidar_pose = ep.tracker.lidar_pose()
+        turns = []
         for k in range(1, n_max + 1):
             for sgn in ((1,) if k * step >= math.pi - 1e-6 else (1, -1)):
-                a = sgn * k * step
-                cam = Pose(self.pose.x, self.pose.y, self.pose.theta + a).compose(
-                    ep.camera_offset)
-                out.append((a, ep.coverage.unlooked_in_view(cam, ep.last_scan, lidar_pose),
-                            1 if k * step <= math.radians(ep.settings.nav.max_rotation_deg)
-                            else 2))
-        return out
+                turns.append((sgn * k * step, 1 if k * step <= math.radians(
+                    ep.settings.nav.max_rotation_deg) else 2))
+        cam = self.pose.compose(ep.camera_offset)
+        gains = ep.coverage.unlooked_by_heading(
+            cam, [cam.theta + a for a, _ in turns], ep.last_scan, ep.tracker.lidar_pose())
+        return [(a, g, n) for (a, n), g in zip(turns, gains)]
 
     def visit(self, label: str, outcome: str, xy: Tuple[float, float]) -> None:
         self.ep.visit(label, outcome, xy)
@@ -565,6 +565,9 @@ class NavEpisode:
             t = time.perf_counter()
             decision = self.navigator.decide(ctx)
             self._wall["planning"] += time.perf_counter() - t
+            for e in self.navigator.events:
+                self._event(e.pop("kind"), **e)
+            self.navigator.events.clear()
             self.steps += 1
             self._event("decision", state=decision.state, reason=decision.reason,
                         goal=decision.target, goal_xy=decision.goal_xy,

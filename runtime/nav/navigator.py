@@ -25,7 +25,8 @@ import numpy as np
 from runtime.nav import stop_rule
 from runtime.nav.exploration import ExploreGoal
 from runtime.nav.relay_policy import RelayChoice
-from runtime.nav.target_memory import Hypothesis
+from runtime.nav.target_memory import ELEVATED_MIN_RANGE, ELEVATED_Z, Hypothesis
+from runtime.types import wrap_angle
 
 LOOK_AROUND = "look_around"
 APPROACH = "approach"
@@ -42,8 +43,13 @@ KEEP_FRACTION = 0.35     # drop the current goal when it keeps less of its utili
 REACHED_M = 0.25         # an exploration goal this close is reached
 RELAY_REACHED_M = 1.0    # within this of a relay anchor: reached, look around
 GOAL_STEP_LIMIT = 80     # primitives towards one goal without reaching it: it failed
+RECHOOSE_EVERY = 4       # primitives between re-evaluations of an exploration goal
 FACE_TOLERANCE = 0.30    # fraction of the horizontal fov off-axis that still counts faced
 VERIFY_FRAMES = 3        # frames at the goal before a miss counts against declaring
+SIGHTING_FRAMES = 6      # frames facing a single sighting before it is parked
+SURE_HITS, SURE_CONFIDENCE = 3, 0.9   # a goal this established may be declared unseen
+PARK_STEPS = 60          # primitives on one hypothesis without a new hit: park it
+VIEW_BAND = 1.0          # m: the view ring of an ungrounded goal is [lo, lo + VIEW_BAND]
 
 
 @dataclass
@@ -77,6 +83,12 @@ class Navigator:
         self.approach_failures: Dict[int, int] = {}
         self.recover_left = 0
         self.retries = 0                  # blacklist resets before giving up
+        # hypotheses set aside until a new sighting: id -> hits when parked (a goal that
+        # cannot be confirmed from where the robot can stand must not hold it forever)
+        self.parked: Dict[int, int] = {}
+        self.events: List[Dict[str, Any]] = []        # for the trace (the episode drains)
+        self._goal_mark: Tuple[int, int] = (-1, -1)   # (hypothesis id, hits) being pursued
+        self._goal_mark_steps = 0
 
     def _look_count(self) -> int:
         step = self.nav.look_step_deg
@@ -93,6 +105,35 @@ class Navigator:
     def spent(self) -> None:
         """One primitive was executed towards the current goal."""
         self.goal_steps += 1
+        if self.state in (APPROACH, FACE):
+            self._goal_mark_steps += 1
+
+    def park(self, h: Hypothesis, why: str) -> None:
+        """Set h aside until it is seen again (then it is pursued afresh)."""
+        self.parked[h.id] = h.hits
+        self.verify_frames = 0
+        self.events.append({"kind": "park", "hypothesis": h.id, "xy": [h.x, h.y],
+                            "hits": h.hits, "reason": why})
+
+    def active_hypothesis(self) -> Optional[Hypothesis]:
+        """The best goal hypothesis that is not parked (a new hit unparks)."""
+        best = None
+        for h in self.memory.hypotheses:
+            if h.id in self.parked:
+                if h.hits <= self.parked[h.id]:
+                    continue
+                del self.parked[h.id]
+            if best is None or self.memory.rank(h) > self.memory.rank(best):
+                best = h
+        if best is not None:
+            mark = (best.id, best.hits)
+            if mark != self._goal_mark:
+                self._goal_mark = mark
+                self._goal_mark_steps = 0
+            elif self._goal_mark_steps > PARK_STEPS:
+                self.park(best, "%d primitives without a new sighting" % PARK_STEPS)
+                return self.active_hypothesis()
+        return best
 
     def _new_goal(self) -> None:
         self.goal_steps = 0
@@ -101,7 +142,7 @@ class Navigator:
 
     def decide(self, ctx: Any) -> Decision:
         pose = ctx.pose
-        h = self.memory.best()
+        h = self.active_hypothesis()
         if self.state == RECOVER and self.recover_left > 0:
             self.recover_left -= 1
             return Decision(RECOVER, "back off after repeated failed primitives",
@@ -154,7 +195,74 @@ class Navigator:
                             target=choice.label)
         return self._explore(ctx)
 
+    def view_ring(self, h: Hypothesis) -> Tuple[float, float]:
+        """Planar distances from which the camera can frame h: its centre inside the
+        usable vertical field of view, and far enough that the top of its support does not
+        hide it (target_memory's visibility rules), up to VIEW_BAND farther."""
+        m = self.memory
+        up = math.tan(0.4 * m.vfov)
+        lo = max(0.6, (h.z - m.camera_z) / max(up, 1e-6))
+        if h.z > ELEVATED_Z:   # (+ the camera's offset ahead of the robot's centre)
+            lo = max(lo, ELEVATED_MIN_RANGE + 0.15)
+        lo = min(lo, 0.8 * m.look_range)
+        return lo, min(m.look_range, lo + VIEW_BAND)
+
+    def _verify_decision(self, ctx: Any, h: Hypothesis) -> Optional[Decision]:
+        """An ungrounded sighting: go where the camera can frame it, face it and look.
+        A second sighting grounds it; misses in clear view drop it (target memory); a
+        spot that cannot be seen from the ring parks it until it is seen again."""
+        pose = ctx.pose
+        lo, hi = self.view_ring(h)
+        slack = 0.5 * self.nav.forward_step
+        d = math.hypot(h.x - pose.x, h.y - pose.y)
+        fresh = h.last_seen >= ctx.last_frame_stamp - 1e-9
+        if fresh or lo - slack <= d <= hi + slack:
+            # seen from right here a frame ago: no better view is known, look again
+            off = wrap_angle(math.atan2(h.y - pose.y, h.x - pose.x) - pose.theta)
+            if abs(off) > self._face_tolerance():
+                self.state = FACE
+                return Decision(FACE, "sighting %.2f m away (1 of %d hits needed): turn to "
+                                "face it (%.0f deg)" % (d, stop_rule.MIN_HITS,
+                                                         math.degrees(off)),
+                                face_xy=h.xy, target=self.memory.goal)
+            visible = ctx.can_see(h)
+            if not visible.visible and not fresh and self.verify_frames == 0:
+                self.park(h, "cannot be seen from the view ring (%s)" % visible.reason)
+                return None
+            self.verify_frames += 1
+            if self.verify_frames <= SIGHTING_FRAMES:
+                self.state = FACE
+                return Decision(FACE, "facing the sighting from %.2f m: look again (%d/%d)"
+                                % (d, self.verify_frames, SIGHTING_FRAMES), face_xy=h.xy,
+                                target=self.memory.goal)
+            self.park(h, "faced from %.2f m, not seen again in %d frames"
+                      % (d, SIGHTING_FRAMES))
+            return None
+        self.verify_frames = 0
+        cell = ctx.cell_near(h.xy, hi, inner=lo)
+        if cell is None:
+            cell = ctx.cell_near(h.xy, hi)
+        if cell is None:
+            self.park(h, "no reachable cell within %.1f m of the sighting" % hi)
+            return None
+        if self.state != APPROACH:
+            self._new_goal()
+        self.state = APPROACH
+        self.relay = None
+        self.explore_goal = None
+        return Decision(APPROACH, "goal sighted once (conf %.2f, sigma %.2f m) %.2f m away: "
+                        "go to a view %.1f-%.1f m from it" % (h.confidence, h.sigma, d, lo, hi),
+                        cell, ctx.grid.cell_to_world(*cell), face_xy=h.xy,
+                        target=self.memory.goal)
+
+    def _face_tolerance(self) -> float:
+        # with coarse rotations, within half a step is as faced as it gets
+        return max(FACE_TOLERANCE * self.hfov,
+                   0.5 * math.radians(self.nav.look_step_deg) + math.radians(1.0))
+
     def _goal_decision(self, ctx: Any, h: Hypothesis) -> Optional[Decision]:
+        if not stop_rule.grounded(h):
+            return self._verify_decision(ctx, h)
         pose = ctx.pose
         sr = self.nav.success_radius
         r = stop_rule.approach_radius(sr, h, ctx.pose_sigma)
@@ -167,11 +275,8 @@ class Navigator:
         v = stop_rule.verdict(h, pose, ctx.pose_sigma, sr, arrive)
         if v.distance <= arrive:
             bearing = math.atan2(h.y - pose.y, h.x - pose.x)
-            off = (bearing - pose.theta + math.pi) % (2 * math.pi) - math.pi
-            # with coarse rotations, within half a step is as faced as it gets
-            tol = max(FACE_TOLERANCE * self.hfov, 0.5 * math.radians(self.nav.look_step_deg)
-                      + math.radians(1.0))
-            if abs(off) > tol:
+            off = wrap_angle(bearing - pose.theta)
+            if abs(off) > self._face_tolerance():
                 self.state = FACE
                 return Decision(FACE, "near the goal (%.2f m): turn to face it (%.0f deg)"
                                 % (v.distance, math.degrees(off)), face_xy=h.xy,
@@ -185,11 +290,10 @@ class Navigator:
                                                      "; cannot be seen from here (%s)"
                                                      % visible.reason),
                                 goal_xy=h.xy, target=self.memory.goal)
-            # faced, in view, but not seen in the latest frame (or not grounded): look
-            # again (frames cost no primitive); a wrong estimate collects misses
+            # faced, in view, but not seen in the latest frame: look again (frames cost
+            # no primitive); a wrong estimate collects misses
             if not visible.visible and not v.declare:
-                # it cannot be seen from here and is not grounded yet: look for it
-                # elsewhere (exploration and the approach cells will bring new views)
+                self.park(h, "near it but cannot see it (%s)" % visible.reason)
                 return None
             self.verify_frames += 1
             if self.verify_frames <= VERIFY_FRAMES:
@@ -198,8 +302,16 @@ class Navigator:
                                 % ("not seen in the last frame" if v.declare else v.reason,
                                    self.verify_frames, VERIFY_FRAMES), face_xy=h.xy,
                                 target=self.memory.goal)
-            self.memory.forget(h.id)
             self.verify_frames = 0
+            if v.declare and h.hits >= SURE_HITS and h.confidence >= SURE_CONFIDENCE:
+                # seen clearly and often before, poorly framed from this spot (frames
+                # from one spot count as one miss: they share the occlusion)
+                self.state = DECLARE
+                return Decision(DECLARE, v.reason + "; not seen in the last %d frames from "
+                                "here, seen %d times before" % (VERIFY_FRAMES, h.hits),
+                                goal_xy=h.xy, target=self.memory.goal)
+            self.park(h, "faced from %.2f m, not seen again in %d frames" % (v.distance,
+                                                                           VERIFY_FRAMES))
             return None
         # approach: the reachable cell within the radius nearest by path
         if cell is None:
@@ -231,6 +343,12 @@ class Navigator:
                 self.explorer.forbid(cur.xy, 0.3)
             elif self.goal_steps > GOAL_STEP_LIMIT:
                 self.explorer.forbid(cur.xy, 0.5)
+            elif self.goal_steps % RECHOOSE_EVERY and np.isfinite(ctx.dist[cur.cell]):
+                # between re-evaluations the goal stands (hysteresis; and the whole-map
+                # gain and utility are the costliest part of a decision)
+                self.state = EXPLORE
+                return Decision(EXPLORE, "continue exploring towards (%.1f, %.1f)" % cur.xy,
+                                cur.cell, cur.xy, target=cur.kind)
             else:
                 if self.explorer.policy == "nearest":
                     st = ctx.grid.state()
@@ -284,7 +402,7 @@ class Navigator:
             self.relays.unreachable(self.relay)
             self.relay = None
         elif decision.state == APPROACH:
-            h = self.memory.best()
+            h = self.active_hypothesis()
             if h is not None:
                 n = self.approach_failures.get(h.id, 0) + 1
                 self.approach_failures[h.id] = n

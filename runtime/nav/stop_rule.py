@@ -18,6 +18,7 @@ from runtime.types import Pose
 
 MIN_HITS = 2
 MIN_CONFIDENCE = 0.6
+CLEAR_SCORE = 0.5
 FACE_MARGIN = 0.15
 LOOSE_MARGIN = 0.05
 
@@ -36,7 +37,11 @@ def loose_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> flo
 
 
 def grounded(h: Optional[Hypothesis]) -> bool:
-    return h is not None and h.confidence >= MIN_CONFIDENCE and h.hits >= MIN_HITS
+    """Confident, seen at least twice, and once clearly (two weak boxes can be two false
+    positives projected onto the same furniture: then a third sighting is needed)."""
+    if h is None or h.confidence < MIN_CONFIDENCE or h.hits < MIN_HITS:
+        return False
+    return h.best_score >= CLEAR_SCORE or h.hits >= MIN_HITS + 1
 
 
 @dataclass(frozen=True)

@@ -4,13 +4,14 @@ A sighting (an ObjectObservation of the goal label) starts or strengthens a hypo
 positions fuse by inverse variance; confidence is a log-odds sum: a detection is strong
 evidence (the detector rarely reports a goal that is not there: about +HIT_LOGODDS scaled
 by its score), a miss in clear view weak evidence (a visible object is missed often: small
-boxes, partial views; -MISS_LOGODDS), so twelve sightings are not undone by eight misses. A frame
+boxes, partial views; -MISS_LOGODDS, less for a goal only seen at a low score), so twelve sightings are not undone by eight misses. A frame
 that does not show the goal lowers a hypothesis only when that spot was really visible
 from where the camera stood: inside the horizontal AND vertical field of view (an object
 on a table is above the view when the robot is close), within the look range, not behind
 the first LiDAR return along its bearing, and not behind furniture the scene graph knows
 (a table top hides what stands on it or behind it from a camera 12 cm above the floor).
-Anything else is "could not see it", which changes nothing.
+Anything else is "could not see it", which changes nothing. Misses are counted once per
+view (camera place and heading): frames from the same spot share their occlusions.
 """
 from __future__ import annotations
 
@@ -30,7 +31,23 @@ ELEVATED_Z = 0.30        # an object centre higher than this stands on something
 ELEVATED_MIN_RANGE = 1.6  # closer than this, the support's top hides it from below
 PRIOR_LOGODDS = -1.5      # before any sighting
 HIT_LOGODDS = 3.0         # a detection at score 1 (scaled by the score)
-MISS_LOGODDS = 0.8        # a miss in clear view
+MISS_LOGODDS = 0.8        # a miss in clear view of a goal seen at score SCORE_REF
+SCORE_REF = 0.7
+MISS_MIN, MISS_MAX = 0.3, 1.2
+SAME_VIEW_M = 0.25        # a miss from within this of an earlier miss's camera ...
+SAME_VIEW_RAD = 0.35      # ... and heading is the same view: counted once
+
+
+def miss_logodds(h: "Hypothesis") -> float:
+    """How much a miss in clear view counts against h. The detector finds an object it
+    scored s about in proportion to s, so a miss says little about a goal only ever seen
+    at a low score (a small or partly hidden box) and much about one seen clearly: the
+    log-odds of missing, -ln(1 - p), with p growing with the best score, scaled so a
+    goal seen at SCORE_REF costs MISS_LOGODDS."""
+    def weight(score: float) -> float:
+        return -math.log(max(1e-3, 1.0 - 0.85 * min(score, 0.99)))
+    w = MISS_LOGODDS * weight(h.best_score) / weight(SCORE_REF)
+    return max(MISS_MIN, min(MISS_MAX, w))
 
 
 def _sigmoid(x: float) -> float:
@@ -52,6 +69,9 @@ class Hypothesis:
     last_seen: float = 0.0
     range_source: str = "lidar"
     logodds: float = 0.0
+    # camera poses (x, y, theta) of the misses counted: another frame from nearly the
+    # same place shows the same occlusion or partial view, so it is not new evidence
+    miss_views: List[Tuple[float, float, float]] = field(default_factory=list)
 
     @property
     def xy(self) -> Tuple[float, float]:
@@ -163,7 +183,12 @@ class TargetMemory:
                 continue
             if not self.visibility(h, camera, scan, lidar_pose, occluders).visible:
                 continue
-            h.logodds -= MISS_LOGODDS
+            if any(math.hypot(camera.x - x, camera.y - y) < SAME_VIEW_M and
+                   abs((camera.theta - t + math.pi) % (2 * math.pi) - math.pi) < SAME_VIEW_RAD
+                   for x, y, t in h.miss_views):
+                continue
+            h.miss_views.append((camera.x, camera.y, camera.theta))
+            h.logodds -= miss_logodds(h)
             h.confidence = _sigmoid(h.logodds)
             h.misses += 1
             out.append(h.id)
@@ -172,11 +197,15 @@ class TargetMemory:
                 self.dropped.append(h)
         return out
 
+    @staticmethod
+    def rank(h: Hypothesis) -> Tuple[float, int, int]:
+        """Order of hypotheses: confidence times (capped) sightings, then sightings."""
+        return (h.confidence * min(h.hits, 3), h.hits, -h.id)
+
     def best(self) -> Optional[Hypothesis]:
         if not self.hypotheses:
             return None
-        return max(self.hypotheses, key=lambda h: (h.confidence * min(h.hits, 3), h.hits,
-                                                   -h.id))
+        return max(self.hypotheses, key=self.rank)
 
     def forget(self, hid: int) -> None:
         for h in list(self.hypotheses):
