@@ -349,7 +349,7 @@ class NavEpisode:
         t = time.perf_counter()
         cam = pose.compose(self.camera_offset)
         obs = [o for o in seen.observations if o.label in self.symbolic.vocab]
-        hit = self.memory.observe(obs, frame.stamp)
+        hit = self.memory.observe(obs, frame.stamp, (cam.x, cam.y))
         missed = self.memory.missed(cam, scan, lidar_pose, hit, frame.stamp,
                                     self.occluders())
         if hit or missed:

@@ -25,7 +25,7 @@ import numpy as np
 from runtime.nav import stop_rule
 from runtime.nav.exploration import ExploreGoal
 from runtime.nav.relay_policy import RelayChoice
-from runtime.nav.target_memory import ELEVATED_MIN_RANGE, ELEVATED_Z, Hypothesis
+from runtime.nav.target_memory import ELEVATED_MIN_RANGE, Hypothesis
 from runtime.types import wrap_angle
 
 LOOK_AROUND = "look_around"
@@ -48,6 +48,7 @@ FACE_TOLERANCE = 0.30    # fraction of the horizontal fov off-axis that still co
 VERIFY_FRAMES = 3        # frames at the goal before a miss counts against declaring
 SIGHTING_FRAMES = 6      # frames facing a single sighting before it is parked
 SURE_HITS, SURE_CONFIDENCE = 3, 0.9   # a goal this established may be declared unseen
+SEEN_FROM_M = 0.3        # this near the camera spot of the last sighting: at that view
 PARK_STEPS = 60          # primitives on one hypothesis without a new hit: park it
 VIEW_BAND = 1.0          # m: the view ring of an ungrounded goal is [lo, lo + VIEW_BAND]
 
@@ -202,7 +203,7 @@ class Navigator:
         m = self.memory
         up = math.tan(0.4 * m.vfov)
         lo = max(0.6, (h.z - m.camera_z) / max(up, 1e-6))
-        if h.z > ELEVATED_Z:   # (+ the camera's offset ahead of the robot's centre)
+        if m.elevated(h):   # (+ the camera's offset ahead of the robot's centre)
             lo = max(lo, ELEVATED_MIN_RANGE + 0.15)
         lo = min(lo, 0.8 * m.look_range)
         return lo, min(m.look_range, lo + VIEW_BAND)
@@ -216,8 +217,11 @@ class Navigator:
         slack = 0.5 * self.nav.forward_step
         d = math.hypot(h.x - pose.x, h.y - pose.y)
         fresh = h.last_seen >= ctx.last_frame_stamp - 1e-9
-        if fresh or lo - slack <= d <= hi + slack:
-            # seen from right here a frame ago: no better view is known, look again
+        seen = h.seen_from
+        at_seen = seen is not None and math.hypot(seen[0] - pose.x, seen[1] - pose.y) <= \
+            SEEN_FROM_M
+        if fresh or at_seen or lo - slack <= d <= hi + slack:
+            # where it was seen from (or seen a frame ago): no better view is known
             off = wrap_angle(math.atan2(h.y - pose.y, h.x - pose.x) - pose.theta)
             if abs(off) > self._face_tolerance():
                 self.state = FACE
@@ -226,7 +230,7 @@ class Navigator:
                                                          math.degrees(off)),
                                 face_xy=h.xy, target=self.memory.goal)
             visible = ctx.can_see(h)
-            if not visible.visible and not fresh and self.verify_frames == 0:
+            if not visible.visible and not (fresh or at_seen) and self.verify_frames == 0:
                 self.park(h, "cannot be seen from the view ring (%s)" % visible.reason)
                 return None
             self.verify_frames += 1
@@ -239,7 +243,13 @@ class Navigator:
                       % (d, SIGHTING_FRAMES))
             return None
         self.verify_frames = 0
-        cell = ctx.cell_near(h.xy, hi, inner=lo)
+        cell = None
+        if seen is not None:   # back to the view that showed it, when reachable
+            c = ctx.grid.world_to_cell(*seen)
+            if ctx.grid.in_bounds(c) and ctx.grid.free()[c] and np.isfinite(ctx.dist[c]):
+                cell = c
+        if cell is None:
+            cell = ctx.cell_near(h.xy, hi, inner=lo)
         if cell is None:
             cell = ctx.cell_near(h.xy, hi)
         if cell is None:

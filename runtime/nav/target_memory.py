@@ -22,12 +22,13 @@ from typing import Any, Iterable, List, Optional, Sequence, Tuple
 import numpy as np
 
 from runtime.nav.coverage import free_range_at
+from runtime.perception.object_sizes import typical_height
 from runtime.types import ObjectObservation, Pose, Scan
 
 # Furniture whose top or body hides objects from a low camera (COCO names).
 OCCLUDERS = ("dining table", "bed", "couch", "chair", "desk", "refrigerator", "oven",
              "toilet", "sink", "bench", "potted plant", "tv")
-ELEVATED_Z = 0.30        # an object centre higher than this stands on something
+SUPPORT_MIN_Z = 0.15     # an object whose bottom is higher than this stands on something
 ELEVATED_MIN_RANGE = 1.6  # closer than this, the support's top hides it from below
 PRIOR_LOGODDS = -1.5      # before any sighting
 HIT_LOGODDS = 3.0         # a detection at score 1 (scaled by the score)
@@ -72,6 +73,7 @@ class Hypothesis:
     # camera poses (x, y, theta) of the misses counted: another frame from nearly the
     # same place shows the same occlusion or partial view, so it is not new evidence
     miss_views: List[Tuple[float, float, float]] = field(default_factory=list)
+    seen_from: Optional[Tuple[float, float]] = None   # camera (x, y) of the last sighting
 
     @property
     def xy(self) -> Tuple[float, float]:
@@ -100,11 +102,19 @@ class TargetMemory:
         self.merge_radius = float(merge_radius)
         self.drop_below = float(drop_below)
         self.hypotheses: List[Hypothesis] = []
+        self.goal_height = typical_height(goal)[0]
         self.dropped: List[Hypothesis] = []
         self._next = 1
 
-    def observe(self, observations: Iterable[ObjectObservation], stamp: float) -> List[int]:
-        """Fuse the goal's sightings; returns the ids of the hypotheses they hit."""
+    def elevated(self, h: Hypothesis) -> bool:
+        """Does h stand on furniture (its bottom, from the label's typical height, is above
+        the floor)? A toilet's or a chair's centre is high, its bottom is not."""
+        return h.z - 0.5 * self.goal_height > SUPPORT_MIN_Z
+
+    def observe(self, observations: Iterable[ObjectObservation], stamp: float,
+                camera_xy: Optional[Tuple[float, float]] = None) -> List[int]:
+        """Fuse the goal's sightings; returns the ids of the hypotheses they hit.
+        camera_xy: where the camera stood (a view known to show the goal)."""
         hit: List[int] = []
         for o in observations:
             if o.label != self.goal:
@@ -136,6 +146,8 @@ class TargetMemory:
                 best.last_seen = stamp
                 if o.range_source == "lidar":
                     best.range_source = "lidar"
+            if camera_xy is not None:
+                best.seen_from = (float(camera_xy[0]), float(camera_xy[1]))
             if best.id not in hit:
                 hit.append(best.id)
         return hit
@@ -156,7 +168,7 @@ class TargetMemory:
             return VisibilityCheck(False, "outside the horizontal field of view")
         if abs(math.atan2(h.z - self.camera_z, d)) > 0.4 * self.vfov:
             return VisibilityCheck(False, "outside the vertical field of view")
-        if h.z > ELEVATED_Z and d < ELEVATED_MIN_RANGE:
+        if self.elevated(h) and d < ELEVATED_MIN_RANGE:
             return VisibilityCheck(False, "on a support, hidden by its top from this close")
         if scan is not None and lidar_pose is not None:
             free = float(free_range_at(scan, lidar_pose, np.array([math.atan2(dy, dx)]),
