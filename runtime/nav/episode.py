@@ -389,7 +389,10 @@ class NavEpisode:
             if decision.face_xy is not None:
                 b = math.atan2(decision.face_xy[1] - pose.y, decision.face_xy[0] - pose.x)
                 off = wrap_angle(b - pose.theta)
-                if abs(off) < math.radians(5.0):
+                # within half a rotation step is as faced as the steps allow (the
+                # navigator's tolerance): a full step would overshoot and turn back
+                half = 0.5 * math.radians(self.settings.nav.look_step_deg)
+                if abs(off) < max(math.radians(5.0), half + math.radians(1.0)):
                     return None
                 return self._rotation(off, fine=True)
             return None
