@@ -12,7 +12,10 @@ The true robot pose is given, so only perception and memory are judged:
    with the LiDAR scan of the same pose; its planar error to the true object centre is
    split by object type (small on furniture, large floor-standing, wall-mounted), range
    band (planar camera-to-centre distance), whether the object is in another room than
-   the robot (seen through a doorway), and noise preset.
+   the robot (seen through a doorway), and noise preset. Confirmed detections within 4 m
+   that the localiser declined to place are counted apart (no_estimate): the error
+   statistics leave them out, so the count says what a lower p95 cost. `--worst N`
+   logs the N largest errors (label, range source, true and estimated range).
 2. DovSG calibration: at each pose the robot turns on the spot (8 headings, 2 frames
    each: repeated views from one place, the correlated case) and a scene graph per pose
    fuses the observations; every node that belongs to a true object reports its true
@@ -102,7 +105,7 @@ def stats(errs: List[float]) -> Dict[str, float]:
             "over_1m": round(float(np.mean(a > 1.0)), 4)}
 
 
-def localisation(seeds, presets, n_poses, log) -> Dict[str, dict]:
+def localisation(seeds, presets, n_poses, log, n_worst: int = 0) -> Dict[str, dict]:
     out: Dict[str, dict] = {}
     vocab = Vocabulary.load()
     for preset in presets:
@@ -112,6 +115,9 @@ def localisation(seeds, presets, n_poses, log) -> Dict[str, dict]:
         within4: List[float] = []
         doorway: List[float] = []
         sources: Dict[str, List[float]] = defaultdict(list)
+        labels: Dict[str, List[float]] = defaultdict(list)
+        no_est: Dict[str, int] = defaultdict(int)
+        worst: List[tuple] = []
         nodes_err, nodes_sig = [], []
         t0 = time.perf_counter()
         for seed in seeds:
@@ -133,24 +139,35 @@ def localisation(seeds, presets, n_poses, log) -> Dict[str, dict]:
                     obs = []
                     for d in dets:
                         o = loc.localise(d, scan, p, stamp)
-                        if o is None:
-                            continue
-                        obs.append(o)
+                        if o is not None:
+                            obs.append(o)
                         i = owner_of(d, objs, cands)
                         if i is None or k % 2:
                             continue   # a false positive, or the repeat frame
                         ob = objs[i]
+                        rng_true = math.hypot(ob.position[0] - cam[0], ob.position[1] - cam[1])
+                        if o is None:
+                            # a confirmed detection the localiser declined to place:
+                            # counted, so the error statistics cannot hide hard cases
+                            if rng_true <= 4.0:
+                                no_est[ob.label] += 1
+                            continue
                         e = math.hypot(o.position[0] - ob.position[0],
                                        o.position[1] - ob.position[1])
-                        rng_true = math.hypot(ob.position[0] - cam[0], ob.position[1] - cam[1])
                         errs[(kind_of(ob), band_of(rng_true))].append(e)
                         if rng_true <= 4.0:
                             within4.append(e)
                             sources[o.range_source].append(e)
+                            labels[ob.label].append(e)
                             room = scene.room_at(ob.position[0], ob.position[1])
-                            if robot_room is not None and room is not None and \
-                                    room.id != robot_room.id:
+                            through = robot_room is not None and room is not None and \
+                                room.id != robot_room.id
+                            if through:
                                 doorway.append(e)
+                            est_r = math.hypot(o.position[0] - cam[0], o.position[1] - cam[1])
+                            worst.append((e, ob.label, o.range_source, through, seed,
+                                          round(rng_true, 2), round(est_r, 2),
+                                          round(o.sigma, 2)))
                     graph.update(obs, stamp, view_for_frame(s, p, scan=scan))
                 for n in graph.nodes.values():
                     cands = [o for o in objs if o.label == n.label]
@@ -164,8 +181,19 @@ def localisation(seeds, presets, n_poses, log) -> Dict[str, dict]:
                     nodes_sig.append(math.sqrt(n.variance))
             log("  %s seed %d done (%.0f s)" % (preset, seed, time.perf_counter() - t0))
         ne, ns = np.asarray(nodes_err), np.asarray(nodes_sig)
+        n_none = sum(no_est.values())
+        worst.sort(key=lambda w: -w[0])
+        for w in worst[:n_worst]:
+            log("  worst %s: %.2f m %s via %s%s (seed %d, true range %.2f, estimated %.2f, "
+                "sigma %.2f)" % ((preset, w[0], w[1], w[2], ", doorway" if w[3] else "")
+                                 + w[4:]))
         out[preset] = {
             "within_4m": stats(within4),
+            # confirmed detections within 4 m that got no position (not in within_4m)
+            "no_estimate": {"n": n_none,
+                            "share": round(n_none / max(1, n_none + len(within4)), 4),
+                            "by_label": dict(sorted(no_est.items()))},
+            "by_label": {k: stats(v) for k, v in sorted(labels.items())},
             "through_doorway": stats(doorway),
             "by_source": {k: stats(v) for k, v in sorted(sources.items())},
             "by_kind_band": {"%s / %s" % k: stats(v) for k, v in sorted(errs.items())},
@@ -262,6 +290,8 @@ def main(argv=None) -> int:
     ap.add_argument("--approaches", type=int, default=6, help="approaches per scene")
     ap.add_argument("--scenes", type=int, default=0, help="first N scenes only (0: all)")
     ap.add_argument("--json", default="")
+    ap.add_argument("--worst", type=int, default=0,
+                    help="log the N largest errors within 4 m (label, range source, ranges)")
     a = ap.parse_args(argv)
     seeds = split_seeds(a.split)
     if a.scenes:
@@ -272,7 +302,7 @@ def main(argv=None) -> int:
         sys.stderr.write(msg + "\n")
     t0 = time.perf_counter()
     res = {"split": a.split, "scenes": len(seeds), "poses": a.poses,
-           "localisation": localisation(seeds, presets, a.poses, log)}
+           "localisation": localisation(seeds, presets, a.poses, log, a.worst)}
     if a.approaches:
         res["approaches"] = approaches(seeds, presets, a.approaches, log)
     res["seconds"] = round(time.perf_counter() - t0, 1)
