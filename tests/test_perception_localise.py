@@ -337,3 +337,54 @@ def test_world_position_is_the_robot_frame_position_moved_by_the_pose(x, y, th,
     # and the robot-frame position is the centre behind the face the LiDAR hit
     behind = (centre[0] + half("suitcase") * math.cos(b), centre[1] + half("suitcase") * math.sin(b))
     assert math.hypot(here.position[0] - behind[0], here.position[1] - behind[1]) < 5e-3
+
+
+def test_a_surface_seen_between_chair_legs_is_not_the_chair():
+    """A chair whose thin legs the beams miss, a cabinet face just behind it: the LiDAR
+    shows one wide run of adjacent returns, which no leg makes. Before, the chair was
+    ranged on the cabinet (0.4 m too far); now on its box (floor line and height)."""
+    s = settings()
+    c = s.robot.camera
+    d = 2.0
+    rect = face((c.x + d, 0.0), 0.45, 0.0, 0.88, math.pi)
+    det = Detection("chair", 0.8, box_of(s, rect), 56)
+    cabinet = ((c.x + 2.2, -0.6), (c.x + 2.2, 0.6))
+    obs = localise(det, scan_of(s, [cabinet, WALL], n=1440), Pose(), s)
+    assert obs.range_source in ("floor", "box")
+    assert obs.position[0] == pytest.approx(c.x + d + half("chair"), abs=0.1)
+
+
+def test_a_single_leg_off_the_box_middle_is_another_things():
+    """A chair 2.5 m away whose own legs the beams miss; a table leg 1.5 m away under
+    the box's left quarter. A legged object's legs stand at its corners (a pair spanning
+    the box, or one leg at its middle seen corner-on): the lone leg is not the chair's."""
+    s = settings()
+    c = s.robot.camera
+    d = 2.5
+    rect = face((c.x + d, 0.0), 0.5, 0.0, 0.9, math.pi)
+    det = Detection("chair", 0.8, box_of(s, rect), 56)
+    y = 1.5 * math.tan(math.atan2(0.15, d))
+    leg = ((c.x + 1.5, y - 0.02), (c.x + 1.5, y + 0.02))
+    obs = localise(det, scan_of(s, [leg, WALL], n=1440), Pose(), s)
+    assert obs.range_source in ("floor", "box")
+    assert obs.position[0] == pytest.approx(c.x + d + half("chair"), abs=0.15)
+    # the same leg at the box's middle may be the chair's nearest corner: it ranges it
+    leg_mid = ((c.x + 2.3, -0.02), (c.x + 2.3, 0.02))
+    obs = localise(det, scan_of(s, [leg_mid, WALL], n=1440), Pose(), s)
+    assert obs.range_source == "lidar"
+
+
+def test_camera_ranges_that_agree_are_fused_and_that_disagree_take_the_nearer():
+    from runtime.perception.localise import _Estimate, _fuse_camera
+    floor, box = _Estimate(2.0, 0.4, "floor"), _Estimate(2.2, 0.2, "box")
+    f = _fuse_camera([floor, box])
+    # inverse-variance weights 1/0.16 and 1/0.04: (12.5 + 55) / 31.25
+    assert f.rng == pytest.approx(2.16, abs=1e-9)
+    assert f.sd == pytest.approx(math.sqrt(1.0 / 31.25), abs=1e-9)
+    assert f.sd < box.sd and f.source == "box"   # the better of the two names it
+    # occlusion only moves both camera ranges farther: far apart, the nearer holds, and
+    # its sd carries the disagreement
+    far = _Estimate(3.5, 0.2, "box")
+    f = _fuse_camera([floor, far])
+    assert f.rng == 2.0 and f.source == "floor" and f.sd > 0.4 + 0.3
+    assert _fuse_camera([far]) is far

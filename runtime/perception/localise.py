@@ -53,6 +53,7 @@ log = logging.getLogger(__name__)
 _VERTICAL_SLACK = 0.03       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
+_LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no leg
 
 
 class _Estimate:
@@ -100,7 +101,7 @@ class Localiser:
                 log.debug("localise %s: no LiDAR return fits and no box range",
                           detection.label)
                 return None
-            est = min(cam_only, key=lambda e: e.sd)
+            est = _fuse_camera(cam_only)
         rng = est.rng
         if not math.isfinite(rng) or rng <= 0.0:
             return None
@@ -207,6 +208,9 @@ class Localiser:
             if where != "cut" or face > bound:
                 continue
             ext = float(side[idx].max() - side[idx].min()) + box.beam_step
+            if pr.shape == "legs" and _longest_run(np.sort(side[idx]), box.beam_step) \
+                    * face > _LEG_RUN_M:
+                continue   # a solid surface (a wall seen between the legs), not legs
             if ext * face > 1.25 * pr.width_max + 0.1:
                 continue   # wider than the object can be: a wall, a big piece of furniture
             # Nothing in front of the nearest returns can hide the object there, so its
@@ -220,6 +224,13 @@ class Localiser:
                         span * face < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
                     continue
             cover = min(1.0, ext / max(box_ang, 1e-6))
+            if pr.shape == "legs" and cover < 0.5 and not cut_sides:
+                # A legged thing's legs stand at its corners: the nearest pair spans the
+                # box, or seen corner-on the nearest leg stands at the box's middle. One
+                # leg elsewhere in the box is another thing's (a table's, a chair's).
+                mid = 0.5 * (box.rel_left + box.rel_right)
+                if abs(float(np.mean(side[idx])) - mid) > box_ang / 6.0:
+                    continue
             cands.append((cover, face, idx))
         # the object's returns span most of its (visible-part) box; an occluder in front
         # covers part of it; of the groups that span it, the nearest (a chair or a table
@@ -320,6 +331,33 @@ class Localiser:
         sd_z = math.hypot(support * box.dslope_bot, pr.height * pr.height_rel_sd)
         sd = math.hypot(sd_z / box.slope_top, near * box.dslope_top / box.slope_top)
         return _Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd), "support")
+
+
+def _fuse_camera(cam_only: List[_Estimate]) -> _Estimate:
+    """One range from the camera-only estimates (the floor line, the height prior). They
+    err independently (bottom edge against box span and size), so when they agree their
+    inverse-variance mean is better than either; when they do not, occlusion (which only
+    moves both farther) is the likely cause: the nearer, with the disagreement in its sd."""
+    if len(cam_only) == 1:
+        return cam_only[0]
+    a, b = sorted(cam_only, key=lambda e: e.rng)[:2]
+    gap = b.rng - a.rng
+    if gap <= 2.0 * math.hypot(a.sd, b.sd):
+        wa, wb = 1.0 / (a.sd * a.sd), 1.0 / (b.sd * b.sd)
+        rng = (wa * a.rng + wb * b.rng) / (wa + wb)
+        return _Estimate(rng, math.sqrt(1.0 / (wa + wb)),
+                         a.source if wa >= wb else b.source)
+    return _Estimate(a.rng, math.hypot(a.sd, 0.5 * gap), a.source)
+
+
+def _longest_run(sides: np.ndarray, step: float) -> float:
+    """Angular width of the widest run of adjacent beams among sorted bearings."""
+    if sides.size == 0:
+        return 0.0
+    breaks = np.flatnonzero(np.diff(sides) > 1.5 * step)
+    starts = np.concatenate(([0], breaks + 1))
+    ends = np.concatenate((breaks, [sides.size - 1]))
+    return float(np.max(sides[ends] - sides[starts])) + step
 
 
 class _Box:
