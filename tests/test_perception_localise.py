@@ -388,3 +388,24 @@ def test_camera_ranges_that_agree_are_fused_and_that_disagree_take_the_nearer():
     f = _fuse_camera([floor, far])
     assert f.rng == 2.0 and f.source == "floor" and f.sd > 0.4 + 0.3
     assert _fuse_camera([far]) is far
+
+
+def test_object_on_a_support_with_its_top_above_the_image_is_placed_on_the_support():
+    """A tv on a stand close up: its top leaves the image, so neither the height prior
+    nor the support's top-edge range applies, and it got no estimate at all (65 of the
+    bench's 105 confirmed detections without one). The stand's front edge and the tallest
+    plausible tv above the image's top ray bound where it stands."""
+    s = settings()
+    c = s.robot.camera
+    edge, tv_face, stand_top, tv_h = 1.6, 1.85, 0.45, 0.55
+    centre = c.x + tv_face + 0.04                       # the tv is 0.08 m deep
+    u1, _ = project(s, (c.x + tv_face, 0.45, stand_top + tv_h))
+    u2, _ = project(s, (c.x + tv_face, -0.45, stand_top + tv_h))
+    _, v_bot = project(s, (c.x + edge, 0.0, stand_top))  # the stand's edge hides the rest
+    det = Detection("tv", 0.9, (u1, 0.0, u2, v_bot), 62)
+    stand = ((c.x + edge, -0.5), (c.x + edge, 0.5))
+    obs = localise(det, scan_of(s, [stand, WALL], n=1440), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert c.x + edge < obs.position[0] < c.x + edge + 1.0
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+    assert abs(obs.position[0] - centre) < 0.3

@@ -14,20 +14,26 @@ geometry at hand, best first:
    narrower or shorter than the object at that range means the object is farther, seen
    past these returns (door jambs, a counter end). Of the groups that span at least half
    the box the nearest wins (an occluder in front spans part of it; for legged things
-   any group); without one, the object's support (2.) before a partial occluder. The
+   any group, but not a wide run of adjacent returns, which no leg makes, nor a lone leg
+   off the box's middle: legs stand at the corners); without one, the object's support
+   (2.) before a partial occluder. The
    near face is the group's lower quartile depth; the centre lies the prior's half depth
    behind it along the ray (the face's width tells which side is seen when the
    footprint is long).
 2. A group under the object that the box's bottom clears (its support: a counter, a
    table, a nightstand) gives the support's edge height z_s = cam_z + r_s slope_bottom,
    since from a camera below the support top the visible part starts at that edge; the
-   object's top then stands at z_s + H and the top edge ray ranges it.
+   object's top then stands at z_s + H and the top edge ray ranges it. When the top
+   leaves the image (close up), the object stands between the support's edge and where
+   the tallest plausible one would meet the image's top ray: the middle of the two.
 3. The box's bottom edge on the floor, when the bottom is below the horizon and not cut
    by the image border: range = cam_z / -slope_bottom to the near bottom edge, plus the
    half depth.
 4. The box height and the typical height (d = H / (slope_top - slope_bottom)); when the
    bottom may be hidden (above the horizon: on furniture, behind its edge) this is an
    upper bound and the box width with the typical width bounds it from the other side.
+   3. and 4. err independently: when both exist and agree they are fused by inverse
+   variance, else the nearer holds (occlusion moves both farther).
 
 Uncertainty (one sigma, metres) adds the terms of what the estimate relied on: LiDAR noise
 (perception.sigma_range_frac per metre) and the segment's spread, the box edges' noise
@@ -53,6 +59,7 @@ log = logging.getLogger(__name__)
 _VERTICAL_SLACK = 0.03       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
+_ON_SUPPORT_SD_M = 0.05       # where on its support an object stands, beyond the bounds
 _LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no leg
 
 
@@ -321,10 +328,24 @@ class Localiser:
     def _support_estimate(self, support: float, box: "_Box", pr: Prior
                           ) -> Optional[_Estimate]:
         """Range of an object standing on what the LiDAR hit at `support` (2.)."""
-        if box.top_cut or box.slope_top <= 1e-4 or box.slope_bot <= 0.0:
+        if box.slope_top <= 1e-4 or box.slope_bot <= 0.0:
             return None
         cam = self.camera
         z_s = cam.z + support * box.slope_bot
+        if box.top_cut:
+            # Close up the top leaves the image: the object stands somewhere on the support
+            # behind its front edge (where on it, a prior), and its top, above the image's
+            # top ray, bounds how far: (z_s + H_max - cam_z) / slope_top.
+            h_max = pr.height * (1.0 + 2.0 * pr.height_rel_sd)
+            far = max(support, (z_s + h_max - cam.z) / box.slope_top)
+            near = 0.5 * (support + far)
+            s = SIZES.get(pr.label)
+            behind = 0.5 * min(s.lo[0], s.lo[1]) if s is not None and s.shape == "box" \
+                else pr.half_depth
+            # anywhere between the two, about evenly: sd = span / sqrt(12)
+            return _Estimate(near + min(behind, pr.half_depth),
+                             math.hypot(0.29 * (far - support) + _ON_SUPPORT_SD_M,
+                                        support * box.dslope_bot), "support")
         near = (z_s + pr.height - cam.z) / box.slope_top
         if not support - 0.1 <= near <= support + 1.2:
             return None
