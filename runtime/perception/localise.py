@@ -210,7 +210,11 @@ class Localiser:
             face = float(np.percentile(seg, 25))
             where = self._vertical(face, box)
             if where == "under":
-                supports.append(face)
+                # the support's edge under the object: its returns at the box's middle
+                # (seen obliquely its corner, nearer, is not where the object stands)
+                mid = np.abs(side[idx] - 0.5 * (box.rel_left + box.rel_right)) \
+                    <= 0.25 * (box.rel_left - box.rel_right) + 0.5 * box.beam_step
+                supports.append(float(np.median(seg[mid])) if np.any(mid) else face)
                 continue
             if where != "cut" or face > bound:
                 continue
@@ -247,9 +251,10 @@ class Localiser:
         if not main and supports:
             # the object stands on the farthest of them that agrees (what is nearer is
             # furniture in front of its support, e.g. a coffee table before a tv stand)
+            # and whose range the camera-only ranges (upper bounds) do not rule out
             for face in sorted(supports, reverse=True):
                 found = self._support_estimate(face, box, pr)
-                if found is not None:
+                if found is not None and found.rng - pr.half_depth <= bound:
                     return found
         if cands:
             floor = [e for e in cam_only if e.source == "floor"]
