@@ -409,3 +409,23 @@ def test_object_on_a_support_with_its_top_above_the_image_is_placed_on_the_suppo
     assert c.x + edge < obs.position[0] < c.x + edge + 1.0
     assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
     assert abs(obs.position[0] - centre) < 0.3
+
+
+def test_a_couch_seen_corner_on_is_centred_from_both_faces():
+    """Issue 14's couch: corner-on, the near face's lower-quartile depth plus the mean half
+    depth put the centre 0.2 m off here (0.2-0.6 m in the bench); the L of its two visible
+    faces places it."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy, yaw, w, d = c.x + 2.8, 0.1, math.radians(40.0), 1.96, 0.9
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    foot = [(cx + sx * w / 2 * cs - sy * d / 2 * sn, cy + sx * w / 2 * sn + sy * d / 2 * cs)
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    pix = [project(s, (x, y, z)) for x, y in foot for z in (0.0, 0.85)]
+    us, vs = [p[0] for p in pix], [p[1] for p in pix]
+    det = Detection("couch", 0.9, (min(us), min(vs), max(us), max(vs)), 57)
+    sides = [(foot[i], foot[(i + 1) % 4]) for i in range(4)]
+    obs = localise(det, scan_of(s, sides + [WALL], n=360), Pose(), s)
+    assert obs.range_source == "lidar"
+    err = math.hypot(obs.position[0] - cx, obs.position[1] - cy)
+    assert err < 0.12 and err < obs.sigma

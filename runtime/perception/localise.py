@@ -19,7 +19,8 @@ geometry at hand, best first:
    (2.) before a partial occluder. The
    near face is the group's lower quartile depth; the centre lies the prior's half depth
    behind it along the ray (the face's width tells which side is seen when the
-   footprint is long).
+   footprint is long). A long box (a couch, a bed) is placed from the L of its visible
+   faces instead when they tell which side is which (footprint.py).
 2. A group under the object that the box's bottom clears (its support: a counter, a
    table, a nightstand) gives the support's edge height z_s = cam_z + r_s slope_bottom,
    since from a camera below the support top the visible part starts at that edge; the
@@ -50,6 +51,7 @@ from typing import Any, List, Optional, Tuple
 import numpy as np
 
 from runtime.perception.camera import CameraModel
+from runtime.perception.footprint import fit_box
 from runtime.perception.object_sizes import SIZES, Prior, prior
 from runtime.types import Detection, ObjectObservation, Pose, Scan, wrap_angle
 
@@ -60,16 +62,19 @@ _VERTICAL_SLACK = 0.03       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
 _ON_SUPPORT_SD_M = 0.05       # where on its support an object stands, beyond the bounds
+_LONG_M = 1.0                 # footprints this long are fitted from their faces (footprint.py)
 _LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no leg
 
 
 class _Estimate:
     """One range hypothesis: the centre's range, its sigma and where it came from."""
 
-    __slots__ = ("rng", "sd", "source")
+    __slots__ = ("rng", "sd", "source", "shift")
 
-    def __init__(self, rng: float, sd: float, source: str) -> None:
+    def __init__(self, rng: float, sd: float, source: str,
+                 shift: Optional[float] = None) -> None:
         self.rng, self.sd, self.source = rng, sd, source
+        self.shift = shift   # the centre's bearing relative to the box's, when it differs
 
 
 class Localiser:
@@ -110,6 +115,8 @@ class Localiser:
                 return None
             est = _fuse_camera(cam_only)
         rng = est.rng
+        if est.shift is not None:
+            bearing = wrap_angle(bearing + est.shift)
         if not math.isfinite(rng) or rng <= 0.0:
             return None
         if rng > cam.max_range + pr.half_depth:
@@ -274,6 +281,15 @@ class Localiser:
             near_edge = (dist < face - self.p.cluster_gap) & (
                 ((rel > box.rel_left) & (rel <= box.rel_left + 3.0 * box.beam_step)) |
                 ((rel < box.rel_right) & (rel >= box.rel_right - 3.0 * box.beam_step)))
+            size = SIZES.get(pr.label)
+            if size is not None and size.shape == "box" and \
+                    max(size.hi[0], size.hi[1]) >= _LONG_M:
+                fit = fit_box(np.column_stack((seg, seg * np.tan(side[idx]))),
+                              ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])))
+                if fit is not None:
+                    mad = float(np.median(np.abs(seg - np.median(seg)))) * 1.4826
+                    return _Estimate(math.hypot(fit.x, fit.y), math.hypot(mad, fit.sd),
+                                     "lidar", math.atan2(fit.y, fit.x))
             centre, half_sd = self._centre_from_face(face, (cover * box_ang) * face, box,
                                                      np.sort(side[idx]), pr,
                                                      bool(np.any(near_edge)))

@@ -1,0 +1,86 @@
+"""fit_box: a box's centre from LiDAR returns on its visible faces (runtime/perception/footprint.py).
+
+Returns are ray-cast from the camera at the origin against the box's footprint, one beam
+per degree (an RPLIDAR A1's spacing), so the faces seen are the ones a scanner would see.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from runtime.perception.footprint import fit_box
+
+COUCH = ((1.7, 2.2), (0.9, 0.9))      # object_sizes.SIZES["couch"]: w along, d across
+
+
+def corners(cx, cy, w, d, yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    return [(cx + sx * w / 2 * c - sy * d / 2 * s, cy + sx * w / 2 * s + sy * d / 2 * c)
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+
+
+def cast(rects, step_deg=1.0, noise=0.0, seed=0):
+    """The nearest hit per beam against closed polygons, as (x, y) points."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for a in np.radians(np.arange(-60.0, 60.0, step_deg)):
+        dx, dy = math.cos(a), math.sin(a)
+        best = math.inf
+        for poly in rects:
+            for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1]):
+                ex, ey = x1 - x0, y1 - y0
+                den = dx * ey - dy * ex
+                if abs(den) < 1e-12:
+                    continue
+                t = (x0 * ey - y0 * ex) / den
+                u = (x0 * dy - y0 * dx) / den
+                if t > 0 and 0 <= u <= 1:
+                    best = min(best, t)
+        if math.isfinite(best):
+            r = best + (rng.normal(0.0, noise) if noise else 0.0)
+            out.append((r * dx, r * dy))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("yaw_deg, faces", [(25.0, 2), (40.0, 2), (60.0, 2), (80.0, 1),
+                                            (115.0, 1), (130.0, 2), (150.0, 2)])
+def test_a_corner_view_places_the_centre_from_both_faces(yaw_deg, faces):
+    """Seen corner-on, the lower-quartile depth plus a mean half depth was 0.4-0.6 m off;
+    the two faces' lines fix the footprint (the short side at a grazing angle shows too
+    few returns: the long side alone, longer than a short side can be, places it)."""
+    box = corners(2.8, 0.1, 1.96, 0.9, math.radians(yaw_deg))
+    fit = fit_box(cast([box], noise=0.01), COUCH)
+    assert fit is not None and fit.faces == faces
+    assert math.hypot(fit.x - 2.8, fit.y - 0.1) < 0.1
+    assert fit.sd > 0.02
+
+
+def test_the_long_side_square_on_is_half_the_short_side_deep():
+    box = corners(2.5, 0.0, 2.0, 0.9, math.radians(90.0))   # long side across the ray
+    fit = fit_box(cast([box]), COUCH)
+    assert fit is not None and fit.faces == 1
+    assert fit.x == pytest.approx(2.5, abs=0.03) and fit.y == pytest.approx(0.0, abs=0.05)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 10.0, 170.0])
+def test_a_face_no_longer_than_the_short_side_is_ambiguous(yaw_deg):
+    """The couch end-on: its 0.9 m face may be the short side or a cut long one."""
+    box = corners(3.0, 0.0, 2.0, 0.9, math.radians(yaw_deg))   # long axis along the ray
+    assert fit_box(cast([box], noise=0.01), COUCH) is None
+
+
+def test_a_thin_thing_in_front_does_not_pull_the_edges():
+    box = corners(2.8, 0.0, 1.96, 0.9, math.radians(40.0))
+    pts = cast([box], noise=0.005)
+    # a table leg 1 m nearer than the faces at one bearing
+    leg = pts[len(pts) // 2] * (1.0 - 1.0 / np.hypot(*pts[len(pts) // 2]))
+    pts = np.vstack([pts[:len(pts) // 2], leg, pts[len(pts) // 2 + 1:]])
+    fit = fit_box(pts, COUCH)
+    assert fit is not None and math.hypot(fit.x - 2.8, fit.y) < 0.15
+
+
+def test_too_few_or_too_close_together_returns_tell_nothing():
+    assert fit_box(np.zeros((3, 2)) + [2.0, 0.0], COUCH) is None
+    assert fit_box(np.array([[2.0, y] for y in np.linspace(0, 0.1, 8)]), COUCH) is None
