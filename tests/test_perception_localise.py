@@ -429,3 +429,25 @@ def test_a_couch_seen_corner_on_is_centred_from_both_faces():
     assert obs.range_source == "lidar"
     err = math.hypot(obs.position[0] - cx, obs.position[1] - cy)
     assert err < 0.12 and err < obs.sigma
+
+
+def test_a_couch_cut_by_the_image_border_is_fitted_with_the_returns_past_it():
+    """Close up a couch runs out of the image: the box's middle is not its centre's
+    bearing. The LiDAR sees past the border, so the face's returns are followed there
+    (up to the footprint's diagonal) before the L is fitted."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy, yaw, w, d = c.x + 2.0, 0.9, math.radians(110.0), 1.96, 0.9
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    foot = [(cx + sx * w / 2 * cs - sy * d / 2 * sn, cy + sx * w / 2 * sn + sy * d / 2 * cs)
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    pix = [project(s, (x, y, z)) for x, y in foot for z in (0.0, 0.85)]
+    us, vs = [p[0] for p in pix], [p[1] for p in pix]
+    width = s.hardware.camera.width
+    assert min(us) < 0 < max(us) < width          # the left part is out of the image
+    det = Detection("couch", 0.9, (0.0, min(vs), max(us), max(vs)), 57)
+    sides = [(foot[i], foot[(i + 1) % 4]) for i in range(4)]
+    obs = localise(det, scan_of(s, sides + [WALL], n=360), Pose(), s)
+    assert obs.range_source == "lidar"
+    err = math.hypot(obs.position[0] - cx, obs.position[1] - cy)
+    assert err < 0.15 and err < obs.sigma

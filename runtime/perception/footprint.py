@@ -26,6 +26,8 @@ _ANGLES = np.radians(np.arange(0.0, 90.0, 1.0))   # an L repeats every 90 degree
 _MIN_POINTS = 5
 _MIN_SPREAD_M = 0.25
 _SLAB_MARGIN_M = 0.05      # the camera this far inside an axis' extent sees no edge on it
+_EXTRA_M = 0.15            # returns spread this much beyond the largest size are not one box
+_ON_EDGE_SHARE = 0.85      # share of the returns that must lie on the fitted edges
 _D0 = 0.01                 # closeness floor (m): points on a line count alike
 
 
@@ -103,6 +105,14 @@ def fit_box(pts: np.ndarray, dims: Tuple[Range, Range]) -> Optional[BoxFit]:
         on = np.abs(proj[k] - edge) <= tol if edge is not None else np.zeros(0, bool)
         seen.append(edge is not None and np.count_nonzero(on) >= 2 and
                     float(np.ptp(proj[1 - k][on])) >= 0.1)
+    # the returns must lie on the seen edges: a set that bends away (a corner into a
+    # wall, another object in line) is not one box's faces
+    on_edge = np.full(pts.shape[0], np.inf)
+    for k in (0, 1):
+        if seen[k]:
+            on_edge = np.minimum(on_edge, np.abs(proj[k] - edges[k][0]))
+    if np.mean(on_edge <= 2.0 * tol) < _ON_EDGE_SHARE:
+        return None
     short_k = 0 if dims[0][1] <= dims[1][1] else 1
     short, long_ = dims[short_k], dims[1 - short_k]
     # a face longer than the short side can be is the long side (seen whole or not);
@@ -112,6 +122,8 @@ def fit_box(pts: np.ndarray, dims: Tuple[Range, Range]) -> Optional[BoxFit]:
         if surely_long[0] == surely_long[1]:
             return None
         along = (long_, short) if surely_long[0] else (short, long_)
+        if ext[0] > along[0][1] + _EXTRA_M or ext[1] > along[1][1] + _EXTRA_M:
+            return None   # more than the object: the returns run on into something else
         centre = np.zeros(2)
         sd2 = 0.0
         for k in (0, 1):
@@ -126,6 +138,8 @@ def fit_box(pts: np.ndarray, dims: Tuple[Range, Range]) -> Optional[BoxFit]:
         k = 0 if seen[0] else 1
         if not surely_long[1 - k]:
             return None   # a face this short may be either side
+        if ext[1 - k] > long_[1] + _EXTRA_M or ext[k] > short[1] + _EXTRA_M:
+            return None
         # the long side faces the camera: the centre is half the short side behind it
         depth = 0.5 * (short[0] + short[1])
         edge, e_lo, _ = edges[k]
