@@ -451,3 +451,21 @@ def test_a_couch_cut_by_the_image_border_is_fitted_with_the_returns_past_it():
     assert obs.range_source == "lidar"
     err = math.hypot(obs.position[0] - cx, obs.position[1] - cy)
     assert err < 0.15 and err < obs.sigma
+
+
+def test_a_box_narrower_than_the_beam_spacing_is_ranged_on_its_support():
+    """A bottle (7 cm) 3 m away spans about one beam: the window caught fewer than
+    min_beams returns, so the counter it stands on went unused and the box fallback read
+    it from its height and width alone."""
+    s = settings()
+    c = s.robot.camera
+    edge, top, face_d = 2.8, 0.9, 3.0
+    u1, v_top = project(s, (c.x + face_d, 0.035, top + 0.26))
+    u2, _ = project(s, (c.x + face_d, -0.035, top + 0.26))
+    _, v_bot = project(s, (c.x + edge, 0.0, top))
+    det = Detection("bottle", 0.8, (u1, v_top, u2, v_bot), 40)
+    counter = ((c.x + edge, -1.0), (c.x + edge, 1.0))
+    obs = localise(det, scan_of(s, [counter, WALL], n=360), Pose(), s)
+    assert obs.range_source == "support"
+    centre = c.x + face_d + half("bottle")
+    assert abs(obs.position[0] - centre) < 0.2 and abs(obs.position[0] - centre) < 2 * obs.sigma

@@ -196,7 +196,13 @@ class Localiser:
         rel = (rel + math.pi) % (2.0 * math.pi) - math.pi
         inside = (rel >= box.rel_right) & (rel <= box.rel_left) & (dist > 1e-6)
         if np.count_nonzero(inside) < self.p.min_beams:
-            return None
+            # a box narrower than the beams' spacing (a bottle 3 m away) catches one
+            # return or none: what it stands on reaches past it, so look a beam further
+            wide = max(box.rel_left, 1.5 * box.beam_step)
+            inside = (rel >= min(box.rel_right, -1.5 * box.beam_step)) & (rel <= wide) & \
+                (dist > 1e-6)
+            if np.count_nonzero(inside) < self.p.min_beams:
+                return None
         order = np.argsort(rel[inside])
         side = rel[inside][order]
         depth = (dist[inside] * np.cos(rel[inside]))[order]
