@@ -469,3 +469,30 @@ def test_a_box_narrower_than_the_beam_spacing_is_ranged_on_its_support():
     assert obs.range_source == "support"
     centre = c.x + face_d + half("bottle")
     assert abs(obs.position[0] - centre) < 0.2 and abs(obs.position[0] - centre) < 2 * obs.sigma
+
+
+def test_a_chair_among_other_legs_is_placed_from_its_own_posts():
+    """Issue 14's dining chairs: seen corner-on, the chair's near leg alone is nearest and
+    its other posts stand at other depths, with another chair's legs in front; the depth
+    groups ranged the nearest leg plus a mean half depth. Three of its posts in a
+    right-angled corner of a chair's size place it."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy, yaw, side = c.x + 2.6, 0.0, math.radians(30.0), 0.5
+    h = 0.5 * side - 0.0375
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    legs = [(cx + cs * sx * h - sn * sy * h, cy + sn * sx * h + cs * sy * h)
+            for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+
+    def post(x, y, r=0.025):
+        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
+    segs = [sg for x, y in legs + [(c.x + 1.6, 0.12), (c.x + 1.7, -0.12)] for sg in post(x, y)]
+    corners = [(cx + cs * sx * side / 2 - sn * sy * side / 2,
+                cy + sn * sx * side / 2 + cs * sy * side / 2)
+               for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    pix = [project(s, (x, y, z)) for x, y in corners for z in (0.0, 0.88)]
+    us, vs = [p[0] for p in pix], [p[1] for p in pix]
+    det = Detection("chair", 0.8, (min(us), min(vs), max(us), max(vs)), 56)
+    obs = localise(det, scan_of(s, segs + [WALL], n=360), Pose(), s)
+    assert obs.range_source == "lidar"
+    assert math.hypot(obs.position[0] - cx, obs.position[1] - cy) < 0.1

@@ -15,8 +15,9 @@ geometry at hand, best first:
    past these returns (door jambs, a counter end). Of the groups that span at least half
    the box the nearest wins (an occluder in front spans part of it; for legged things
    any group, but not a wide run of adjacent returns, which no leg makes, nor a lone leg
-   off the box's middle: legs stand at the corners); without one, the object's support
-   (2.) before a partial occluder. The
+   off the box's middle: legs stand at the corners; first, though, a legged object is
+   placed from three or four of its own posts in a right-angled corner, legs.py); without
+   one, the object's support (2.) before a partial occluder. The
    near face is the group's lower quartile depth; the centre lies the prior's half depth
    behind it along the ray (the face's width tells which side is seen when the
    footprint is long). A long box (a couch, a bed) is placed from the L of its visible
@@ -53,6 +54,7 @@ import numpy as np
 
 from runtime.perception.camera import CameraModel
 from runtime.perception.footprint import fit_box
+from runtime.perception.legs import fit_legs, leg_points
 from runtime.perception.object_sizes import SIZES, Prior, prior
 from runtime.types import Detection, ObjectObservation, Pose, Scan, wrap_angle
 
@@ -211,6 +213,10 @@ class Localiser:
         bound = math.inf
         for e in cam_only:
             bound = min(bound, e.rng - pr.half_depth + 2.5 * e.sd + 0.1)
+        if pr.shape == "legs":
+            found = self._legs_estimate(rel, dist, box, pr, bound)
+            if found is not None:
+                return found
         groups = self._depth_groups(depth, side, box.beam_step, pr.shape != "legs")
         nearest = float(depth.min())
         box_ang = box.rel_left - box.rel_right
@@ -336,6 +342,36 @@ class Localiser:
                 extra.append(p)
                 last = p
         return np.vstack([pts] + [np.array(extra)]) if extra else pts
+
+    def _legs_estimate(self, rel: np.ndarray, dist: np.ndarray, box: "_Box", pr: Prior,
+                       bound: float) -> Optional[_Estimate]:
+        """A legged object placed from the posts among the returns in its box (legs.py);
+        None when they do not show one footprint's corners."""
+        size = SIZES.get(pr.label)
+        if size is None:
+            return None
+        step = box.beam_step
+        win = (rel >= box.rel_right - 0.5 * step) & (rel <= box.rel_left + 0.5 * step)
+        if np.count_nonzero(win) < 2:
+            return None
+        # what lies behind the posts is what shows them thin: all returns find them
+        far = bound + math.hypot(size.hi[0], size.hi[1])
+        posts = [q for q in leg_points(rel[win], dist[win], step) if math.hypot(*q) <= far]
+        fit = fit_legs(posts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])),
+                       box.rel_right, box.rel_left, step)
+        if fit is None:
+            return None
+        rng = math.hypot(fit.x, fit.y)
+        near = rng - pr.half_depth
+        if near > bound:
+            return None   # farther than the box allows: another thing's legs
+        # nothing at the scan plane in front of these posts hides the object there, so
+        # a box far shorter than it would be at their range says they are another's
+        span = box.slope_top - box.slope_bot
+        if not (box.top_cut or box.bottom_cut) and \
+                span * near < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
+            return None
+        return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
 
     def _depth_groups(self, depth: np.ndarray, side: np.ndarray, step: float,
                       contiguous: bool) -> List[np.ndarray]:

@@ -1,0 +1,157 @@
+"""A legged object's centre (a chair, a table) from the LiDAR returns on its legs.
+
+Below the seat or the top, a planar scanner meets only legs: thin posts at the corners,
+each one or two beams wide, with what lies behind them seen between. leg_points finds the
+returns that are such posts (a short run of beams nearer than both of its neighbours);
+fit_legs picks the posts that can be one object's (no two farther apart than its
+footprint's diagonal, spanning the detection box's bearings as the corner posts of its
+silhouette do) and places the centre: the middle of the farthest-apart pair when that is a
+diagonal, or half the other side behind a pair that is a side. The depth groups of
+localise.py treat a leg like a surface, so one chair's front legs join another chair's or
+the table's at the same depth, and a lone post counts for nothing below min_beams: with
+three or four of its legs hit, which is the common case from 1 to 4 m, this does better.
+
+Points are 2-D, metres, in a frame whose origin is the camera and whose x axis is the
+detection box's bearing; bearings are relative to that axis (left positive).
+"""
+from __future__ import annotations
+
+import math
+from itertools import combinations
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+Range = Tuple[float, float]
+
+_POST_MAX_M = 0.10         # a run of returns wider than this is no leg
+_JUMP_M = 0.10             # the returns either side of a post are at least this much farther
+_RUN_DEPTH_M = 0.06        # returns of one post lie within this depth of each other
+_INSET_M = 0.04            # leg centres sit this far inside the footprint's edge
+_FIT_M = 0.10              # slack when matching leg spacings to the size table
+_RIGHT_ANGLE_M = 0.04      # a corner post's two sides and the diagonal: hypot agrees this well
+_MIN_FIT = 3                # posts needed (two: a side or a diagonal, too often wrong)
+_MAX_LEGS = 10             # the nearest posts considered (4 of 10: 210 subsets)
+
+
+class LegFit:
+    """The fitted centre (x, y), its sigma (m) and the number of legs used."""
+
+    __slots__ = ("x", "y", "sd", "legs")
+
+    def __init__(self, x: float, y: float, sd: float, legs: int) -> None:
+        self.x, self.y, self.sd, self.legs = x, y, sd, legs
+
+
+def leg_points(rel: np.ndarray, dist: np.ndarray, step: float) -> List[Tuple[float, float]]:
+    """Centres (x, y) of the thin posts among returns at bearings `rel` (sorted or not)
+    and ranges `dist`, the beams `step` radians apart."""
+    order = np.argsort(rel)
+    a, r = np.asarray(rel, np.float64)[order], np.asarray(dist, np.float64)[order]
+    n = a.size
+    out: List[Tuple[float, float]] = []
+    i = 0
+    while i < n:
+        j = i
+        while j + 1 < n and a[j + 1] - a[j] <= 1.5 * step and \
+                abs(r[j + 1] - r[i]) <= _RUN_DEPTH_M:
+            j += 1
+        rr = float(np.mean(r[i:j + 1]))
+        width = (a[j] - a[i] + step) * rr
+        # neighbours beyond the run (within two beams): farther, or none (nothing behind)
+        left_ok = i == 0 or a[i] - a[i - 1] > 2.5 * step or r[i - 1] > rr + _JUMP_M
+        right_ok = j == n - 1 or a[j + 1] - a[j] > 2.5 * step or r[j + 1] > rr + _JUMP_M
+        if width <= _POST_MAX_M + step * rr and left_ok and right_ok:
+            b = float(np.mean(a[i:j + 1]))
+            rc = rr + 0.02                       # a leg's surface to its axis
+            out.append((rc * math.cos(b), rc * math.sin(b)))
+        i = j + 1
+    return out
+
+
+def _spacings(dims: Tuple[Range, Range]) -> Tuple[Range, Range]:
+    return tuple((max(0.05, lo - 2 * _INSET_M), max(0.05, hi - 2 * _INSET_M))
+                 for lo, hi in dims)  # type: ignore[return-value]
+
+
+def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]
+            ) -> Optional[Tuple[float, float, float]]:
+    """Centre and sd from legs `sub` of a footprint with leg spacings `sp`."""
+    pts = np.asarray(sub, np.float64)
+    (a_lo, a_hi), (b_lo, b_hi) = sp
+    diag_lo, diag_hi = math.hypot(a_lo, b_lo), math.hypot(a_hi, b_hi)
+    i, j = max(combinations(range(len(pts)), 2),
+               key=lambda ij: float(np.hypot(*(pts[ij[0]] - pts[ij[1]]))))
+    d = float(np.hypot(*(pts[i] - pts[j])))
+    mid = 0.5 * (pts[i] + pts[j])
+    side_hi = max(a_hi, b_hi)
+    square = abs(a_lo - b_lo) < 1e-6 and abs(a_hi - b_hi) < 1e-6
+    if len(pts) >= 3:
+        # three or four corners of one rectangle: the farthest pair is a diagonal and
+        # every other post sees it at a right angle, at side lengths that fit
+        if not diag_lo - _FIT_M <= d <= diag_hi + _FIT_M:
+            return None
+        for k in range(len(pts)):
+            if k in (i, j):
+                continue
+            s1 = float(np.hypot(*(pts[k] - pts[i])))
+            s2 = float(np.hypot(*(pts[k] - pts[j])))
+            if abs(math.hypot(s1, s2) - d) > _RIGHT_ANGLE_M or \
+                    min(s1, s2) < min(a_lo, b_lo) - _FIT_M or \
+                    max(s1, s2) > side_hi + _FIT_M:
+                return None
+            if square and abs(s1 - s2) > _FIT_M:
+                return None   # a square footprint's sides are equal
+        return float(mid[0]), float(mid[1]), 0.04 + 0.03 * (4 - min(4, len(pts)))
+    if d > side_hi + _FIT_M:
+        # two posts farther apart than any side: a diagonal
+        return float(mid[0]), float(mid[1]), 0.1
+    # a side: the other side lies behind it (away from the camera)
+    if a_lo - _FIT_M <= d <= a_hi + _FIT_M and not b_lo - _FIT_M <= d <= b_hi + _FIT_M:
+        other = 0.5 * (b_lo + b_hi)
+    elif b_lo - _FIT_M <= d <= b_hi + _FIT_M and not a_lo - _FIT_M <= d <= a_hi + _FIT_M:
+        other = 0.5 * (a_lo + a_hi)
+    elif a_lo - _FIT_M <= d <= a_hi + _FIT_M:
+        other = d if abs(a_lo - b_lo) < 1e-6 and abs(a_hi - b_hi) < 1e-6 else \
+            0.25 * (a_lo + a_hi + b_lo + b_hi)
+    else:
+        return None
+    u = (pts[j] - pts[i]) / max(d, 1e-9)
+    nrm = np.array([-u[1], u[0]])
+    if float(np.dot(nrm, mid)) < 0.0:
+        nrm = -nrm
+    c = mid + 0.5 * other * nrm
+    return float(c[0]), float(c[1]), 0.08 + 0.25 * (max(a_hi, b_hi) - min(a_lo, b_lo))
+
+
+def fit_legs(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
+             box_right: float, box_left: float, step: float) -> Optional[LegFit]:
+    """The centre of a legged object with footprint dims ((lo, hi) per side, metres) from
+    post centres `legs`, given the detection box's edge bearings; None when no two posts
+    can be its corners."""
+    if len(legs) < 2:
+        return None
+    sp = _spacings(dims)
+    diag = math.hypot(sp[0][1], sp[1][1]) + _FIT_M
+    legs = sorted(legs, key=lambda q: q[0] * q[0] + q[1] * q[1])[:_MAX_LEGS]
+    pts = np.asarray(legs, np.float64)
+    bear = np.arctan2(pts[:, 1], pts[:, 0])
+    rng = np.hypot(pts[:, 0], pts[:, 1])
+    best = None
+    for k in range(_MIN_FIT, min(4, len(legs)) + 1):
+        for sub in combinations(range(len(legs)), k):
+            p = pts[list(sub)]
+            if any(float(np.hypot(*(p[a] - p[b]))) > diag for a, b in combinations(range(k), 2)):
+                continue
+            # the corner posts of the silhouette stand at the box's edges
+            lo, hi = float(bear[list(sub)].min()), float(bear[list(sub)].max())
+            miss = max(0.0, lo - box_right) + max(0.0, box_left - hi)
+            if miss > 0.5 * (box_left - box_right) + step:
+                continue
+            score = (k, -round(miss / step), -float(rng[list(sub)].min()))
+            if best is not None and score <= best[0]:
+                continue
+            c = _centre([legs[i] for i in sub], sp)
+            if c is not None:
+                best = (score, LegFit(c[0], c[1], c[2], k))
+    return best[1] if best is not None else None

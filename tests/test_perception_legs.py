@@ -1,0 +1,87 @@
+"""leg_points / fit_legs: a legged object's centre from the posts the LiDAR hits
+(runtime/perception/legs.py). Returns are ray-cast from the camera at the origin, one
+beam per degree, against round legs (5 cm, the simulator's chairs) and a wall behind."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from runtime.perception.legs import fit_legs, leg_points
+
+CHAIR = ((0.45, 0.70), (0.45, 0.70))   # object_sizes.SIZES["chair"]: w and d ranges
+STEP = math.radians(1.0)
+
+
+def legs_of(cx, cy, side, yaw, inset=0.0375):
+    c, s = math.cos(yaw), math.sin(yaw)
+    h = 0.5 * side - inset
+    return [(cx + c * sx * h - s * sy * h, cy + s * sx * h + c * sy * h)
+            for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+
+
+def cast(posts, radius=0.025, wall=4.5, half_deg=30.0):
+    """(bearing, range) of the nearest hit per beam: round posts, then a wall at x=wall."""
+    rel, dist = [], []
+    for a in np.radians(np.arange(-half_deg, half_deg, 1.0)):
+        dx, dy = math.cos(a), math.sin(a)
+        best = wall / dx
+        for (px, py) in posts:
+            t = px * dx + py * dy
+            miss = (px - t * dx) ** 2 + (py - t * dy) ** 2
+            if t > 0 and miss <= radius * radius:
+                best = min(best, t - math.sqrt(radius * radius - miss))
+        rel.append(a)
+        dist.append(best)
+    return np.array(rel), np.array(dist)
+
+
+def box_edges(posts):
+    b = [math.atan2(y, x) for x, y in posts]
+    return min(b) - 0.5 * STEP, max(b) + 0.5 * STEP
+
+
+def test_posts_are_the_thin_returns_nearer_than_both_neighbours():
+    legs = legs_of(2.0, 0.0, 0.6, math.radians(25.0))
+    rel, dist = cast(legs, radius=0.04)
+    posts = leg_points(rel, dist, STEP)
+    assert 3 <= len(posts) <= 4
+    for p in posts:   # each found post is one of the legs, at its axis
+        assert min(math.hypot(p[0] - x, p[1] - y) for x, y in legs) < 0.06
+    # a flat face is no post
+    rel, dist = cast([], wall=2.0)
+    assert leg_points(rel, dist, STEP) == []
+
+
+@pytest.mark.parametrize("yaw_deg", [20.0, 35.0, 60.0])
+def test_a_chair_seen_corner_on_is_its_posts_diagonal_middle(yaw_deg):
+    legs = legs_of(2.5, 0.1, 0.5, math.radians(yaw_deg))
+    rel, dist = cast(legs, radius=0.04)
+    posts = leg_points(rel, dist, STEP)
+    right, left = box_edges(legs)
+    fit = fit_legs(posts, CHAIR, right, left, STEP)
+    assert fit is not None and fit.legs >= 3
+    assert math.hypot(fit.x - 2.5, fit.y - 0.1) < 0.06
+
+
+def test_other_things_legs_in_the_box_are_not_taken_for_the_chairs():
+    """Issue 14's dining chairs: the table's and another chair's legs stand in front at
+    their own depths; the depth groups took the nearest. Only the chair's own posts make
+    a rectangle of a chair's size whose corners span the box."""
+    legs = legs_of(2.6, 0.0, 0.5, math.radians(30.0))
+    others = [(1.6, 0.12), (1.7, -0.12)]   # between the chair's legs' bearings
+    rel, dist = cast(legs + others)
+    posts = leg_points(rel, dist, STEP)
+    right, left = box_edges(legs)
+    fit = fit_legs(posts, CHAIR, right, left, STEP)
+    assert fit is not None and math.hypot(fit.x - 2.6, fit.y) < 0.08
+
+
+def test_posts_that_are_no_footprint_give_nothing():
+    right, left = -0.2, 0.2
+    assert fit_legs([(2.0, 0.0), (2.4, 0.1)], CHAIR, right, left, STEP) is None   # two
+    # three posts without a right angle (in a line)
+    line = [(2.0, -0.3), (2.0, 0.0), (2.0, 0.3)]
+    assert fit_legs(line, CHAIR, right, left, STEP) is None
+    assert fit_legs([], CHAIR, right, left, STEP) is None
