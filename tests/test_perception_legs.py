@@ -78,10 +78,23 @@ def test_other_things_legs_in_the_box_are_not_taken_for_the_chairs():
     assert fit is not None and math.hypot(fit.x - 2.6, fit.y) < 0.08
 
 
+def test_two_posts_are_a_side_only_when_the_footprint_fills_the_box():
+    """Two posts 0.5 m apart across the ray: a side of a chair whose other side lies
+    behind, if the square they imply spans the box as the chair's silhouette does."""
+    posts = [(2.0, -0.25), (2.0, 0.25)]
+    half_box = math.atan2(0.25 + 0.0375, 2.0 - 0.0375)
+    fit = fit_legs(posts, CHAIR, -half_box, half_box, STEP)
+    assert fit is not None and fit.legs == 2
+    assert fit.x == pytest.approx(2.25, abs=0.01) and fit.y == pytest.approx(0.0, abs=1e-9)
+    # the same posts in a box twice as wide are not that chair's corners
+    assert fit_legs(posts, CHAIR, -2 * half_box, 2 * half_box, STEP) is None
+
+
 def test_posts_that_are_no_footprint_give_nothing():
     right, left = -0.2, 0.2
-    assert fit_legs([(2.0, 0.0), (2.4, 0.1)], CHAIR, right, left, STEP) is None   # two
-    # three posts without a right angle (in a line)
+    assert fit_legs([(2.0, 0.0), (2.4, 0.1)], CHAIR, right, left, STEP) is None
+    # three posts in a line are no three corners of one chair
     line = [(2.0, -0.3), (2.0, 0.0), (2.0, 0.3)]
-    assert fit_legs(line, CHAIR, right, left, STEP) is None
+    fit = fit_legs(line, CHAIR, right, left, STEP)
+    assert fit is None or fit.legs < 3
     assert fit_legs([], CHAIR, right, left, STEP) is None

@@ -144,7 +144,9 @@ def test_see_through_object_uses_nearest_cluster():
     scan = scan_of(s, legs + [WALL], n=2000)
     obs = localise(det, scan, Pose(), s)
     assert obs.range_source == "lidar"
-    assert obs.position[0] == pytest.approx(c.x + d + half("chair"), abs=1e-6)
+    # two posts 0.4 m apart, filling the box, read as a side of the (square) chair: its
+    # centre is half that spacing behind the legs' axes (0.02 m behind the faces hit)
+    assert obs.position[0] == pytest.approx(c.x + d + 0.02 + 0.2, abs=0.01)
 
 
 def test_off_axis_with_lidar_return_and_offset_lidar():

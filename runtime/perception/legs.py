@@ -6,7 +6,9 @@ returns that are such posts (a short run of beams nearer than both of its neighb
 fit_legs picks the posts that can be one object's (no two farther apart than its
 footprint's diagonal, spanning the detection box's bearings as the corner posts of its
 silhouette do) and places the centre: the middle of the farthest-apart pair when that is a
-diagonal, or half the other side behind a pair that is a side. The depth groups of
+diagonal, or half the other side behind a pair that is a side. Three or four posts must
+make a right-angled corner of the object's size; two are ambiguous (a side, a diagonal,
+two things' legs), so the footprint their reading implies must span the box. The depth groups of
 localise.py treat a leg like a surface, so one chair's front legs join another chair's or
 the table's at the same depth, and a lone post counts for nothing below min_beams: with
 three or four of its legs hit, which is the common case from 1 to 4 m, this does better.
@@ -30,7 +32,6 @@ _RUN_DEPTH_M = 0.06        # returns of one post lie within this depth of each o
 _INSET_M = 0.04            # leg centres sit this far inside the footprint's edge
 _FIT_M = 0.10              # slack when matching leg spacings to the size table
 _RIGHT_ANGLE_M = 0.04      # a corner post's two sides and the diagonal: hypot agrees this well
-_MIN_FIT = 3                # posts needed (two: a side or a diagonal, too often wrong)
 _MAX_LEGS = 10             # the nearest posts considered (4 of 10: 210 subsets)
 
 
@@ -74,9 +75,9 @@ def _spacings(dims: Tuple[Range, Range]) -> Tuple[Range, Range]:
                  for lo, hi in dims)  # type: ignore[return-value]
 
 
-def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]
-            ) -> Optional[Tuple[float, float, float]]:
-    """Centre and sd from legs `sub` of a footprint with leg spacings `sp`."""
+def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]) -> Optional[tuple]:
+    """Centre, sd and (for two posts, whose reading needs checking) the implied
+    footprint's corners, from legs `sub` of a footprint with leg spacings `sp`."""
     pts = np.asarray(sub, np.float64)
     (a_lo, a_hi), (b_lo, b_hi) = sp
     diag_lo, diag_hi = math.hypot(a_lo, b_lo), math.hypot(a_hi, b_hi)
@@ -102,10 +103,17 @@ def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]
                 return None
             if square and abs(s1 - s2) > _FIT_M:
                 return None   # a square footprint's sides are equal
-        return float(mid[0]), float(mid[1]), 0.04 + 0.03 * (4 - min(4, len(pts)))
+        return float(mid[0]), float(mid[1]), 0.04 + 0.03 * (4 - min(4, len(pts))), None
     if d > side_hi + _FIT_M:
-        # two posts farther apart than any side: a diagonal
-        return float(mid[0]), float(mid[1]), 0.1
+        # two posts farther apart than any side: a diagonal (a square's other two
+        # corners lie across it at the same distance)
+        if not square:
+            return None
+        u = (pts[j] - pts[i]) / max(d, 1e-9)
+        half = 0.5 * d + _INSET_M * math.sqrt(2.0)
+        nrm = np.array([-u[1], u[0]])
+        corners = np.array([mid + half * u, mid - half * u, mid + half * nrm, mid - half * nrm])
+        return float(mid[0]), float(mid[1]), 0.1, corners
     # a side: the other side lies behind it (away from the camera)
     if a_lo - _FIT_M <= d <= a_hi + _FIT_M and not b_lo - _FIT_M <= d <= b_hi + _FIT_M:
         other = 0.5 * (b_lo + b_hi)
@@ -121,7 +129,10 @@ def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]
     if float(np.dot(nrm, mid)) < 0.0:
         nrm = -nrm
     c = mid + 0.5 * other * nrm
-    return float(c[0]), float(c[1]), 0.08 + 0.25 * (max(a_hi, b_hi) - min(a_lo, b_lo))
+    hu, hn = 0.5 * d + _INSET_M, 0.5 * other + _INSET_M
+    corners = np.array([c + sx * hu * u + sy * hn * nrm for sx in (-1, 1) for sy in (-1, 1)])
+    return float(c[0]), float(c[1]), 0.08 + 0.25 * (max(a_hi, b_hi) - min(a_lo, b_lo)), \
+        corners
 
 
 def fit_legs(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
@@ -138,7 +149,7 @@ def fit_legs(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
     bear = np.arctan2(pts[:, 1], pts[:, 0])
     rng = np.hypot(pts[:, 0], pts[:, 1])
     best = None
-    for k in range(_MIN_FIT, min(4, len(legs)) + 1):
+    for k in range(2, min(4, len(legs)) + 1):
         for sub in combinations(range(len(legs)), k):
             p = pts[list(sub)]
             if any(float(np.hypot(*(p[a] - p[b]))) > diag for a, b in combinations(range(k), 2)):
@@ -152,6 +163,15 @@ def fit_legs(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
             if best is not None and score <= best[0]:
                 continue
             c = _centre([legs[i] for i in sub], sp)
-            if c is not None:
-                best = (score, LegFit(c[0], c[1], c[2], k))
+            if c is None:
+                continue
+            if c[3] is not None:
+                # two posts are read as a side or a diagonal: the footprint that reading
+                # implies must fill the box as the object's silhouette does
+                cb = np.arctan2(c[3][:, 1], c[3][:, 0])
+                tol = 1.5 * step + 0.1 * (box_left - box_right)
+                if abs(float(cb.min()) - box_right) > tol or \
+                        abs(float(cb.max()) - box_left) > tol:
+                    continue
+            best = (score, LegFit(c[0], c[1], c[2], k))
     return best[1] if best is not None else None
