@@ -498,3 +498,24 @@ def test_a_chair_among_other_legs_is_placed_from_its_own_posts():
     obs = localise(det, scan_of(s, segs + [WALL], n=360), Pose(), s)
     assert obs.range_source == "lidar"
     assert math.hypot(obs.position[0] - cx, obs.position[1] - cy) < 0.1
+
+
+def test_a_support_range_that_conflicts_with_the_box_gives_no_estimate():
+    """A bottle on a table the beams pass under (its legs elsewhere), a footstool 1.2 m
+    away below the line of sight: the stool looked like the bottle's support and placed
+    it 0.75 m short. The box's own range disagrees by more than twice its sigma: no
+    position is reported rather than a wrong one (the bench counts such detections)."""
+    s = settings()
+    c = s.robot.camera
+    face_d, edge, top = 2.3, 2.2, 0.75
+    u1, v_top = project(s, (c.x + face_d, 0.035, top + 0.26))
+    u2, _ = project(s, (c.x + face_d, -0.035, top + 0.26))
+    _, v_bot = project(s, (c.x + edge, 0.0, top))
+    det = Detection("bottle", 0.8, (u1, v_top, u2, v_bot), 40)
+    stool = ((c.x + 1.2, -0.2), (c.x + 1.2, 0.2))
+    assert localise(det, scan_of(s, [stool, WALL], n=720), Pose(), s) is None
+    # the table's own edge under it (a solid counter) agrees with the box: placed
+    counter = ((c.x + edge, -1.0), (c.x + edge, 1.0))
+    obs = localise(det, scan_of(s, [counter, WALL], n=720), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15

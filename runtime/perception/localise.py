@@ -66,6 +66,7 @@ _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
 _ON_SUPPORT_SD_M = 0.05       # where on its support an object stands, beyond the bounds
 _LONG_M = 1.0                 # footprints this long are fitted from their faces (footprint.py)
+_CONFLICT_SD = 2.0            # a support range this many box sigmas off the box's: conflict
 _LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no leg
 
 
@@ -117,6 +118,16 @@ class Localiser:
                           detection.label)
                 return None
             est = _fuse_camera(cam_only)
+        elif cam_only and est.source == "support":
+            # An object on furniture ranged from a support: the LiDAR's surface under the
+            # box may be background (the real support a table on legs it does not hit)
+            # or something low in front. When the box's own range disagrees by more than
+            # twice its sigma the cues conflict, and no position is better than a wrong one.
+            cam_est = _fuse_camera(cam_only)
+            if abs(est.rng - cam_est.rng) > _CONFLICT_SD * cam_est.sd:
+                log.debug("localise %s: support range %.2f m and box range %.2f +- %.2f m "
+                          "conflict", detection.label, est.rng, cam_est.rng, cam_est.sd)
+                return None
         rng = est.rng
         if est.shift is not None:
             bearing = wrap_angle(bearing + est.shift)
