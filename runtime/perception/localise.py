@@ -29,6 +29,8 @@ geometry at hand, best first:
    object's top then stands at z_s + H and the top edge ray ranges it. When the top
    leaves the image (close up), the object stands between the support's edge and where
    the tallest plausible one would meet the image's top ray: the middle of the two.
+   A support range more than twice the box's sigma off the box's own range (3./4.) is a
+   conflict (the surface hit may be background or something low in front): no estimate.
 3. The box's bottom edge on the floor, when the bottom is below the horizon and not cut
    by the image border: range = cam_z / -slope_bottom to the near bottom edge, plus the
    half depth.
