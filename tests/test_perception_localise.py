@@ -519,3 +519,23 @@ def test_a_support_range_that_conflicts_with_the_box_gives_no_estimate():
     obs = localise(det, scan_of(s, [counter, WALL], n=720), Pose(), s)
     assert obs is not None and obs.range_source == "support"
     assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15
+
+
+def test_a_support_range_far_off_the_width_range_gives_no_estimate_when_the_top_is_cut():
+    """A bottle 1.8 m away on a table the beams pass under, its top above the image, a
+    cabinet 2.9 m away: placed on the cabinet it was 1.1 m too far (issue 14's doorway
+    tail). With the top cut the box's width is the only cross-check; three of its sigmas
+    off, no position is reported."""
+    s = settings()
+    c = s.robot.camera
+    face_d, edge, top = 1.8, 1.7, 0.75
+    u1, _ = project(s, (c.x + face_d, 0.035, top + 0.26))
+    u2, _ = project(s, (c.x + face_d, -0.035, top + 0.26))
+    _, v_bot = project(s, (c.x + edge, 0.0, top))
+    det = Detection("bottle", 0.8, (u1, 0.0, u2, v_bot), 40)
+    cabinet = ((c.x + 2.9, -1.0), (c.x + 2.9, 1.0))
+    assert localise(det, scan_of(s, [cabinet, WALL], n=720), Pose(), s) is None
+    counter = ((c.x + edge, -1.0), (c.x + edge, 1.0))
+    obs = localise(det, scan_of(s, [counter, WALL], n=720), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15

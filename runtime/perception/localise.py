@@ -30,7 +30,8 @@ geometry at hand, best first:
    leaves the image (close up), the object stands between the support's edge and where
    the tallest plausible one would meet the image's top ray: the middle of the two.
    A support range more than twice the box's sigma off the box's own range (3./4.) is a
-   conflict (the surface hit may be background or something low in front): no estimate.
+   conflict (the surface hit may be background or something low in front): no estimate;
+   with the top cut off, so is one three width-range sigmas off the box width's range.
 3. The box's bottom edge on the floor, when the bottom is below the horizon and not cut
    by the image border: range = cam_z / -slope_bottom to the near bottom edge, plus the
    half depth.
@@ -69,6 +70,7 @@ _EDGE_PX = 1.5                # a box this close to the image border is truncate
 _ON_SUPPORT_SD_M = 0.05       # where on its support an object stands, beyond the bounds
 _LONG_M = 1.0                 # footprints this long are fitted from their faces (footprint.py)
 _CONFLICT_SD = 2.0            # a support range this many box sigmas off the box's: conflict
+_CONFLICT_WIDTH_SD = 3.0      # ... or this many width sigmas off the width's (top cut off)
 _LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no leg
 
 
@@ -129,6 +131,15 @@ class Localiser:
             if abs(est.rng - cam_est.rng) > _CONFLICT_SD * cam_est.sd:
                 log.debug("localise %s: support range %.2f m and box range %.2f +- %.2f m "
                           "conflict", detection.label, est.rng, cam_est.rng, cam_est.sd)
+                return None
+        elif est.source == "support":
+            # the top cut off, the box's width is the only other cue (loose: detector
+            # boxes pad small things), so only a gross disagreement counts
+            w = self._width_range(box, pr)
+            if w is not None and \
+                    abs(est.rng - (w[0] + pr.half_depth)) > _CONFLICT_WIDTH_SD * w[1]:
+                log.debug("localise %s: support range %.2f m and width range %.2f m "
+                          "conflict", detection.label, est.rng, w[0] + pr.half_depth)
                 return None
         rng = est.rng
         if est.shift is not None:
