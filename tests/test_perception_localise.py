@@ -376,7 +376,7 @@ def test_a_single_leg_off_the_box_middle_is_another_things():
     assert obs.range_source == "lidar"
 
 
-def test_camera_ranges_that_agree_are_fused_and_that_disagree_take_the_nearer():
+def test_camera_ranges_that_agree_are_fused_and_that_disagree_take_the_surer():
     from runtime.perception.localise import _Estimate, _fuse_camera
     floor, box = _Estimate(2.0, 0.4, "floor"), _Estimate(2.2, 0.2, "box")
     f = _fuse_camera([floor, box])
@@ -384,11 +384,11 @@ def test_camera_ranges_that_agree_are_fused_and_that_disagree_take_the_nearer():
     assert f.rng == pytest.approx(2.16, abs=1e-9)
     assert f.sd == pytest.approx(math.sqrt(1.0 / 31.25), abs=1e-9)
     assert f.sd < box.sd and f.source == "box"   # the better of the two names it
-    # occlusion only moves both camera ranges farther: far apart, the nearer holds, and
-    # its sd carries the disagreement
+    # far apart, the surer holds, and its sd carries the disagreement
     far = _Estimate(3.5, 0.2, "box")
     f = _fuse_camera([floor, far])
-    assert f.rng == 2.0 and f.source == "floor" and f.sd > 0.4 + 0.3
+    assert f.rng == 3.5 and f.source == "box"
+    assert f.sd == pytest.approx(math.hypot(0.2, 0.75), abs=1e-9)
     assert _fuse_camera([far]) is far
 
 

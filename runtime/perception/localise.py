@@ -39,7 +39,7 @@ geometry at hand, best first:
    bottom may be hidden (above the horizon: on furniture, behind its edge) this is an
    upper bound and the box width with the typical width bounds it from the other side.
    3. and 4. err independently: when both exist and agree they are fused by inverse
-   variance, else the nearer holds (occlusion moves both farther).
+   variance, else the surer holds, less surely.
 
 Uncertainty (one sigma, metres) adds the terms of what the estimate relied on: LiDAR noise
 (perception.sigma_range_frac per metre) and the segment's spread, the box edges' noise
@@ -478,8 +478,9 @@ class Localiser:
 def _fuse_camera(cam_only: List[_Estimate]) -> _Estimate:
     """One range from the camera-only estimates (the floor line, the height prior). They
     err independently (bottom edge against box span and size), so when they agree their
-    inverse-variance mean is better than either; when they do not, occlusion (which only
-    moves both farther) is the likely cause: the nearer, with the disagreement in its sd."""
+    inverse-variance mean is better than either; when they do not, the surer one, with
+    the disagreement in its sd (taking the nearer, as occlusion only moves both farther,
+    was worse under harsh box noise: the floor line at range is the noisier)."""
     if len(cam_only) == 1:
         return cam_only[0]
     a, b = sorted(cam_only, key=lambda e: e.rng)[:2]
@@ -489,7 +490,8 @@ def _fuse_camera(cam_only: List[_Estimate]) -> _Estimate:
         rng = (wa * a.rng + wb * b.rng) / (wa + wb)
         return _Estimate(rng, math.sqrt(1.0 / (wa + wb)),
                          a.source if wa >= wb else b.source)
-    return _Estimate(a.rng, math.hypot(a.sd, 0.5 * gap), a.source)
+    best = min(a, b, key=lambda e: e.sd)
+    return _Estimate(best.rng, math.hypot(best.sd, 0.5 * gap), best.source)
 
 
 def _longest_run(sides: np.ndarray, step: float) -> float:
