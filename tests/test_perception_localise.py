@@ -539,3 +539,27 @@ def test_a_support_range_far_off_the_width_range_gives_no_estimate_when_the_top_
     obs = localise(det, scan_of(s, [counter, WALL], n=720), Pose(), s)
     assert obs is not None and obs.range_source == "support"
     assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15
+
+
+def test_a_sliver_seen_past_a_door_jamb_is_less_sure_and_beyond_max_sigma_not_placed():
+    """Issue 14's doorway tail: a couch 3.7 m away seen through a door, its visible part a
+    0.6 m sliver beside the jamb, was placed 1.1 m off with sigma 0.65 m: its centre may lie
+    up to half the unseen length toward the jamb. The sigma says so, and an estimate less
+    sure than perception.max_sigma is not reported."""
+    s = settings()
+    c = s.robot.camera
+    d = 3.6
+    # the couch's end face seen square-on right of a jamb 1.5 m away at the box's left edge
+    rect = face((c.x + d, -0.3), 0.6, 0.0, 0.85, math.pi)
+    det = Detection("couch", 0.9, box_of(s, rect), 57)
+    jamb = ((c.x + 1.5, 0.0), (c.x + 1.5, 0.6))
+    scan = scan_of(s, [rect[:2], jamb, WALL], n=1440)
+    open_view = scan_of(s, [rect[:2], WALL], n=1440)
+    hidden, clear = localise(det, scan, Pose(), s), localise(det, open_view, Pose(), s)
+    assert hidden is not None and clear is not None
+    # half of the 1.6 m unseen of a 2.2 m couch, as a uniform spread's sd, on top
+    extra = (2.2 - 0.6) / (2.0 * math.sqrt(3.0))
+    assert hidden.sigma == pytest.approx(math.hypot(clear.sigma, extra), rel=0.05)
+    s.perception.max_sigma = 0.5 * (clear.sigma + hidden.sigma)
+    assert localise(det, scan, Pose(), s) is None
+    assert localise(det, open_view, Pose(), s) is not None

@@ -44,8 +44,11 @@ geometry at hand, best first:
 Uncertainty (one sigma, metres) adds the terms of what the estimate relied on: LiDAR noise
 (perception.sigma_range_frac per metre) and the segment's spread, the box edges' noise
 (perception.sigma_box_edge_frac of the box size, through the range's sensitivity to that
-edge), the size prior's spread, the half depth's spread, and the bearing's lateral error
-(sigma_bearing_deg, growing by sigma_bearing_edge_deg at the image edge).
+edge), the size prior's spread, the half depth's spread, the bearing's lateral error
+(sigma_bearing_deg, growing by sigma_bearing_edge_deg at the image edge), and for a sliver
+(a box narrower than the object's longest side with one side cut or hidden) where along
+the unseen part the centre may lie. An estimate less sure than perception.max_sigma is
+not reported.
 """
 from __future__ import annotations
 
@@ -158,7 +161,21 @@ class Localiser:
         sigma_r = self.p.sigma_range_frac * rng + est.sd
         bearing_sd = math.radians(self.p.sigma_bearing_deg
                                   + self.p.sigma_bearing_edge_deg * cam.off_centre(uc))
-        sigma = max(self.p.sigma_min, math.hypot(sigma_r, rng * bearing_sd))
+        # A sliver of the object (a box narrower than its longest side, one side cut by
+        # the image border or hidden by something nearer, e.g. a door jamb): its centre
+        # lies up to half the missing length toward the hidden side.
+        lateral = 0.0
+        if pr.known and pr.length > 0.0 and scan is not None:
+            face = max(rng - pr.half_depth, 0.05)
+            visible = box.angular_width * face
+            if visible < pr.length and self._hidden_side(scan, box, bearing, face):
+                lateral = (pr.length - visible) / (2.0 * math.sqrt(3.0))
+        sigma = max(self.p.sigma_min,
+                    math.sqrt(sigma_r ** 2 + (rng * bearing_sd) ** 2 + lateral ** 2))
+        if sigma > self.p.max_sigma:
+            log.debug("localise %s: sigma %.2f m exceeds perception.max_sigma %.2f m",
+                      detection.label, sigma, self.p.max_sigma)
+            return None
         return ObjectObservation(
             label=detection.label, score=float(detection.score),
             position=(float(wx), float(wy), float(pz)), sigma=float(sigma),
@@ -396,6 +413,24 @@ class Localiser:
                 span * near < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
             return None
         return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
+
+    def _hidden_side(self, scan: Scan, box: "_Box", bearing: float, face: float) -> bool:
+        """Whether exactly one box edge is cut by the image border or has a LiDAR return
+        nearer than the face just past it."""
+        cam = self.camera
+        valid = scan.valid
+        ang = np.asarray(scan.angles, dtype=np.float64)[valid] + self.lidar_yaw
+        r = np.asarray(scan.ranges, dtype=np.float64)[valid]
+        dx = self.lidar_x + r * np.cos(ang) - cam.x
+        dy = self.lidar_y + r * np.sin(ang) - cam.y
+        rel = (np.arctan2(dy, dx) - bearing + math.pi) % (2.0 * math.pi) - math.pi
+        near = np.hypot(dx, dy) < face - self.p.cluster_gap
+        reach = 3.0 * box.beam_step
+        left = box.left_cut or bool(np.any(
+            near & (rel > box.rel_left) & (rel <= box.rel_left + reach)))
+        right = box.right_cut or bool(np.any(
+            near & (rel < box.rel_right) & (rel >= box.rel_right - reach)))
+        return left != right
 
     def _depth_groups(self, depth: np.ndarray, side: np.ndarray, step: float,
                       contiguous: bool) -> List[np.ndarray]:

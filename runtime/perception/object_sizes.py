@@ -112,6 +112,7 @@ class Prior:
     known: bool           # False: a generic guess (no size table entry)
     label: str = ""
     shape: str = "box"
+    length: float = 0.0   # the footprint's longest side (0: not known)
 
 
 def _mid(a: float, b: float) -> float:
@@ -146,7 +147,7 @@ def prior(label: str) -> Prior:
         face_rel = max(0.15, (big - small) / (w + d) + (s.hi[0] - s.lo[0]) / (2.0 * w))
         face_lo = narrow
     return Prior(h, rel, diag, narrow, face, face_rel, face_lo, half, half_sd, s.mount, True,
-                 label, s.shape)
+                 label, s.shape, max(s.hi[0], s.hi[1]))
 
 
 def typical_height(label: str) -> Tuple[float, float]:
