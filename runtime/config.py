@@ -234,8 +234,8 @@ class PerceptionConfig:
                             "the floor or its height and the label's typical size")
     sigma_box_edge_frac: float = _f(0.03, "box edge noise as a fraction of the box height "
                                     "(1 sigma; the detector's jitter)", lo=0.0, hi=0.5)
-    max_sigma: float = _f(1.0, "a localised object less certain than this (1 sigma) is "
-                          "not reported: a position that may be 2 m off misleads more "
+    max_sigma: float = _f(0.8, "a localised object less certain than this (1 sigma) is "
+                          "not reported: a position that may be 1.6 m off misleads more "
                           "than none", lo=0.05, hi=10.0, unit="m")
 
 

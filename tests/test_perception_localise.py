@@ -184,6 +184,7 @@ def test_sigma_grows_with_range():
 def test_object_above_the_scan_plane_falls_back_to_box_height():
     """A tv (0.5 m tall, the table's typical height) standing on a table at 2.5 m."""
     s = settings()
+    s.perception.max_sigma = 10.0   # this test reads the fallback itself
     c = s.robot.camera
     rect = face((c.x + 2.5, 0.0), 0.8, 0.6, 1.1, math.pi)
     det = Detection("tv", 0.9, box_of(s, rect), 62)
@@ -198,6 +199,9 @@ def test_object_above_the_scan_plane_falls_back_to_box_height():
     assert obs.position[2] == pytest.approx(0.12 + r * 0.73 / 2.5, abs=1e-6)
     # the fallback is much less certain than a LiDAR range, and honest about it
     assert obs.sigma > 0.3
+    # less sure than perception.max_sigma, it is not reported at all
+    s.perception.max_sigma = 0.9 * obs.sigma
+    assert localise(det, scan_of(s, [WALL]), Pose(), s) is None
 
 
 def test_table_top_hiding_the_lower_part_does_not_range_too_far():

@@ -65,9 +65,9 @@ async def test_simulated_detections_skip_the_detector_and_run_off_loop():
     pipe._localiser = spy
     out = await pipe.process_async(frame, wall_scan(s, 2.0), Pose(1.0, 0.0, math.pi))
     assert out.detections == (det,)
-    from runtime.perception.object_sizes import prior
-    assert out.observations[0].position[0] == pytest.approx(-1.0 - prior("tv").half_depth,
-                                                            abs=0.01)
+    # the LiDAR face is a wall as wide as the box: a tv's long side, so its centre is half
+    # the tv's mean depth (0.07-0.16 m) behind it (runtime/perception/footprint.py)
+    assert out.observations[0].position[0] == pytest.approx(-1.0 - 0.5 * 0.115, abs=0.01)
     assert threading.get_ident() not in seen
 
 

@@ -161,9 +161,9 @@ class Localiser:
         sigma_r = self.p.sigma_range_frac * rng + est.sd
         bearing_sd = math.radians(self.p.sigma_bearing_deg
                                   + self.p.sigma_bearing_edge_deg * cam.off_centre(uc))
-        # A sliver of the object (a box narrower than its longest side, one side cut by
-        # the image border or hidden by something nearer, e.g. a door jamb): its centre
-        # lies up to half the missing length toward the hidden side.
+        # A sliver of the object (a box narrower than its longest side, a side cut by the
+        # image border or hidden by something nearer, e.g. a door jamb): its centre may
+        # lie up to half the missing length toward a hidden side.
         lateral = 0.0
         if pr.known and pr.length > 0.0 and scan is not None:
             face = max(rng - pr.half_depth, 0.05)
@@ -415,8 +415,8 @@ class Localiser:
         return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
 
     def _hidden_side(self, scan: Scan, box: "_Box", bearing: float, face: float) -> bool:
-        """Whether exactly one box edge is cut by the image border or has a LiDAR return
-        nearer than the face just past it."""
+        """Whether a box edge is cut by the image border or has a LiDAR return nearer
+        than the face just past it (on one side or both: seen through a gap)."""
         cam = self.camera
         valid = scan.valid
         ang = np.asarray(scan.angles, dtype=np.float64)[valid] + self.lidar_yaw
@@ -430,7 +430,7 @@ class Localiser:
             near & (rel > box.rel_left) & (rel <= box.rel_left + reach)))
         right = box.right_cut or bool(np.any(
             near & (rel < box.rel_right) & (rel >= box.rel_right - reach)))
-        return left != right
+        return left or right
 
     def _depth_groups(self, depth: np.ndarray, side: np.ndarray, step: float,
                       contiguous: bool) -> List[np.ndarray]:
