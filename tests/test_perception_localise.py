@@ -567,3 +567,26 @@ def test_a_sliver_seen_past_a_door_jamb_is_less_sure_and_beyond_max_sigma_not_pl
     s.perception.max_sigma = 0.5 * (clear.sigma + hidden.sigma)
     assert localise(det, scan, Pose(), s) is None
     assert localise(det, open_view, Pose(), s) is not None
+
+
+def test_a_couch_face_split_by_something_in_front_is_fitted_whole():
+    """A 0.24 m wide thing 1.2 m away in front of a corner-on couch splits its returns
+    into pieces too short to tell its sides (0.3 m off before); the face is followed
+    past it."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy, yaw, w, d = c.x + 2.8, 0.1, math.radians(40.0), 1.96, 0.9
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    foot = [(cx + sx * w / 2 * cs - sy * d / 2 * sn, cy + sx * w / 2 * sn + sy * d / 2 * cs)
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    pix = [project(s, (x, y, z)) for x, y in foot for z in (0.0, 0.85)]
+    us, vs = [p[0] for p in pix], [p[1] for p in pix]
+    det = Detection("couch", 0.9, (min(us), min(vs), max(us), max(vs)), 57)
+    sides = [(foot[i], foot[(i + 1) % 4]) for i in range(4)]
+    b = math.radians(2.0)
+    pole = [((c.x + 1.2 * math.cos(b) - 0.05, 1.2 * math.sin(b) - 0.12),
+             (c.x + 1.2 * math.cos(b) - 0.05, 1.2 * math.sin(b) + 0.12))]
+    obs = localise(det, scan_of(s, sides + pole + [WALL], n=360), Pose(), s)
+    assert obs.range_source == "lidar"
+    err = math.hypot(obs.position[0] - cx, obs.position[1] - cy)
+    assert err < 0.12 and err < obs.sigma

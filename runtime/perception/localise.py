@@ -21,8 +21,9 @@ geometry at hand, best first:
    near face is the group's lower quartile depth; the centre lies the prior's half depth
    behind it along the ray (the face's width tells which side is seen when the
    footprint is long). A long box (a couch, a bed) is placed from the L of its visible
-   faces instead when they tell which side is which (footprint.py), with the face's
-   returns past a box edge the image border cuts (the LiDAR sees beyond the camera).
+   faces instead when they tell which side is which (footprint.py), with the rest of
+   the face's surface: past something nearer in front, and past a box edge the image
+   border cuts (the LiDAR sees beyond the camera).
 2. A group under the object that the box's bottom clears (its support: a counter, a
    table, a nightstand) gives the support's edge height z_s = cam_z + r_s slope_bottom,
    since from a camera below the support top the visible part starts at that edge; the
@@ -339,8 +340,7 @@ class Localiser:
             if size is not None and size.shape == "box" and \
                     max(size.hi[0], size.hi[1]) >= _LONG_M:
                 pts = np.column_stack((seg, seg * np.tan(side[idx])))
-                if cut_sides:
-                    pts = self._past_border(pts, rel, dist, box, size)
+                pts = self._whole_face(pts, rel, dist, box, size)
                 fit = fit_box(pts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])))
                 if fit is not None:
                     mad = float(np.median(np.abs(seg - np.median(seg)))) * 1.4826
@@ -353,31 +353,36 @@ class Localiser:
             return _Estimate(centre, math.hypot(mad, half_sd), "lidar")
         return None
 
-    def _past_border(self, pts: np.ndarray, rel: np.ndarray, dist: np.ndarray,
-                     box: "_Box", size: Any) -> np.ndarray:
-        """The face's returns with those past a box edge cut by the image border: the
-        LiDAR sees beyond the camera's field of view, and the surface continues while each
+    def _whole_face(self, pts: np.ndarray, rel: np.ndarray, dist: np.ndarray,
+                    box: "_Box", size: Any) -> np.ndarray:
+        """The face's returns with the rest of its surface: past something nearer in
+        front (an occluder splits a face into pieces), and past a box edge cut by the
+        image border (the LiDAR sees beyond the camera). The surface continues while each
         next return is within a few beams' spacing of the last, up to the footprint's
-        diagonal from the face's other end."""
+        diagonal from the face's other end; a nearer return is skipped, a farther jump
+        ends it, and so does an uncut box edge."""
         diag = math.hypot(size.hi[0], size.hi[1]) + 0.1
         ang = np.arctan2(pts[:, 1], pts[:, 0])
         order = np.argsort(rel)
         r_s, d_s = rel[order], dist[order]
+        step = box.beam_step
         extra = []
-        for sign, cut in ((1.0, box.left_cut), (-1.0, box.right_cut)):
-            if not cut:
-                continue
+        for sign, cut, edge in ((1.0, box.left_cut, box.rel_left),
+                                (-1.0, box.right_cut, box.rel_right)):
             i_end = int(np.argmax(ang * sign))
-            if abs(float(ang[i_end]) - (box.rel_left if sign > 0 else box.rel_right)) > \
-                    2.0 * box.beam_step:
-                continue   # the face ends inside the image
             last = pts[i_end]
             other = pts[int(np.argmin(ang * sign))]
-            pos = int(np.searchsorted(r_s, float(ang[i_end]) + 0.5 * box.beam_step * sign))
+            pos = int(np.searchsorted(r_s, float(ang[i_end]) + 0.5 * step * sign))
             for j in (range(pos, r_s.size) if sign > 0 else range(pos - 1, -1, -1)):
                 a, d = float(r_s[j]), float(d_s[j])
+                if not cut and (a - edge) * sign > step:
+                    break                      # the object's own edge in the image
                 p = np.array([d * math.cos(a), d * math.sin(a)])
-                if float(np.hypot(*(p - last))) > max(0.15, 3.0 * box.beam_step * d) or \
+                lr = float(np.hypot(*last))
+                if d < lr - self.p.cluster_gap:
+                    continue                   # something in front
+                if float(np.hypot(*(p - last))) > max(0.15, 3.0 * step * d) * \
+                        (1.0 + abs(a - math.atan2(last[1], last[0])) / step / 3.0) or \
                         float(np.hypot(*(p - other))) > diag:
                     break
                 extra.append(p)
