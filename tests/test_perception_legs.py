@@ -98,3 +98,14 @@ def test_posts_that_are_no_footprint_give_nothing():
     fit = fit_legs(line, CHAIR, right, left, STEP)
     assert fit is None or fit.legs < 3
     assert fit_legs([], CHAIR, right, left, STEP) is None
+
+
+def test_a_receding_pair_of_posts_is_a_side_with_the_chair_beside_it():
+    """Two posts one behind the other (a chair's side seen along it): the other side is
+    beside the pair, not behind it; of the two footprints, the one the box holds."""
+    legs = legs_of(2.5, 0.0, 0.5, math.radians(80.0))
+    near_pair = sorted(legs, key=lambda q: q[1])[:2]      # the right-hand side's posts
+    right, left = box_edges(legs)
+    fit = fit_legs(near_pair, CHAIR, right - 0.5 * STEP, left + 0.5 * STEP, STEP)
+    assert fit is not None and fit.legs == 2
+    assert math.hypot(fit.x - 2.5, fit.y) < 0.08

@@ -75,9 +75,9 @@ def _spacings(dims: Tuple[Range, Range]) -> Tuple[Range, Range]:
                  for lo, hi in dims)  # type: ignore[return-value]
 
 
-def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]) -> Optional[tuple]:
-    """Centre, sd and (for two posts, whose reading needs checking) the implied
-    footprint's corners, from legs `sub` of a footprint with leg spacings `sp`."""
+def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]) -> Optional[list]:
+    """Readings of legs `sub` of a footprint with leg spacings `sp`: centre, sd and (for
+    two posts, whose reading needs checking) the implied footprint's corners."""
     pts = np.asarray(sub, np.float64)
     (a_lo, a_hi), (b_lo, b_hi) = sp
     diag_lo, diag_hi = math.hypot(a_lo, b_lo), math.hypot(a_hi, b_hi)
@@ -103,7 +103,7 @@ def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]) -> Opti
                 return None
             if square and abs(s1 - s2) > _FIT_M:
                 return None   # a square footprint's sides are equal
-        return float(mid[0]), float(mid[1]), 0.04 + 0.03 * (4 - min(4, len(pts))), None
+        return [(float(mid[0]), float(mid[1]), 0.04 + 0.03 * (4 - min(4, len(pts))), None)]
     if d > side_hi + _FIT_M:
         # two posts farther apart than any side: a diagonal (a square's other two
         # corners lie across it at the same distance)
@@ -113,7 +113,7 @@ def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]) -> Opti
         half = 0.5 * d + _INSET_M * math.sqrt(2.0)
         nrm = np.array([-u[1], u[0]])
         corners = np.array([mid + half * u, mid - half * u, mid + half * nrm, mid - half * nrm])
-        return float(mid[0]), float(mid[1]), 0.1, corners
+        return [(float(mid[0]), float(mid[1]), 0.1, corners)]
     # a side: the other side lies behind it (away from the camera)
     if a_lo - _FIT_M <= d <= a_hi + _FIT_M and not b_lo - _FIT_M <= d <= b_hi + _FIT_M:
         other = 0.5 * (b_lo + b_hi)
@@ -124,15 +124,18 @@ def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]) -> Opti
             0.25 * (a_lo + a_hi + b_lo + b_hi)
     else:
         return None
+    # the other side lies to either side of the pair's line (behind it when the pair is
+    # the front; beside it when the pair recedes): the silhouette decides, both are kept
     u = (pts[j] - pts[i]) / max(d, 1e-9)
     nrm = np.array([-u[1], u[0]])
-    if float(np.dot(nrm, mid)) < 0.0:
-        nrm = -nrm
-    c = mid + 0.5 * other * nrm
+    sd = 0.08 + 0.25 * (max(a_hi, b_hi) - min(a_lo, b_lo))
     hu, hn = 0.5 * d + _INSET_M, 0.5 * other + _INSET_M
-    corners = np.array([c + sx * hu * u + sy * hn * nrm for sx in (-1, 1) for sy in (-1, 1)])
-    return float(c[0]), float(c[1]), 0.08 + 0.25 * (max(a_hi, b_hi) - min(a_lo, b_lo)), \
-        corners
+    out = []
+    for n_ in (nrm, -nrm):
+        c = mid + 0.5 * other * n_
+        corners = np.array([c + sx * hu * u + sy * hn * n_ for sx in (-1, 1) for sy in (-1, 1)])
+        out.append((float(c[0]), float(c[1]), sd, corners))
+    return out
 
 
 def fit_legs(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
@@ -157,21 +160,27 @@ def fit_legs(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
             # the corner posts of the silhouette stand at the box's edges
             lo, hi = float(bear[list(sub)].min()), float(bear[list(sub)].max())
             miss = max(0.0, lo - box_right) + max(0.0, box_left - hi)
-            if miss > 0.5 * (box_left - box_right) + step:
-                continue
+            if k >= 3 and miss > 0.5 * (box_left - box_right) + step:
+                continue   # (a pair's reading is checked against the box below)
             score = (k, -round(miss / step), -float(rng[list(sub)].min()))
             if best is not None and score <= best[0]:
                 continue
-            c = _centre([legs[i] for i in sub], sp)
-            if c is None:
+            readings = _centre([legs[i] for i in sub], sp)
+            if not readings:
                 continue
-            if c[3] is not None:
+            fits = []
+            for c in readings:
+                if c[3] is None:
+                    fits.append((0.0, c))
+                    continue
                 # two posts are read as a side or a diagonal: the footprint that reading
                 # implies must fill the box as the object's silhouette does
                 cb = np.arctan2(c[3][:, 1], c[3][:, 0])
-                tol = 1.5 * step + 0.1 * (box_left - box_right)
-                if abs(float(cb.min()) - box_right) > tol or \
-                        abs(float(cb.max()) - box_left) > tol:
-                    continue
+                off = max(abs(float(cb.min()) - box_right), abs(float(cb.max()) - box_left))
+                if off <= 1.5 * step + 0.1 * (box_left - box_right):
+                    fits.append((off, c))
+            if not fits:
+                continue
+            c = min(fits, key=lambda f: f[0])[1]
             best = (score, LegFit(c[0], c[1], c[2], k))
     return best[1] if best is not None else None
