@@ -146,6 +146,7 @@ class Localiser:
                           "conflict", detection.label, est.rng, w[0] + pr.half_depth)
                 return None
         rng = est.rng
+        box_bearing = bearing
         if est.shift is not None:
             bearing = wrap_angle(bearing + est.shift)
         if not math.isfinite(rng) or rng <= 0.0:
@@ -163,13 +164,14 @@ class Localiser:
         bearing_sd = math.radians(self.p.sigma_bearing_deg
                                   + self.p.sigma_bearing_edge_deg * cam.off_centre(uc))
         # A sliver of the object (a box narrower than its longest side, a side cut by the
-        # image border or hidden by something nearer, e.g. a door jamb): its centre may
-        # lie up to half the missing length toward a hidden side.
+        # image border or hidden by something nearer, e.g. a door jamb) placed at the
+        # box's middle: its centre may lie up to half the missing length toward a hidden
+        # side. (A centre fitted to the returns, est.shift, accounts for it already.)
         lateral = 0.0
-        if pr.known and pr.length > 0.0 and scan is not None:
+        if pr.known and pr.length > 0.0 and scan is not None and est.shift is None:
             face = max(rng - pr.half_depth, 0.05)
             visible = box.angular_width * face
-            if visible < pr.length and self._hidden_side(scan, box, bearing, face):
+            if visible < pr.length and self._hidden_side(scan, box, box_bearing, face):
                 lateral = (pr.length - visible) / (2.0 * math.sqrt(3.0))
         sigma = max(self.p.sigma_min,
                     math.sqrt(sigma_r ** 2 + (rng * bearing_sd) ** 2 + lateral ** 2))
@@ -227,17 +229,9 @@ class Localiser:
 
     def _lidar_estimate(self, scan: Scan, box: "_Box", bearing: float, pr: Prior,
                         cam_only: List[_Estimate]) -> Optional[_Estimate]:
-        cam = self.camera
-        valid = scan.valid
-        if not np.any(valid):
+        if not np.any(scan.valid):
             return None
-        ang = np.asarray(scan.angles, dtype=np.float64)[valid] + self.lidar_yaw
-        r = np.asarray(scan.ranges, dtype=np.float64)[valid]
-        dx = self.lidar_x + r * np.cos(ang) - cam.x
-        dy = self.lidar_y + r * np.sin(ang) - cam.y
-        dist = np.hypot(dx, dy)
-        rel = np.arctan2(dy, dx) - bearing
-        rel = (rel + math.pi) % (2.0 * math.pi) - math.pi
+        rel, dist = self._returns(scan, bearing)
         inside = (rel >= box.rel_right) & (rel <= box.rel_left) & (dist > 1e-6)
         if np.count_nonzero(inside) < self.p.min_beams:
             # a box narrower than the beams' spacing (a bottle 3 m away) catches one
@@ -419,9 +413,9 @@ class Localiser:
             return None
         return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
 
-    def _hidden_side(self, scan: Scan, box: "_Box", bearing: float, face: float) -> bool:
-        """Whether a box edge is cut by the image border or has a LiDAR return nearer
-        than the face just past it (on one side or both: seen through a gap)."""
+    def _returns(self, scan: Scan, bearing: float) -> Tuple[np.ndarray, np.ndarray]:
+        """The valid returns seen from the camera: bearing relative to `bearing` (left
+        positive, wrapped) and planar distance."""
         cam = self.camera
         valid = scan.valid
         ang = np.asarray(scan.angles, dtype=np.float64)[valid] + self.lidar_yaw
@@ -429,7 +423,13 @@ class Localiser:
         dx = self.lidar_x + r * np.cos(ang) - cam.x
         dy = self.lidar_y + r * np.sin(ang) - cam.y
         rel = (np.arctan2(dy, dx) - bearing + math.pi) % (2.0 * math.pi) - math.pi
-        near = np.hypot(dx, dy) < face - self.p.cluster_gap
+        return rel, np.hypot(dx, dy)
+
+    def _hidden_side(self, scan: Scan, box: "_Box", bearing: float, face: float) -> bool:
+        """Whether a box edge is cut by the image border or has a LiDAR return nearer
+        than the face just past it (on one side or both: seen through a gap)."""
+        rel, dist = self._returns(scan, bearing)
+        near = dist < face - self.p.cluster_gap
         reach = 3.0 * box.beam_step
         left = box.left_cut or bool(np.any(
             near & (rel > box.rel_left) & (rel <= box.rel_left + reach)))
