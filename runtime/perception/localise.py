@@ -334,8 +334,15 @@ class Localiser:
             if size is not None and size.shape == "box" and \
                     max(size.hi[0], size.hi[1]) >= _LONG_M:
                 pts = np.column_stack((seg, seg * np.tan(side[idx])))
-                pts = self._whole_face(pts, rel, dist, box, size)
-                fit = fit_box(pts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])))
+                dims = ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1]))
+                fit = None
+                # followed up to the footprint's diagonal the surface may run on into a
+                # wall or the next piece of furniture: then up to its length only
+                for reach in (math.hypot(size.hi[0], size.hi[1]) + 0.1,
+                              max(size.hi[0], size.hi[1]) + 0.05):
+                    fit = fit_box(self._whole_face(pts, rel, dist, box, reach), dims)
+                    if fit is not None:
+                        break
                 if fit is not None:
                     mad = float(np.median(np.abs(seg - np.median(seg)))) * 1.4826
                     return _Estimate(math.hypot(fit.x, fit.y), math.hypot(mad, fit.sd),
@@ -348,14 +355,13 @@ class Localiser:
         return None
 
     def _whole_face(self, pts: np.ndarray, rel: np.ndarray, dist: np.ndarray,
-                    box: "_Box", size: Any) -> np.ndarray:
+                    box: "_Box", reach: float) -> np.ndarray:
         """The face's returns with the rest of its surface: past something nearer in
         front (an occluder splits a face into pieces), and past a box edge cut by the
         image border (the LiDAR sees beyond the camera). The surface continues while each
-        next return is within a few beams' spacing of the last, up to the footprint's
-        diagonal from the face's other end; a nearer return is skipped, a farther jump
-        ends it, and so does an uncut box edge."""
-        diag = math.hypot(size.hi[0], size.hi[1]) + 0.1
+        next return is within a few beams' spacing of the last, up to `reach` metres from
+        the face's other end; a nearer return is skipped, a farther jump ends it, and so
+        does an uncut box edge."""
         ang = np.arctan2(pts[:, 1], pts[:, 0])
         order = np.argsort(rel)
         r_s, d_s = rel[order], dist[order]
@@ -377,7 +383,7 @@ class Localiser:
                     continue                   # something in front
                 if float(np.hypot(*(p - last))) > max(0.15, 3.0 * step * d) * \
                         (1.0 + abs(a - math.atan2(last[1], last[0])) / step / 3.0) or \
-                        float(np.hypot(*(p - other))) > diag:
+                        float(np.hypot(*(p - other))) > reach:
                     break
                 extra.append(p)
                 last = p
