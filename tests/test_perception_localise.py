@@ -417,24 +417,35 @@ def test_object_on_a_support_with_its_top_above_the_image_is_placed_on_the_suppo
     assert abs(obs.position[0] - centre) < 0.3
 
 
+def couch_footprint(s, cx, cy, yaw, w=1.96, d=0.9, h=0.85):
+    """A couch's footprint corners (robot frame) and its unclipped projected box."""
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    foot = [(cx + sx * w / 2 * cs - sy * d / 2 * sn, cy + sx * w / 2 * sn + sy * d / 2 * cs)
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    pix = [project(s, (x, y, z)) for x, y in foot for z in (0.0, h)]
+    us, vs = [p[0] for p in pix], [p[1] for p in pix]
+    return foot, (min(us), min(vs), max(us), max(vs))
+
+
+def couch_error(s, det, foot, cx, cy, extra=()):
+    """Planar error and sigma of the couch placed from the LiDAR on its footprint."""
+    sides = [(foot[i], foot[(i + 1) % 4]) for i in range(4)]
+    obs = localise(det, scan_of(s, sides + list(extra) + [WALL], n=360), Pose(), s)
+    assert obs.range_source == "lidar"
+    return math.hypot(obs.position[0] - cx, obs.position[1] - cy), obs.sigma
+
+
 def test_a_couch_seen_corner_on_is_centred_from_both_faces():
     """Issue 14's couch: corner-on, the near face's lower-quartile depth plus the mean half
     depth put the centre 0.2 m off here (0.2-0.6 m in the bench); the L of its two visible
     faces places it."""
     s = settings()
     c = s.robot.camera
-    cx, cy, yaw, w, d = c.x + 2.8, 0.1, math.radians(40.0), 1.96, 0.9
-    cs, sn = math.cos(yaw), math.sin(yaw)
-    foot = [(cx + sx * w / 2 * cs - sy * d / 2 * sn, cy + sx * w / 2 * sn + sy * d / 2 * cs)
-            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
-    pix = [project(s, (x, y, z)) for x, y in foot for z in (0.0, 0.85)]
-    us, vs = [p[0] for p in pix], [p[1] for p in pix]
-    det = Detection("couch", 0.9, (min(us), min(vs), max(us), max(vs)), 57)
-    sides = [(foot[i], foot[(i + 1) % 4]) for i in range(4)]
-    obs = localise(det, scan_of(s, sides + [WALL], n=360), Pose(), s)
-    assert obs.range_source == "lidar"
-    err = math.hypot(obs.position[0] - cx, obs.position[1] - cy)
-    assert err < 0.12 and err < obs.sigma
+    cx, cy = c.x + 2.8, 0.1
+    foot, box = couch_footprint(s, cx, cy, math.radians(40.0))
+    det = Detection("couch", 0.9, box, 57)
+    err, sigma = couch_error(s, det, foot, cx, cy)
+    assert err < 0.12 and err < sigma
 
 
 def test_a_couch_cut_by_the_image_border_is_fitted_with_the_returns_past_it():
@@ -443,20 +454,12 @@ def test_a_couch_cut_by_the_image_border_is_fitted_with_the_returns_past_it():
     (up to the footprint's diagonal) before the L is fitted."""
     s = settings()
     c = s.robot.camera
-    cx, cy, yaw, w, d = c.x + 2.0, 0.9, math.radians(110.0), 1.96, 0.9
-    cs, sn = math.cos(yaw), math.sin(yaw)
-    foot = [(cx + sx * w / 2 * cs - sy * d / 2 * sn, cy + sx * w / 2 * sn + sy * d / 2 * cs)
-            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
-    pix = [project(s, (x, y, z)) for x, y in foot for z in (0.0, 0.85)]
-    us, vs = [p[0] for p in pix], [p[1] for p in pix]
-    width = s.hardware.camera.width
-    assert min(us) < 0 < max(us) < width          # the left part is out of the image
-    det = Detection("couch", 0.9, (0.0, min(vs), max(us), max(vs)), 57)
-    sides = [(foot[i], foot[(i + 1) % 4]) for i in range(4)]
-    obs = localise(det, scan_of(s, sides + [WALL], n=360), Pose(), s)
-    assert obs.range_source == "lidar"
-    err = math.hypot(obs.position[0] - cx, obs.position[1] - cy)
-    assert err < 0.15 and err < obs.sigma
+    cx, cy = c.x + 2.0, 0.9
+    foot, (u1, v1, u2, v2) = couch_footprint(s, cx, cy, math.radians(110.0))
+    assert u1 < 0 < u2 < s.hardware.camera.width    # the left part is out of the image
+    det = Detection("couch", 0.9, (0.0, v1, u2, v2), 57)
+    err, sigma = couch_error(s, det, foot, cx, cy)
+    assert err < 0.15 and err < sigma
 
 
 def test_a_box_narrower_than_the_beam_spacing_is_ranged_on_its_support():
@@ -504,6 +507,25 @@ def test_a_chair_among_other_legs_is_placed_from_its_own_posts():
     assert math.hypot(obs.position[0] - cx, obs.position[1] - cy) < 0.1
 
 
+def bottle_on_table(s, face_d, edge, top=0.75, top_cut=False):
+    """The box of a bottle (7 cm, 0.26 m) whose face is face_d ahead on a table whose near
+    edge, edge ahead, hides its lower part; top_cut: the box starts at the image top."""
+    c = s.robot.camera
+    u1, v_top = project(s, (c.x + face_d, 0.035, top + 0.26))
+    u2, _ = project(s, (c.x + face_d, -0.035, top + 0.26))
+    _, v_bot = project(s, (c.x + edge, 0.0, top))
+    return Detection("bottle", 0.8, (u1, 0.0 if top_cut else v_top, u2, v_bot), 40)
+
+
+def placed_on_counter(s, det, face_d, edge):
+    """With a solid counter under it instead, the support agrees and places the bottle."""
+    c = s.robot.camera
+    counter = ((c.x + edge, -1.0), (c.x + edge, 1.0))
+    obs = localise(det, scan_of(s, [counter, WALL], n=720), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15
+
+
 def test_a_support_range_that_conflicts_with_the_box_gives_no_estimate():
     """A bottle on a table the beams pass under (its legs elsewhere), a footstool 1.2 m
     away below the line of sight: the stool looked like the bottle's support and placed
@@ -511,18 +533,11 @@ def test_a_support_range_that_conflicts_with_the_box_gives_no_estimate():
     position is reported rather than a wrong one (the bench counts such detections)."""
     s = settings()
     c = s.robot.camera
-    face_d, edge, top = 2.3, 2.2, 0.75
-    u1, v_top = project(s, (c.x + face_d, 0.035, top + 0.26))
-    u2, _ = project(s, (c.x + face_d, -0.035, top + 0.26))
-    _, v_bot = project(s, (c.x + edge, 0.0, top))
-    det = Detection("bottle", 0.8, (u1, v_top, u2, v_bot), 40)
+    det = bottle_on_table(s, face_d=2.3, edge=2.2)
     stool = ((c.x + 1.2, -0.2), (c.x + 1.2, 0.2))
     assert localise(det, scan_of(s, [stool, WALL], n=720), Pose(), s) is None
     # the table's own edge under it (a solid counter) agrees with the box: placed
-    counter = ((c.x + edge, -1.0), (c.x + edge, 1.0))
-    obs = localise(det, scan_of(s, [counter, WALL], n=720), Pose(), s)
-    assert obs is not None and obs.range_source == "support"
-    assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15
+    placed_on_counter(s, det, face_d=2.3, edge=2.2)
 
 
 def test_a_support_range_far_off_the_width_range_gives_no_estimate_when_the_top_is_cut():
@@ -532,17 +547,10 @@ def test_a_support_range_far_off_the_width_range_gives_no_estimate_when_the_top_
     off, no position is reported."""
     s = settings()
     c = s.robot.camera
-    face_d, edge, top = 1.8, 1.7, 0.75
-    u1, _ = project(s, (c.x + face_d, 0.035, top + 0.26))
-    u2, _ = project(s, (c.x + face_d, -0.035, top + 0.26))
-    _, v_bot = project(s, (c.x + edge, 0.0, top))
-    det = Detection("bottle", 0.8, (u1, 0.0, u2, v_bot), 40)
+    det = bottle_on_table(s, face_d=1.8, edge=1.7, top_cut=True)
     cabinet = ((c.x + 2.9, -1.0), (c.x + 2.9, 1.0))
     assert localise(det, scan_of(s, [cabinet, WALL], n=720), Pose(), s) is None
-    counter = ((c.x + edge, -1.0), (c.x + edge, 1.0))
-    obs = localise(det, scan_of(s, [counter, WALL], n=720), Pose(), s)
-    assert obs is not None and obs.range_source == "support"
-    assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15
+    placed_on_counter(s, det, face_d=1.8, edge=1.7)
 
 
 def test_a_sliver_seen_past_a_door_jamb_is_less_sure_and_beyond_max_sigma_not_placed():
@@ -575,18 +583,11 @@ def test_a_couch_face_split_by_something_in_front_is_fitted_whole():
     past it."""
     s = settings()
     c = s.robot.camera
-    cx, cy, yaw, w, d = c.x + 2.8, 0.1, math.radians(40.0), 1.96, 0.9
-    cs, sn = math.cos(yaw), math.sin(yaw)
-    foot = [(cx + sx * w / 2 * cs - sy * d / 2 * sn, cy + sx * w / 2 * sn + sy * d / 2 * cs)
-            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
-    pix = [project(s, (x, y, z)) for x, y in foot for z in (0.0, 0.85)]
-    us, vs = [p[0] for p in pix], [p[1] for p in pix]
-    det = Detection("couch", 0.9, (min(us), min(vs), max(us), max(vs)), 57)
-    sides = [(foot[i], foot[(i + 1) % 4]) for i in range(4)]
+    cx, cy = c.x + 2.8, 0.1
+    foot, box = couch_footprint(s, cx, cy, math.radians(40.0))
+    det = Detection("couch", 0.9, box, 57)
     b = math.radians(2.0)
-    pole = [((c.x + 1.2 * math.cos(b) - 0.05, 1.2 * math.sin(b) - 0.12),
-             (c.x + 1.2 * math.cos(b) - 0.05, 1.2 * math.sin(b) + 0.12))]
-    obs = localise(det, scan_of(s, sides + pole + [WALL], n=360), Pose(), s)
-    assert obs.range_source == "lidar"
-    err = math.hypot(obs.position[0] - cx, obs.position[1] - cy)
-    assert err < 0.12 and err < obs.sigma
+    pole = ((c.x + 1.2 * math.cos(b) - 0.05, 1.2 * math.sin(b) - 0.12),
+            (c.x + 1.2 * math.cos(b) - 0.05, 1.2 * math.sin(b) + 0.12))
+    err, sigma = couch_error(s, det, foot, cx, cy, [pole])
+    assert err < 0.12 and err < sigma
