@@ -7,9 +7,12 @@ edges restricted to those that face the camera): the orientation whose two perpe
 camera-facing edge lines the returns hug best. The centre then lies half the object's
 extent behind each seen edge, the extents being the returns' own where they are longer
 than the size table's typical ones (object_sizes.py) and the typical ones otherwise (a
-face whose far end the box or an occluder cuts off). With one face seen, its length tells
-which side it is only when it is longer than the short side can be; otherwise fit_box
-returns None and the caller falls back on the size prior's mean half depth.
+face whose far end the box or an occluder cuts off). Which side is which is told only by
+a face longer than the short side can be (one of the two at a corner; a bed's 0.9-1.8 by
+2.0 m never tells); otherwise, and when the returns do not lie on the fitted edges or
+spread beyond the largest size (a corner into a wall, another thing in line), fit_box
+returns None and the caller falls back on the size prior's mean half depth. Returns off
+their neighbours' surface (a leg in front, a gap) are left out first.
 
 Points are 2-D, metres, in a frame whose origin is the camera.
 """

@@ -6,12 +6,13 @@ returns that are such posts (a short run of beams nearer than both of its neighb
 fit_legs picks the posts that can be one object's (no two farther apart than its
 footprint's diagonal, spanning the detection box's bearings as the corner posts of its
 silhouette do) and places the centre: the middle of the farthest-apart pair when that is a
-diagonal, or half the other side behind a pair that is a side. Three or four posts must
-make a right-angled corner of the object's size; two are ambiguous (a side, a diagonal,
-two things' legs), so the footprint their reading implies must span the box. The depth groups of
-localise.py treat a leg like a surface, so one chair's front legs join another chair's or
-the table's at the same depth, and a lone post counts for nothing below min_beams: with
-three or four of its legs hit, which is the common case from 1 to 4 m, this does better.
+diagonal, or half the other side behind or beside a pair that is a side. Three or four
+posts must make a right-angled corner of the object's size; two are ambiguous (a side, a
+diagonal, two things' legs), so the footprint their reading implies must span the box.
+The depth groups of localise.py treat a leg like a surface, so one chair's front legs join
+another chair's or the table's at the same depth, and a lone post counts for nothing
+below min_beams: with two to four of its legs hit, the common case from 1 to 4 m, this
+does better (bench_localisation.py).
 
 Points are 2-D, metres, in a frame whose origin is the camera and whose x axis is the
 detection box's bearing; bearings are relative to that axis (left positive).
