@@ -144,7 +144,9 @@ def test_see_through_object_uses_nearest_cluster():
     scan = scan_of(s, legs + [WALL], n=2000)
     obs = localise(det, scan, Pose(), s)
     assert obs.range_source == "lidar"
-    assert obs.position[0] == pytest.approx(c.x + d + half("chair"), abs=1e-6)
+    # two posts 0.4 m apart, filling the box, read as a side of the (square) chair: its
+    # centre is half that spacing behind the legs' axes (0.02 m behind the faces hit)
+    assert obs.position[0] == pytest.approx(c.x + d + 0.02 + 0.2, abs=0.01)
 
 
 def test_off_axis_with_lidar_return_and_offset_lidar():
@@ -182,6 +184,7 @@ def test_sigma_grows_with_range():
 def test_object_above_the_scan_plane_falls_back_to_box_height():
     """A tv (0.5 m tall, the table's typical height) standing on a table at 2.5 m."""
     s = settings()
+    s.perception.max_sigma = 10.0   # this test reads the fallback itself
     c = s.robot.camera
     rect = face((c.x + 2.5, 0.0), 0.8, 0.6, 1.1, math.pi)
     det = Detection("tv", 0.9, box_of(s, rect), 62)
@@ -196,6 +199,9 @@ def test_object_above_the_scan_plane_falls_back_to_box_height():
     assert obs.position[2] == pytest.approx(0.12 + r * 0.73 / 2.5, abs=1e-6)
     # the fallback is much less certain than a LiDAR range, and honest about it
     assert obs.sigma > 0.3
+    # less sure than perception.max_sigma, it is not reported at all
+    s.perception.max_sigma = 0.9 * obs.sigma
+    assert localise(det, scan_of(s, [WALL]), Pose(), s) is None
 
 
 def test_table_top_hiding_the_lower_part_does_not_range_too_far():
@@ -337,3 +343,251 @@ def test_world_position_is_the_robot_frame_position_moved_by_the_pose(x, y, th,
     # and the robot-frame position is the centre behind the face the LiDAR hit
     behind = (centre[0] + half("suitcase") * math.cos(b), centre[1] + half("suitcase") * math.sin(b))
     assert math.hypot(here.position[0] - behind[0], here.position[1] - behind[1]) < 5e-3
+
+
+def test_a_surface_seen_between_chair_legs_is_not_the_chair():
+    """A chair whose thin legs the beams miss, a cabinet face just behind it: the LiDAR
+    shows one wide run of adjacent returns, which no leg makes. Before, the chair was
+    ranged on the cabinet (0.4 m too far); now on its box (floor line and height)."""
+    s = settings()
+    c = s.robot.camera
+    d = 2.0
+    rect = face((c.x + d, 0.0), 0.45, 0.0, 0.88, math.pi)
+    det = Detection("chair", 0.8, box_of(s, rect), 56)
+    cabinet = ((c.x + 2.2, -0.6), (c.x + 2.2, 0.6))
+    obs = localise(det, scan_of(s, [cabinet, WALL], n=1440), Pose(), s)
+    assert obs.range_source in ("floor", "box")
+    assert obs.position[0] == pytest.approx(c.x + d + half("chair"), abs=0.1)
+
+
+def test_a_single_leg_off_the_box_middle_is_another_things():
+    """A chair 2.5 m away whose own legs the beams miss; a table leg 1.5 m away under
+    the box's left quarter. A legged object's legs stand at its corners (a pair spanning
+    the box, or one leg at its middle seen corner-on): the lone leg is not the chair's."""
+    s = settings()
+    c = s.robot.camera
+    d = 2.5
+    rect = face((c.x + d, 0.0), 0.5, 0.0, 0.9, math.pi)
+    det = Detection("chair", 0.8, box_of(s, rect), 56)
+    y = 1.5 * math.tan(math.atan2(0.15, d))
+    leg = ((c.x + 1.5, y - 0.02), (c.x + 1.5, y + 0.02))
+    obs = localise(det, scan_of(s, [leg, WALL], n=1440), Pose(), s)
+    assert obs.range_source in ("floor", "box")
+    assert obs.position[0] == pytest.approx(c.x + d + half("chair"), abs=0.15)
+    # the same leg at the box's middle may be the chair's nearest corner: it ranges it
+    leg_mid = ((c.x + 2.3, -0.02), (c.x + 2.3, 0.02))
+    obs = localise(det, scan_of(s, [leg_mid, WALL], n=1440), Pose(), s)
+    assert obs.range_source == "lidar"
+
+
+def test_camera_ranges_that_agree_are_fused_and_that_disagree_take_the_surer():
+    from runtime.perception.localise import _Estimate, _fuse_camera
+    floor, box = _Estimate(2.0, 0.4, "floor"), _Estimate(2.2, 0.2, "box")
+    f = _fuse_camera([floor, box])
+    # inverse-variance weights 1/0.16 and 1/0.04: (12.5 + 55) / 31.25
+    assert f.rng == pytest.approx(2.16, abs=1e-9)
+    assert f.sd == pytest.approx(math.sqrt(1.0 / 31.25), abs=1e-9)
+    assert f.sd < box.sd and f.source == "box"   # the better of the two names it
+    # far apart, the surer holds, and its sd carries the disagreement
+    far = _Estimate(3.5, 0.2, "box")
+    f = _fuse_camera([floor, far])
+    assert f.rng == 3.5 and f.source == "box"
+    assert f.sd == pytest.approx(math.hypot(0.2, 0.75), abs=1e-9)
+    assert _fuse_camera([far]) is far
+
+
+def test_object_on_a_support_with_its_top_above_the_image_is_placed_on_the_support():
+    """A tv on a stand close up: its top leaves the image, so neither the height prior
+    nor the support's top-edge range applies, and it got no estimate at all (65 of the
+    bench's 105 confirmed detections without one). The stand's front edge and the tallest
+    plausible tv above the image's top ray bound where it stands."""
+    s = settings()
+    c = s.robot.camera
+    edge, tv_face, stand_top, tv_h = 1.6, 1.85, 0.45, 0.55
+    centre = c.x + tv_face + 0.04                       # the tv is 0.08 m deep
+    u1, _ = project(s, (c.x + tv_face, 0.45, stand_top + tv_h))
+    u2, _ = project(s, (c.x + tv_face, -0.45, stand_top + tv_h))
+    _, v_bot = project(s, (c.x + edge, 0.0, stand_top))  # the stand's edge hides the rest
+    det = Detection("tv", 0.9, (u1, 0.0, u2, v_bot), 62)
+    stand = ((c.x + edge, -0.5), (c.x + edge, 0.5))
+    obs = localise(det, scan_of(s, [stand, WALL], n=1440), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert c.x + edge < obs.position[0] < c.x + edge + 1.0
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+    assert abs(obs.position[0] - centre) < 0.3
+
+
+def couch_footprint(s, cx, cy, yaw, w=1.96, d=0.9, h=0.85):
+    """A couch's footprint corners (robot frame) and its unclipped projected box."""
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    foot = [(cx + sx * w / 2 * cs - sy * d / 2 * sn, cy + sx * w / 2 * sn + sy * d / 2 * cs)
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    pix = [project(s, (x, y, z)) for x, y in foot for z in (0.0, h)]
+    us, vs = [p[0] for p in pix], [p[1] for p in pix]
+    return foot, (min(us), min(vs), max(us), max(vs))
+
+
+def couch_error(s, det, foot, cx, cy, extra=()):
+    """Planar error and sigma of the couch placed from the LiDAR on its footprint."""
+    sides = [(foot[i], foot[(i + 1) % 4]) for i in range(4)]
+    obs = localise(det, scan_of(s, sides + list(extra) + [WALL], n=360), Pose(), s)
+    assert obs.range_source == "lidar"
+    return math.hypot(obs.position[0] - cx, obs.position[1] - cy), obs.sigma
+
+
+def test_a_couch_seen_corner_on_is_centred_from_both_faces():
+    """Issue 14's couch: corner-on, the near face's lower-quartile depth plus the mean half
+    depth put the centre 0.2 m off here (0.2-0.6 m in the bench); the L of its two visible
+    faces places it."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy = c.x + 2.8, 0.1
+    foot, box = couch_footprint(s, cx, cy, math.radians(40.0))
+    det = Detection("couch", 0.9, box, 57)
+    err, sigma = couch_error(s, det, foot, cx, cy)
+    assert err < 0.12 and err < sigma
+
+
+def test_a_couch_cut_by_the_image_border_is_fitted_with_the_returns_past_it():
+    """Close up a couch runs out of the image: the box's middle is not its centre's
+    bearing. The LiDAR sees past the border, so the face's returns are followed there
+    (up to the footprint's diagonal) before the L is fitted."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy = c.x + 2.0, 0.9
+    foot, (u1, v1, u2, v2) = couch_footprint(s, cx, cy, math.radians(110.0))
+    assert u1 < 0 < u2 < s.hardware.camera.width    # the left part is out of the image
+    det = Detection("couch", 0.9, (0.0, v1, u2, v2), 57)
+    err, sigma = couch_error(s, det, foot, cx, cy)
+    assert err < 0.15 and err < sigma
+
+
+def test_a_box_narrower_than_the_beam_spacing_is_ranged_on_its_support():
+    """A bottle (7 cm) 3 m away spans about one beam: the window caught fewer than
+    min_beams returns, so the counter it stands on went unused and the box fallback read
+    it from its height and width alone."""
+    s = settings()
+    c = s.robot.camera
+    edge, top, face_d = 2.8, 0.9, 3.0
+    u1, v_top = project(s, (c.x + face_d, 0.035, top + 0.26))
+    u2, _ = project(s, (c.x + face_d, -0.035, top + 0.26))
+    _, v_bot = project(s, (c.x + edge, 0.0, top))
+    det = Detection("bottle", 0.8, (u1, v_top, u2, v_bot), 40)
+    counter = ((c.x + edge, -1.0), (c.x + edge, 1.0))
+    obs = localise(det, scan_of(s, [counter, WALL], n=360), Pose(), s)
+    assert obs.range_source == "support"
+    centre = c.x + face_d + half("bottle")
+    assert abs(obs.position[0] - centre) < 0.2 and abs(obs.position[0] - centre) < 2 * obs.sigma
+
+
+def test_a_chair_among_other_legs_is_placed_from_its_own_posts():
+    """Issue 14's dining chairs: seen corner-on, the chair's near leg alone is nearest and
+    its other posts stand at other depths, with another chair's legs in front; the depth
+    groups ranged the nearest leg plus a mean half depth. Three of its posts in a
+    right-angled corner of a chair's size place it."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy, yaw, side = c.x + 2.6, 0.0, math.radians(30.0), 0.5
+    h = 0.5 * side - 0.0375
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    legs = [(cx + cs * sx * h - sn * sy * h, cy + sn * sx * h + cs * sy * h)
+            for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+
+    def post(x, y, r=0.025):
+        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
+    segs = [sg for x, y in legs + [(c.x + 1.6, 0.12), (c.x + 1.7, -0.12)] for sg in post(x, y)]
+    corners = [(cx + cs * sx * side / 2 - sn * sy * side / 2,
+                cy + sn * sx * side / 2 + cs * sy * side / 2)
+               for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    pix = [project(s, (x, y, z)) for x, y in corners for z in (0.0, 0.88)]
+    us, vs = [p[0] for p in pix], [p[1] for p in pix]
+    det = Detection("chair", 0.8, (min(us), min(vs), max(us), max(vs)), 56)
+    obs = localise(det, scan_of(s, segs + [WALL], n=360), Pose(), s)
+    assert obs.range_source == "lidar"
+    assert math.hypot(obs.position[0] - cx, obs.position[1] - cy) < 0.1
+
+
+def bottle_on_table(s, face_d, edge, top=0.75, top_cut=False):
+    """The box of a bottle (7 cm, 0.26 m) whose face is face_d ahead on a table whose near
+    edge, edge ahead, hides its lower part; top_cut: the box starts at the image top."""
+    c = s.robot.camera
+    u1, v_top = project(s, (c.x + face_d, 0.035, top + 0.26))
+    u2, _ = project(s, (c.x + face_d, -0.035, top + 0.26))
+    _, v_bot = project(s, (c.x + edge, 0.0, top))
+    return Detection("bottle", 0.8, (u1, 0.0 if top_cut else v_top, u2, v_bot), 40)
+
+
+def placed_on_counter(s, det, face_d, edge):
+    """With a solid counter under it instead, the support agrees and places the bottle."""
+    c = s.robot.camera
+    counter = ((c.x + edge, -1.0), (c.x + edge, 1.0))
+    obs = localise(det, scan_of(s, [counter, WALL], n=720), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15
+
+
+def test_a_support_range_that_conflicts_with_the_box_gives_no_estimate():
+    """A bottle on a table the beams pass under (its legs elsewhere), a footstool 1.2 m
+    away below the line of sight: the stool looked like the bottle's support and placed
+    it 0.75 m short. The box's own range disagrees by more than twice its sigma: no
+    position is reported rather than a wrong one (the bench counts such detections)."""
+    s = settings()
+    c = s.robot.camera
+    det = bottle_on_table(s, face_d=2.3, edge=2.2)
+    stool = ((c.x + 1.2, -0.2), (c.x + 1.2, 0.2))
+    assert localise(det, scan_of(s, [stool, WALL], n=720), Pose(), s) is None
+    # the table's own edge under it (a solid counter) agrees with the box: placed
+    placed_on_counter(s, det, face_d=2.3, edge=2.2)
+
+
+def test_a_support_range_far_off_the_width_range_gives_no_estimate_when_the_top_is_cut():
+    """A bottle 1.8 m away on a table the beams pass under, its top above the image, a
+    cabinet 2.9 m away: placed on the cabinet it was 1.1 m too far (issue 14's doorway
+    tail). With the top cut the box's width is the only cross-check; three of its sigmas
+    off, no position is reported."""
+    s = settings()
+    c = s.robot.camera
+    det = bottle_on_table(s, face_d=1.8, edge=1.7, top_cut=True)
+    cabinet = ((c.x + 2.9, -1.0), (c.x + 2.9, 1.0))
+    assert localise(det, scan_of(s, [cabinet, WALL], n=720), Pose(), s) is None
+    placed_on_counter(s, det, face_d=1.8, edge=1.7)
+
+
+def test_a_sliver_seen_past_a_door_jamb_is_less_sure_and_beyond_max_sigma_not_placed():
+    """Issue 14's doorway tail: a couch 3.7 m away seen through a door, its visible part a
+    0.6 m sliver beside the jamb, was placed 1.1 m off with sigma 0.65 m: its centre may lie
+    up to half the unseen length toward the jamb. The sigma says so, and an estimate less
+    sure than perception.max_sigma is not reported."""
+    s = settings()
+    c = s.robot.camera
+    d = 3.6
+    # the couch's end face seen square-on right of a jamb 1.5 m away at the box's left edge
+    rect = face((c.x + d, -0.3), 0.6, 0.0, 0.85, math.pi)
+    det = Detection("couch", 0.9, box_of(s, rect), 57)
+    jamb = ((c.x + 1.5, 0.0), (c.x + 1.5, 0.6))
+    scan = scan_of(s, [rect[:2], jamb, WALL], n=1440)
+    open_view = scan_of(s, [rect[:2], WALL], n=1440)
+    hidden, clear = localise(det, scan, Pose(), s), localise(det, open_view, Pose(), s)
+    assert hidden is not None and clear is not None
+    # half of the 1.6 m unseen of a 2.2 m couch, as a uniform spread's sd, on top
+    extra = (2.2 - 0.6) / (2.0 * math.sqrt(3.0))
+    assert hidden.sigma == pytest.approx(math.hypot(clear.sigma, extra), rel=0.05)
+    s.perception.max_sigma = 0.5 * (clear.sigma + hidden.sigma)
+    assert localise(det, scan, Pose(), s) is None
+    assert localise(det, open_view, Pose(), s) is not None
+
+
+def test_a_couch_face_split_by_something_in_front_is_fitted_whole():
+    """A 0.24 m wide thing 1.2 m away in front of a corner-on couch splits its returns
+    into pieces too short to tell its sides (0.3 m off before); the face is followed
+    past it."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy = c.x + 2.8, 0.1
+    foot, box = couch_footprint(s, cx, cy, math.radians(40.0))
+    det = Detection("couch", 0.9, box, 57)
+    b = math.radians(2.0)
+    pole = ((c.x + 1.2 * math.cos(b) - 0.05, 1.2 * math.sin(b) - 0.12),
+            (c.x + 1.2 * math.cos(b) - 0.05, 1.2 * math.sin(b) + 0.12))
+    err, sigma = couch_error(s, det, foot, cx, cy, [pole])
+    assert err < 0.12 and err < sigma

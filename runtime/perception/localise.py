@@ -14,26 +14,42 @@ geometry at hand, best first:
    narrower or shorter than the object at that range means the object is farther, seen
    past these returns (door jambs, a counter end). Of the groups that span at least half
    the box the nearest wins (an occluder in front spans part of it; for legged things
-   any group); without one, the object's support (2.) before a partial occluder. The
+   any group, but not a wide run of adjacent returns, which no leg makes, nor a lone leg
+   off the box's middle: legs stand at the corners; first, though, a legged object is
+   placed from three or four of its own posts in a right-angled corner, legs.py); without
+   one, the object's support (2.) before a partial occluder. The
    near face is the group's lower quartile depth; the centre lies the prior's half depth
    behind it along the ray (the face's width tells which side is seen when the
-   footprint is long).
+   footprint is long). A long box (a couch, a bed) is placed from the L of its visible
+   faces instead when they tell which side is which (footprint.py), with the rest of
+   the face's surface: past something nearer in front, and past a box edge the image
+   border cuts (the LiDAR sees beyond the camera).
 2. A group under the object that the box's bottom clears (its support: a counter, a
    table, a nightstand) gives the support's edge height z_s = cam_z + r_s slope_bottom,
    since from a camera below the support top the visible part starts at that edge; the
-   object's top then stands at z_s + H and the top edge ray ranges it.
+   object's top then stands at z_s + H and the top edge ray ranges it. When the top
+   leaves the image (close up), the object stands between the support's edge and where
+   the tallest plausible one would meet the image's top ray: the middle of the two.
+   A support range more than twice the box's sigma off the box's own range (3./4.) is a
+   conflict (the surface hit may be background or something low in front): no estimate;
+   with the top cut off, so is one three width-range sigmas off the box width's range.
 3. The box's bottom edge on the floor, when the bottom is below the horizon and not cut
    by the image border: range = cam_z / -slope_bottom to the near bottom edge, plus the
    half depth.
 4. The box height and the typical height (d = H / (slope_top - slope_bottom)); when the
    bottom may be hidden (above the horizon: on furniture, behind its edge) this is an
    upper bound and the box width with the typical width bounds it from the other side.
+   3. and 4. err independently: when both exist and agree they are fused by inverse
+   variance, else the surer holds, less surely.
 
 Uncertainty (one sigma, metres) adds the terms of what the estimate relied on: LiDAR noise
 (perception.sigma_range_frac per metre) and the segment's spread, the box edges' noise
 (perception.sigma_box_edge_frac of the box size, through the range's sensitivity to that
-edge), the size prior's spread, the half depth's spread, and the bearing's lateral error
-(sigma_bearing_deg, growing by sigma_bearing_edge_deg at the image edge).
+edge), the size prior's spread, the half depth's spread, the bearing's lateral error
+(sigma_bearing_deg, growing by sigma_bearing_edge_deg at the image edge), and for a sliver
+(a box narrower than the object's longest side with one side cut or hidden) where along
+the unseen part the centre may lie. An estimate less sure than perception.max_sigma is
+not reported.
 """
 from __future__ import annotations
 
@@ -44,6 +60,8 @@ from typing import Any, List, Optional, Tuple
 import numpy as np
 
 from runtime.perception.camera import CameraModel
+from runtime.perception.footprint import fit_box
+from runtime.perception.legs import fit_legs, leg_points
 from runtime.perception.object_sizes import SIZES, Prior, prior
 from runtime.types import Detection, ObjectObservation, Pose, Scan, wrap_angle
 
@@ -53,15 +71,22 @@ log = logging.getLogger(__name__)
 _VERTICAL_SLACK = 0.03       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
+_ON_SUPPORT_SD_M = 0.05       # where on its support an object stands, beyond the bounds
+_LONG_M = 1.0                 # footprints this long are fitted from their faces (footprint.py)
+_CONFLICT_SD = 2.0            # a support range this many box sigmas off the box's: conflict
+_CONFLICT_WIDTH_SD = 3.0      # ... or this many width sigmas off the width's (top cut off)
+_LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no leg
 
 
 class _Estimate:
     """One range hypothesis: the centre's range, its sigma and where it came from."""
 
-    __slots__ = ("rng", "sd", "source")
+    __slots__ = ("rng", "sd", "source", "shift")
 
-    def __init__(self, rng: float, sd: float, source: str) -> None:
+    def __init__(self, rng: float, sd: float, source: str,
+                 shift: Optional[float] = None) -> None:
         self.rng, self.sd, self.source = rng, sd, source
+        self.shift = shift   # the centre's bearing relative to the box's, when it differs
 
 
 class Localiser:
@@ -100,8 +125,30 @@ class Localiser:
                 log.debug("localise %s: no LiDAR return fits and no box range",
                           detection.label)
                 return None
-            est = min(cam_only, key=lambda e: e.sd)
+            est = _fuse_camera(cam_only)
+        elif cam_only and est.source == "support":
+            # An object on furniture ranged from a support: the LiDAR's surface under the
+            # box may be background (the real support a table on legs it does not hit)
+            # or something low in front. When the box's own range disagrees by more than
+            # twice its sigma the cues conflict, and no position is better than a wrong one.
+            cam_est = _fuse_camera(cam_only)
+            if abs(est.rng - cam_est.rng) > _CONFLICT_SD * cam_est.sd:
+                log.debug("localise %s: support range %.2f m and box range %.2f +- %.2f m "
+                          "conflict", detection.label, est.rng, cam_est.rng, cam_est.sd)
+                return None
+        elif est.source == "support":
+            # the top cut off, the box's width is the only other cue (loose: detector
+            # boxes pad small things), so only a gross disagreement counts
+            w = self._width_range(box, pr)
+            if w is not None and \
+                    abs(est.rng - (w[0] + pr.half_depth)) > _CONFLICT_WIDTH_SD * w[1]:
+                log.debug("localise %s: support range %.2f m and width range %.2f m "
+                          "conflict", detection.label, est.rng, w[0] + pr.half_depth)
+                return None
         rng = est.rng
+        box_bearing = bearing
+        if est.shift is not None:
+            bearing = wrap_angle(bearing + est.shift)
         if not math.isfinite(rng) or rng <= 0.0:
             return None
         if rng > cam.max_range + pr.half_depth:
@@ -116,7 +163,22 @@ class Localiser:
         sigma_r = self.p.sigma_range_frac * rng + est.sd
         bearing_sd = math.radians(self.p.sigma_bearing_deg
                                   + self.p.sigma_bearing_edge_deg * cam.off_centre(uc))
-        sigma = max(self.p.sigma_min, math.hypot(sigma_r, rng * bearing_sd))
+        # A sliver of the object (a box narrower than its longest side, a side cut by the
+        # image border or hidden by something nearer, e.g. a door jamb) placed at the
+        # box's middle: its centre may lie up to half the missing length toward a hidden
+        # side. (A centre fitted to the returns, est.shift, accounts for it already.)
+        lateral = 0.0
+        if pr.known and pr.length > 0.0 and scan is not None and est.shift is None:
+            face = max(rng - pr.half_depth, 0.05)
+            visible = box.angular_width * face
+            if visible < pr.length and self._hidden_side(scan, box, box_bearing, face):
+                lateral = (pr.length - visible) / (2.0 * math.sqrt(3.0))
+        sigma = max(self.p.sigma_min,
+                    math.sqrt(sigma_r ** 2 + (rng * bearing_sd) ** 2 + lateral ** 2))
+        if sigma > self.p.max_sigma:
+            log.debug("localise %s: sigma %.2f m exceeds perception.max_sigma %.2f m",
+                      detection.label, sigma, self.p.max_sigma)
+            return None
         return ObjectObservation(
             label=detection.label, score=float(detection.score),
             position=(float(wx), float(wy), float(pz)), sigma=float(sigma),
@@ -167,20 +229,18 @@ class Localiser:
 
     def _lidar_estimate(self, scan: Scan, box: "_Box", bearing: float, pr: Prior,
                         cam_only: List[_Estimate]) -> Optional[_Estimate]:
-        cam = self.camera
-        valid = scan.valid
-        if not np.any(valid):
+        if not np.any(scan.valid):
             return None
-        ang = np.asarray(scan.angles, dtype=np.float64)[valid] + self.lidar_yaw
-        r = np.asarray(scan.ranges, dtype=np.float64)[valid]
-        dx = self.lidar_x + r * np.cos(ang) - cam.x
-        dy = self.lidar_y + r * np.sin(ang) - cam.y
-        dist = np.hypot(dx, dy)
-        rel = np.arctan2(dy, dx) - bearing
-        rel = (rel + math.pi) % (2.0 * math.pi) - math.pi
+        rel, dist = self._returns(scan, bearing)
         inside = (rel >= box.rel_right) & (rel <= box.rel_left) & (dist > 1e-6)
         if np.count_nonzero(inside) < self.p.min_beams:
-            return None
+            # a box narrower than the beams' spacing (a bottle 3 m away) catches one
+            # return or none: what it stands on reaches past it, so look a beam further
+            wide = max(box.rel_left, 1.5 * box.beam_step)
+            inside = (rel >= min(box.rel_right, -1.5 * box.beam_step)) & (rel <= wide) & \
+                (dist > 1e-6)
+            if np.count_nonzero(inside) < self.p.min_beams:
+                return None
         order = np.argsort(rel[inside])
         side = rel[inside][order]
         depth = (dist[inside] * np.cos(rel[inside]))[order]
@@ -189,6 +249,10 @@ class Localiser:
         bound = math.inf
         for e in cam_only:
             bound = min(bound, e.rng - pr.half_depth + 2.5 * e.sd + 0.1)
+        if pr.shape == "legs":
+            found = self._legs_estimate(rel, dist, box, pr, bound)
+            if found is not None:
+                return found
         groups = self._depth_groups(depth, side, box.beam_step, pr.shape != "legs")
         nearest = float(depth.min())
         box_ang = box.rel_left - box.rel_right
@@ -202,11 +266,18 @@ class Localiser:
             face = float(np.percentile(seg, 25))
             where = self._vertical(face, box)
             if where == "under":
-                supports.append(face)
+                # the support's edge under the object: its returns at the box's middle
+                # (seen obliquely its corner, nearer, is not where the object stands)
+                mid = np.abs(side[idx] - 0.5 * (box.rel_left + box.rel_right)) \
+                    <= 0.25 * (box.rel_left - box.rel_right) + 0.5 * box.beam_step
+                supports.append(float(np.median(seg[mid])) if np.any(mid) else face)
                 continue
             if where != "cut" or face > bound:
                 continue
             ext = float(side[idx].max() - side[idx].min()) + box.beam_step
+            if pr.shape == "legs" and _longest_run(np.sort(side[idx]), box.beam_step) \
+                    * face > _LEG_RUN_M:
+                continue   # a solid surface (a wall seen between the legs), not legs
             if ext * face > 1.25 * pr.width_max + 0.1:
                 continue   # wider than the object can be: a wall, a big piece of furniture
             # Nothing in front of the nearest returns can hide the object there, so its
@@ -220,6 +291,13 @@ class Localiser:
                         span * face < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
                     continue
             cover = min(1.0, ext / max(box_ang, 1e-6))
+            if pr.shape == "legs" and cover < 0.5 and not cut_sides:
+                # A legged thing's legs stand at its corners: the nearest pair spans the
+                # box, or seen corner-on the nearest leg stands at the box's middle. One
+                # leg elsewhere in the box is another thing's (a table's, a chair's).
+                mid = 0.5 * (box.rel_left + box.rel_right)
+                if abs(float(np.mean(side[idx])) - mid) > box_ang / 6.0:
+                    continue
             cands.append((cover, face, idx))
         # the object's returns span most of its (visible-part) box; an occluder in front
         # covers part of it; of the groups that span it, the nearest (a chair or a table
@@ -229,9 +307,10 @@ class Localiser:
         if not main and supports:
             # the object stands on the farthest of them that agrees (what is nearer is
             # furniture in front of its support, e.g. a coffee table before a tv stand)
+            # and whose range the camera-only ranges (upper bounds) do not rule out
             for face in sorted(supports, reverse=True):
                 found = self._support_estimate(face, box, pr)
-                if found is not None:
+                if found is not None and found.rng - pr.half_depth <= bound:
                     return found
         if cands:
             floor = [e for e in cam_only if e.source == "floor"]
@@ -251,12 +330,118 @@ class Localiser:
             near_edge = (dist < face - self.p.cluster_gap) & (
                 ((rel > box.rel_left) & (rel <= box.rel_left + 3.0 * box.beam_step)) |
                 ((rel < box.rel_right) & (rel >= box.rel_right - 3.0 * box.beam_step)))
+            size = SIZES.get(pr.label)
+            if size is not None and size.shape == "box" and \
+                    max(size.hi[0], size.hi[1]) >= _LONG_M:
+                pts = np.column_stack((seg, seg * np.tan(side[idx])))
+                dims = ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1]))
+                fit = None
+                # followed up to the footprint's diagonal the surface may run on into a
+                # wall or the next piece of furniture: then up to its length only
+                for reach in (math.hypot(size.hi[0], size.hi[1]) + 0.1,
+                              max(size.hi[0], size.hi[1]) + 0.05):
+                    fit = fit_box(self._whole_face(pts, rel, dist, box, reach), dims)
+                    if fit is not None:
+                        break
+                if fit is not None:
+                    mad = float(np.median(np.abs(seg - np.median(seg)))) * 1.4826
+                    return _Estimate(math.hypot(fit.x, fit.y), math.hypot(mad, fit.sd),
+                                     "lidar", math.atan2(fit.y, fit.x))
             centre, half_sd = self._centre_from_face(face, (cover * box_ang) * face, box,
                                                      np.sort(side[idx]), pr,
                                                      bool(np.any(near_edge)))
             mad = float(np.median(np.abs(seg - np.median(seg)))) * 1.4826
             return _Estimate(centre, math.hypot(mad, half_sd), "lidar")
         return None
+
+    def _whole_face(self, pts: np.ndarray, rel: np.ndarray, dist: np.ndarray,
+                    box: "_Box", reach: float) -> np.ndarray:
+        """The face's returns with the rest of its surface: past something nearer in
+        front (an occluder splits a face into pieces), and past a box edge cut by the
+        image border (the LiDAR sees beyond the camera). The surface continues while each
+        next return is within a few beams' spacing of the last, up to `reach` metres from
+        the face's other end; a nearer return is skipped, a farther jump ends it, and so
+        does an uncut box edge."""
+        ang = np.arctan2(pts[:, 1], pts[:, 0])
+        order = np.argsort(rel)
+        r_s, d_s = rel[order], dist[order]
+        step = box.beam_step
+        extra = []
+        for sign, cut, edge in ((1.0, box.left_cut, box.rel_left),
+                                (-1.0, box.right_cut, box.rel_right)):
+            i_end = int(np.argmax(ang * sign))
+            last = pts[i_end]
+            other = pts[int(np.argmin(ang * sign))]
+            pos = int(np.searchsorted(r_s, float(ang[i_end]) + 0.5 * step * sign))
+            for j in (range(pos, r_s.size) if sign > 0 else range(pos - 1, -1, -1)):
+                a, d = float(r_s[j]), float(d_s[j])
+                if not cut and (a - edge) * sign > step:
+                    break                      # the object's own edge in the image
+                p = np.array([d * math.cos(a), d * math.sin(a)])
+                lr = float(np.hypot(*last))
+                if d < lr - self.p.cluster_gap:
+                    continue                   # something in front
+                if float(np.hypot(*(p - last))) > max(0.15, 3.0 * step * d) * \
+                        (1.0 + abs(a - math.atan2(last[1], last[0])) / step / 3.0) or \
+                        float(np.hypot(*(p - other))) > reach:
+                    break
+                extra.append(p)
+                last = p
+        return np.vstack([pts] + [np.array(extra)]) if extra else pts
+
+    def _legs_estimate(self, rel: np.ndarray, dist: np.ndarray, box: "_Box", pr: Prior,
+                       bound: float) -> Optional[_Estimate]:
+        """A legged object placed from the posts among the returns in its box (legs.py);
+        None when they do not show one footprint's corners."""
+        size = SIZES.get(pr.label)
+        if size is None:
+            return None
+        step = box.beam_step
+        win = (rel >= box.rel_right - 0.5 * step) & (rel <= box.rel_left + 0.5 * step)
+        if np.count_nonzero(win) < 2:
+            return None
+        # what lies behind the posts is what shows them thin: all returns find them
+        far = bound + math.hypot(size.hi[0], size.hi[1])
+        posts = [q for q in leg_points(rel[win], dist[win], step) if math.hypot(*q) <= far]
+        fit = fit_legs(posts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])),
+                       box.rel_right, box.rel_left, step)
+        if fit is None:
+            return None
+        rng = math.hypot(fit.x, fit.y)
+        near = rng - pr.half_depth
+        if near > bound:
+            return None   # farther than the box allows: another thing's legs
+        # nothing at the scan plane in front of these posts hides the object there, so
+        # a box far shorter than it would be at their range says they are another's
+        span = box.slope_top - box.slope_bot
+        if not (box.top_cut or box.bottom_cut) and \
+                span * near < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
+            return None
+        return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
+
+    def _returns(self, scan: Scan, bearing: float) -> Tuple[np.ndarray, np.ndarray]:
+        """The valid returns seen from the camera: bearing relative to `bearing` (left
+        positive, wrapped) and planar distance."""
+        cam = self.camera
+        valid = scan.valid
+        ang = np.asarray(scan.angles, dtype=np.float64)[valid] + self.lidar_yaw
+        r = np.asarray(scan.ranges, dtype=np.float64)[valid]
+        dx = self.lidar_x + r * np.cos(ang) - cam.x
+        dy = self.lidar_y + r * np.sin(ang) - cam.y
+        rel = (np.arctan2(dy, dx) - bearing + math.pi) % (2.0 * math.pi) - math.pi
+        return rel, np.hypot(dx, dy)
+
+    def _hidden_side(self, scan: Scan, box: "_Box", bearing: float, face: float) -> bool:
+        """Whether a box edge is cut by the image border or has a LiDAR return nearer
+        than the face just past it (on one side or both: seen through a gap)."""
+        rel, dist = self._returns(scan, bearing)
+        near = dist < face - self.p.cluster_gap
+        reach = 3.0 * box.beam_step
+        left = box.left_cut or bool(np.any(
+            near & (rel > box.rel_left) & (rel <= box.rel_left + reach)))
+        right = box.right_cut or bool(np.any(
+            near & (rel < box.rel_right) & (rel >= box.rel_right - reach)))
+        return left or right
 
     def _depth_groups(self, depth: np.ndarray, side: np.ndarray, step: float,
                       contiguous: bool) -> List[np.ndarray]:
@@ -310,16 +495,59 @@ class Localiser:
     def _support_estimate(self, support: float, box: "_Box", pr: Prior
                           ) -> Optional[_Estimate]:
         """Range of an object standing on what the LiDAR hit at `support` (2.)."""
-        if box.top_cut or box.slope_top <= 1e-4 or box.slope_bot <= 0.0:
+        if box.slope_top <= 1e-4 or box.slope_bot <= 0.0:
             return None
         cam = self.camera
         z_s = cam.z + support * box.slope_bot
+        if box.top_cut:
+            # Close up the top leaves the image: the object stands somewhere on the support
+            # behind its front edge (where on it, a prior), and its top, above the image's
+            # top ray, bounds how far: (z_s + H_max - cam_z) / slope_top.
+            h_max = pr.height * (1.0 + 2.0 * pr.height_rel_sd)
+            far = max(support, (z_s + h_max - cam.z) / box.slope_top)
+            near = 0.5 * (support + far)
+            s = SIZES.get(pr.label)
+            behind = 0.5 * min(s.lo[0], s.lo[1]) if s is not None and s.shape == "box" \
+                else pr.half_depth
+            # anywhere between the two, about evenly: sd = span / sqrt(12)
+            return _Estimate(near + min(behind, pr.half_depth),
+                             math.hypot(0.29 * (far - support) + _ON_SUPPORT_SD_M,
+                                        support * box.dslope_bot), "support")
         near = (z_s + pr.height - cam.z) / box.slope_top
         if not support - 0.1 <= near <= support + 1.2:
             return None
         sd_z = math.hypot(support * box.dslope_bot, pr.height * pr.height_rel_sd)
         sd = math.hypot(sd_z / box.slope_top, near * box.dslope_top / box.slope_top)
         return _Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd), "support")
+
+
+def _fuse_camera(cam_only: List[_Estimate]) -> _Estimate:
+    """One range from the camera-only estimates (the floor line, the height prior). They
+    err independently (bottom edge against box span and size), so when they agree their
+    inverse-variance mean is better than either; when they do not, the surer one, with
+    the disagreement in its sd (taking the nearer, as occlusion only moves both farther,
+    was worse under harsh box noise: the floor line at range is the noisier)."""
+    if len(cam_only) == 1:
+        return cam_only[0]
+    a, b = sorted(cam_only, key=lambda e: e.rng)[:2]
+    gap = b.rng - a.rng
+    if gap <= 2.0 * math.hypot(a.sd, b.sd):
+        wa, wb = 1.0 / (a.sd * a.sd), 1.0 / (b.sd * b.sd)
+        rng = (wa * a.rng + wb * b.rng) / (wa + wb)
+        return _Estimate(rng, math.sqrt(1.0 / (wa + wb)),
+                         a.source if wa >= wb else b.source)
+    best = min(a, b, key=lambda e: e.sd)
+    return _Estimate(best.rng, math.hypot(best.sd, 0.5 * gap), best.source)
+
+
+def _longest_run(sides: np.ndarray, step: float) -> float:
+    """Angular width of the widest run of adjacent beams among sorted bearings."""
+    if sides.size == 0:
+        return 0.0
+    breaks = np.flatnonzero(np.diff(sides) > 1.5 * step)
+    starts = np.concatenate(([0], breaks + 1))
+    ends = np.concatenate((breaks, [sides.size - 1]))
+    return float(np.max(sides[ends] - sides[starts])) + step
 
 
 class _Box:
