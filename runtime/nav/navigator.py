@@ -88,6 +88,7 @@ class Navigator:
         # cannot be confirmed from where the robot can stand must not hold it forever)
         self.parked: Dict[int, int] = {}
         self.events: List[Dict[str, Any]] = []        # for the trace (the episode drains)
+        self.unparked_all = False
         self._goal_mark: Tuple[int, int] = (-1, -1)   # (hypothesis id, hits) being pursued
         self._goal_mark_steps = 0
 
@@ -385,6 +386,19 @@ class Navigator:
             self.explorer.blacklist = []
             new = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
                                        ctx.prior_at, self.nav.forward_step, ctx.turns())
+        if new is None and self.parked and not self.unparked_all:
+            self.unparked_all = True   # once: a sighting that fails again ends it
+            # nothing left to explore: the sightings set aside are all that is left
+            for hid in list(self.parked):
+                self.events.append({"kind": "unpark", "hypothesis": hid,
+                                    "reason": "nothing left to explore"})
+            self.parked.clear()
+            self._goal_mark = (-1, -1)
+            h = self.active_hypothesis()
+            if h is not None:
+                d = self._goal_decision(ctx, h)
+                if d is not None:
+                    return d
         if new is None:
             self.state = GIVE_UP
             return Decision(GIVE_UP, "nothing left to explore: no reachable %s"
