@@ -105,12 +105,19 @@ def _symbolic_with(nodes, settings):
     return sym
 
 
-def test_unreachable_anchor_is_not_chosen():
-    s = Settings()
+def _box_room_grid(s):
+    """The map a robot at (1, 1) of a 4 x 3 m room builds from four scans (map frame = its
+    start: the room spans x -1..3, y -1..2)."""
     g = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
     mount = PoseTracker(s).mount
     for _ in range(4):
         g.integrate_scan(box_scan(Pose(1.0, 1.0, 0.0).compose(mount)), Pose().compose(mount))
+    return g
+
+
+def test_unreachable_anchor_is_not_chosen():
+    s = Settings()
+    g = _box_room_grid(s)
     # map frame = the robot at (1, 1) in a 4 x 3 m room: the room spans x -1..3, y -1..2
     kg_labels = ("bed", "chair", "couch", "dining table", "bench")
     sym = _symbolic_with([], s)
@@ -250,10 +257,7 @@ def test_a_sighting_that_cannot_be_confirmed_is_parked_not_chased_in_a_loop():
     from runtime.nav import navigator as nv
     from runtime.nav.exploration import Explorer
     s = Settings()
-    g = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
-    mount = PoseTracker(s).mount
-    for _ in range(4):
-        g.integrate_scan(box_scan(Pose(1.0, 1.0, 0.0).compose(mount)), Pose().compose(mount))
+    g = _box_room_grid(s)
     cam = s.robot.camera
     mem = TargetMemory("laptop", math.radians(62), math.radians(48), cam.z, 4.0)
     # seen once, on a table top 0.3 m ahead (too close and too high to frame from here)

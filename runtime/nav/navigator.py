@@ -256,14 +256,19 @@ class Navigator:
         if cell is None:
             self.park(h, "no reachable cell within %.1f m of the sighting" % hi)
             return None
+        return self._approach(ctx, h, cell, "goal sighted once (conf %.2f, sigma %.2f m) "
+                              "%.2f m away: go to a view %.1f-%.1f m from it"
+                              % (h.confidence, h.sigma, d, lo, hi))
+
+    def _approach(self, ctx: Any, h: Hypothesis, cell: Tuple[int, int],
+                  reason: str) -> Decision:
+        """Drive to `cell` for hypothesis h (the approach keeps its goal while h lives)."""
         if self.state != APPROACH:
             self._new_goal()
         self.state = APPROACH
         self.relay = None
         self.explore_goal = None
-        return Decision(APPROACH, "goal sighted once (conf %.2f, sigma %.2f m) %.2f m away: "
-                        "go to a view %.1f-%.1f m from it" % (h.confidence, h.sigma, d, lo, hi),
-                        cell, ctx.grid.cell_to_world(*cell), face_xy=h.xy,
+        return Decision(APPROACH, reason, cell, ctx.grid.cell_to_world(*cell), face_xy=h.xy,
                         target=self.memory.goal)
 
     def _face_tolerance(self) -> float:
@@ -331,15 +336,9 @@ class Navigator:
             if n >= 3:
                 self.memory.forget(h.id)
             return None
-        if self.state != APPROACH:
-            self._new_goal()
-        self.state = APPROACH
-        self.relay = None
-        self.explore_goal = None
-        return Decision(APPROACH, "goal seen (%d hits, conf %.2f, sigma %.2f m) %.2f m away: "
-                        "approach to <= %.2f m" % (h.hits, h.confidence, h.sigma, v.distance, r),
-                        cell, ctx.grid.cell_to_world(*cell), face_xy=h.xy,
-                        target=self.memory.goal)
+        return self._approach(ctx, h, cell, "goal seen (%d hits, conf %.2f, sigma %.2f m) "
+                              "%.2f m away: approach to <= %.2f m"
+                              % (h.hits, h.confidence, h.sigma, v.distance, r))
 
     def _explore(self, ctx: Any) -> Decision:
         pose = ctx.pose
