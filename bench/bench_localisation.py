@@ -138,7 +138,7 @@ def localisation(seeds, presets, n_poses, log, n_worst: int = 0) -> Dict[str, di
                     robot_room = scene.room_at(p.x, p.y)
                     obs = []
                     for d in dets:
-                        o = loc.localise(d, scan, p, stamp)
+                        o = loc.localise(d, scan, p, stamp, others=dets)
                         if o is not None:
                             obs.append(o)
                         i = owner_of(d, objs, cands)
@@ -244,7 +244,7 @@ def approaches(seeds, presets, per_scene, log) -> Dict[str, dict]:
                     stamp += 0.5
                     scan = world.lidar_scan(stamp)
                     dets = accept_detections(world.detections(stamp), s.perception)
-                    obs = [o for o in (loc.localise(d, scan, pose, stamp) for d in dets)
+                    obs = [o for o in (loc.localise(d, scan, pose, stamp, others=dets) for d in dets)
                            if o is not None]
                     graph.update(obs, stamp, view_for_frame(s, pose, scan=scan))
                     conf = _target_conf(graph, ob)

@@ -591,3 +591,32 @@ def test_a_couch_face_split_by_something_in_front_is_fitted_whole():
             (c.x + 1.2 * math.cos(b) - 0.05, 1.2 * math.sin(b) + 0.12))
     err, sigma = couch_error(s, det, foot, cx, cy, [pole])
     assert err < 0.12 and err < sigma
+
+
+def test_a_floor_thing_boxed_below_a_small_object_is_not_its_support():
+    """Issue 14's last doorway case: a cup on a desk 3.5 m away (the beams pass under the
+    desk), a backpack 2.1 m away below the line of sight. The LiDAR's surface under the
+    cup was the backpack's, so the cup was placed on it, 1.1 m short with sigma 0.15.
+    The frame's backpack detection, boxed wholly below the cup with its floor line at that
+    surface, says what was hit: the backpack does not carry the cup."""
+    s = settings()
+    c = s.robot.camera
+    cup_d, desk_top = 3.5, 0.75
+    u1, v_top = project(s, (c.x + cup_d, 0.04, desk_top + 0.10))
+    u2, v_bot = project(s, (c.x + cup_d, -0.04, desk_top))
+    cup = Detection("cup", 0.6, (u1, v_top, u2, v_bot), 41)
+    bag_d = 2.1
+    bag_rect = face((c.x + bag_d, 0.0), 0.32, 0.0, 0.45, math.pi)
+    bag = Detection("backpack", 0.8, box_of(s, bag_rect), 24)
+    scan = scan_of(s, [((c.x + bag_d, -0.16), (c.x + bag_d, 0.16)), WALL], n=360)
+    centre = c.x + cup_d + half("cup")
+    alone = localise(cup, scan, Pose(), s)
+    assert alone is not None and alone.range_source == "support"
+    assert centre - alone.position[0] > 0.8   # the failure: placed on the backpack
+    obs = localise(cup, scan, Pose(), s, others=[bag, cup])
+    assert obs is None or (obs.range_source != "support" and
+                           abs(obs.position[0] - centre) < 2.0 * obs.sigma)
+    # the backpack is not above the cup: a floor thing beside it changes nothing
+    beside = Detection("backpack", 0.8, (u2 + 40.0, v_bot + 10.0, u2 + 60.0, v_bot + 30.0), 24)
+    same = localise(cup, scan, Pose(), s, others=[beside])
+    assert same is not None and same.position == alone.position

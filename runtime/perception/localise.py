@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any, List, Optional, Tuple
+from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -76,6 +76,8 @@ _LONG_M = 1.0                 # footprints this long are fitted from their faces
 _CONFLICT_SD = 2.0            # a support range this many box sigmas off the box's: conflict
 _CONFLICT_WIDTH_SD = 3.0      # ... or this many width sigmas off the width's (top cut off)
 _LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no leg
+_BELOW_PX = 3.0               # a box whose top is this far below another's bottom: not its support
+_FLOOR_MATCH_M = 0.3          # ... when its floor line is within this of the support's range
 
 
 class _Estimate:
@@ -103,9 +105,13 @@ class Localiser:
         self.p = settings.perception
 
     def localise(self, detection: Detection, scan: Optional[Scan], robot_pose: Pose,
-                 stamp: Optional[float] = None) -> Optional[ObjectObservation]:
+                 stamp: Optional[float] = None,
+                 others: Sequence[Detection] = ()) -> Optional[ObjectObservation]:
         """The detection's world position (the object's centre) with its uncertainty, or
-        None when it cannot be placed (no usable range, or beyond camera.max_range)."""
+        None when it cannot be placed (no usable range, or beyond camera.max_range).
+        `others` are the frame's other detections: a floor-standing one boxed below this
+        box, whose floor line meets the LiDAR surface under it, is what the LiDAR hit
+        there, not this object's support (a cup above a backpack, on a desk behind it)."""
         x1, y1, x2, y2 = _check_box(detection)
         cam = self.camera
         uc, vc = 0.5 * (x1 + x2), 0.5 * (y1 + y2)
@@ -119,7 +125,8 @@ class Localiser:
         cam_only = self._camera_estimates(box, pr)
         est = None
         if scan is not None:
-            est = self._lidar_estimate(scan, box, bearing, pr, cam_only)
+            below = self._floor_things_below(box, others, detection)
+            est = self._lidar_estimate(scan, box, bearing, pr, cam_only, below)
         if est is None:
             if not self.p.box_fallback or not cam_only:
                 log.debug("localise %s: no LiDAR return fits and no box range",
@@ -227,8 +234,34 @@ class Localiser:
 
     # --- range from the LiDAR -----------------------------------------------------------
 
+    def _floor_things_below(self, box: "_Box", others: Sequence[Detection],
+                            detection: Detection) -> List[float]:
+        """Floor-line ranges of the other detections of floor-standing things whose box
+        spans this box's middle column and whose top lies below this box's bottom: an
+        object stands on its support's top, which the camera (below it) sees as the
+        edge where the object's box starts, so a thing boxed wholly lower, with a gap
+        between, does not carry it."""
+        out: List[float] = []
+        cam = self.camera
+        uc = 0.5 * (box.x1 + box.x2)
+        for o in others:
+            if o is detection:
+                continue
+            try:
+                ox1, oy1, ox2, oy2 = _check_box(o)
+            except ValueError:
+                continue
+            if prior(o.label).mount != "floor" or not ox1 <= uc <= ox2 or \
+                    oy1 < box.y2 + _BELOW_PX or oy2 >= cam.height - _EDGE_PX:
+                continue
+            slope = cam.slope(0.5 * (ox1 + ox2), oy2)
+            if slope < -1e-4:
+                out.append(cam.z / -slope)
+        return out
+
     def _lidar_estimate(self, scan: Scan, box: "_Box", bearing: float, pr: Prior,
-                        cam_only: List[_Estimate]) -> Optional[_Estimate]:
+                        cam_only: List[_Estimate], below: Sequence[float] = ()
+                        ) -> Optional[_Estimate]:
         if not np.any(scan.valid):
             return None
         rel, dist = self._returns(scan, bearing)
@@ -270,7 +303,10 @@ class Localiser:
                 # (seen obliquely its corner, nearer, is not where the object stands)
                 mid = np.abs(side[idx] - 0.5 * (box.rel_left + box.rel_right)) \
                     <= 0.25 * (box.rel_left - box.rel_right) + 0.5 * box.beam_step
-                supports.append(float(np.median(seg[mid])) if np.any(mid) else face)
+                at = float(np.median(seg[mid])) if np.any(mid) else face
+                # a detected floor thing below the box, at this range: what was hit
+                if not any(abs(at - r) <= _FLOOR_MATCH_M + 0.1 * r for r in below):
+                    supports.append(at)
                 continue
             if where != "cut" or face > bound:
                 continue
@@ -556,6 +592,7 @@ class _Box:
     def __init__(self, cam: CameraModel, x1: float, y1: float, x2: float, y2: float,
                  bearing: float, edge_frac: float) -> None:
         uc, vc = 0.5 * (x1 + x2), 0.5 * (y1 + y2)
+        self.x1, self.y1, self.x2, self.y2 = x1, y1, x2, y2
         self.top_cut = y1 <= _EDGE_PX
         self.bottom_cut = y2 >= cam.height - _EDGE_PX
         self.left_cut = x1 <= _EDGE_PX
@@ -573,14 +610,17 @@ class _Box:
 
 def localise(detection: Detection, scan: Optional[Scan], robot_pose: Pose, settings: Any,
              stamp: Optional[float] = None,
-             image_size: Optional[Tuple[int, int]] = None) -> Optional[ObjectObservation]:
+             image_size: Optional[Tuple[int, int]] = None,
+             others: Sequence[Detection] = ()) -> Optional[ObjectObservation]:
     """A detection in the world frame (see the module doc), or None when it cannot be placed.
 
     scan is in the LiDAR frame (hardware.lidar mount), robot_pose the robot in the world at
     the frame's time, image_size (w, h) the frame's size when it differs from
-    hardware.camera's. Raises ValueError for a malformed box.
+    hardware.camera's, others the frame's other detections. Raises ValueError for a
+    malformed box.
     """
-    return Localiser(settings, image_size).localise(detection, scan, robot_pose, stamp)
+    return Localiser(settings, image_size).localise(detection, scan, robot_pose, stamp,
+                                                    others)
 
 
 def _check_box(detection: Detection) -> Tuple[float, float, float, float]:

@@ -82,7 +82,7 @@ class PerceptionPipeline:
         obs = []
         for d in dets:
             try:
-                o = loc.localise(d, scan, pose, stamp=frame.stamp)
+                o = loc.localise(d, scan, pose, stamp=frame.stamp, others=dets)
             except ValueError as exc:  # one malformed box must not drop the frame
                 log.warning("perception: frame %d: skipping %s: %s", frame.seq, d.label, exc)
                 continue
