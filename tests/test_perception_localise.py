@@ -620,3 +620,29 @@ def test_a_floor_thing_boxed_below_a_small_object_is_not_its_support():
     beside = Detection("backpack", 0.8, (u2 + 40.0, v_bot + 10.0, u2 + 60.0, v_bot + 30.0), 24)
     same = localise(cup, scan, Pose(), s, others=[beside])
     assert same is not None and same.position == alone.position
+
+
+def test_a_box_with_nothing_in_front_trusts_its_height_over_a_disagreeing_floor_line():
+    """Both camera-only ranges are upper bounds under occlusion; when they disagree the
+    surer held. From a 12 cm camera the floor line moves 0.1 m per pixel at 3 m, so a
+    bottom edge 12 px low (harsh box noise) put a backpack 1.1 m short on the floor line.
+    When the LiDAR shows nothing in the box's span in front of its near face, nothing at
+    the scan plane hides part of the box: the height range holds (the floor line's
+    disagreement is its noise). With something in front the old rule stays."""
+    s = settings()
+    c = s.robot.camera
+    rect = face((c.x + 3.0, 0.0), 0.32, 0.0, 0.45, math.pi)
+    x1, y1, x2, y2 = box_of(s, rect)
+    det = Detection("backpack", 0.8, (x1, y1, x2, y2 + 12.0), 24)   # bottom 12 px low
+    centre = c.x + 3.0 + half("backpack")
+    far_wall = ((7.0, -3.0), (7.0, 3.0))
+    obs = localise(det, scan_of(s, [far_wall], n=360), Pose(), s)
+    assert obs is not None and obs.range_source == "box"
+    err = abs(obs.position[0] - centre)
+    assert err < 0.45 and err < 2.0 * obs.sigma
+    # a post 1.5 m ahead in the box's span (one return: no object of its own) may hide
+    # part of the box: the surer cue holds, less surely
+    post = ((c.x + 1.5, -0.008), (c.x + 1.5, 0.008))
+    other = localise(det, scan_of(s, [post, far_wall], n=360), Pose(), s)
+    assert other is not None and other.range_source == "floor"
+    assert other.sigma > obs.sigma

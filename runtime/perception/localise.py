@@ -40,7 +40,9 @@ geometry at hand, best first:
    bottom may be hidden (above the horizon: on furniture, behind its edge) this is an
    upper bound and the box width with the typical width bounds it from the other side.
    3. and 4. err independently: when both exist and agree they are fused by inverse
-   variance, else the surer holds, less surely.
+   variance, else the surer holds, less surely; but when the LiDAR shows nothing in the
+   box's span in front of its near face (nothing at the scan plane hides part of it) the
+   height range holds (from a 12 cm camera the floor line is the noisier cue).
 
 Uncertainty (one sigma, metres) adds the terms of what the estimate relied on: LiDAR noise
 (perception.sigma_range_frac per metre) and the segment's spread, the box edges' noise
@@ -76,6 +78,7 @@ _LONG_M = 1.0                 # footprints this long are fitted from their faces
 _CONFLICT_SD = 2.0            # a support range this many box sigmas off the box's: conflict
 _CONFLICT_WIDTH_SD = 3.0      # ... or this many width sigmas off the width's (top cut off)
 _LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no leg
+_IN_FRONT_M = 0.4             # a return this far before a box's near face may hide part of it
 _BELOW_PX = 3.0               # a box whose top is this far below another's bottom: not its support
 _FLOOR_MATCH_M = 0.3          # ... when its floor line is within this of the support's range
 
@@ -132,7 +135,8 @@ class Localiser:
                 log.debug("localise %s: no LiDAR return fits and no box range",
                           detection.label)
                 return None
-            est = _fuse_camera(cam_only)
+            est = _fuse_camera(cam_only, self._clear_in_front(scan, box, bearing, pr,
+                                                              cam_only))
         elif cam_only and est.source == "support":
             # An object on furniture ranged from a support: the LiDAR's surface under the
             # box may be background (the real support a table on legs it does not hit)
@@ -221,6 +225,19 @@ class Localiser:
             out.append(_Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd),
                                  "box"))
         return out
+
+    def _clear_in_front(self, scan: Optional[Scan], box: "_Box", bearing: float, pr: Prior,
+                        cam_only: List[_Estimate]) -> bool:
+        """Whether the LiDAR shows nothing in the box's bearing span well in front of the
+        height prior's near face: then nothing at the scan plane hides part of the box
+        and its height range is exact up to its noise (not only a bound)."""
+        h = [e for e in cam_only if e.source == "box"]
+        if scan is None or not h or not np.any(scan.valid):
+            return False
+        rel, dist = self._returns(scan, bearing)
+        inside = (rel >= box.rel_right) & (rel <= box.rel_left) & (dist > 1e-6)
+        face = h[0].rng - pr.half_depth
+        return not bool(np.any(inside & (dist < face - _IN_FRONT_M)))
 
     def _width_range(self, box: "_Box", pr: Prior) -> Optional[Tuple[float, float]]:
         """Near-face range from the box width and the typical width (None when cut)."""
@@ -557,12 +574,14 @@ class Localiser:
         return _Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd), "support")
 
 
-def _fuse_camera(cam_only: List[_Estimate]) -> _Estimate:
+def _fuse_camera(cam_only: List[_Estimate], clear: bool = False) -> _Estimate:
     """One range from the camera-only estimates (the floor line, the height prior). They
     err independently (bottom edge against box span and size), so when they agree their
     inverse-variance mean is better than either; when they do not, the surer one, with
     the disagreement in its sd (taking the nearer, as occlusion only moves both farther,
-    was worse under harsh box noise: the floor line at range is the noisier)."""
+    was worse under harsh box noise: the floor line at range is the noisier). With
+    `clear` (the LiDAR shows nothing in front to hide part of the box) a disagreement is
+    the noise of the floor line, not occlusion: the height range holds as it is."""
     if len(cam_only) == 1:
         return cam_only[0]
     a, b = sorted(cam_only, key=lambda e: e.rng)[:2]
@@ -572,6 +591,8 @@ def _fuse_camera(cam_only: List[_Estimate]) -> _Estimate:
         rng = (wa * a.rng + wb * b.rng) / (wa + wb)
         return _Estimate(rng, math.sqrt(1.0 / (wa + wb)),
                          a.source if wa >= wb else b.source)
+    if clear:
+        return next(e for e in cam_only if e.source == "box")
     best = min(a, b, key=lambda e: e.sd)
     return _Estimate(best.rng, math.hypot(best.sd, 0.5 * gap), best.source)
 
