@@ -65,37 +65,25 @@ class CameraCoverage:
         w = self._wedge(camera_pose, scan, lidar_pose)
         if w is None:
             return 0
-        r0, c0, ok, dist = w
+        r0, c0, ok, dist, _ = w
         sub = self.looked[r0:r0 + ok.shape[0], c0:c0 + ok.shape[1]]
         span = max(self.look_range - FULL_VIEW_M, 1e-6)
         wgt = 1.0 - (1.0 - FAR_VIEW_WEIGHT) * np.clip((dist - FULL_VIEW_M) / span, 0.0, 1.0)
         sub[ok] = np.minimum(sub[ok] + wgt[ok], 1e4)
         return int(ok.sum())
 
-    def unlooked_in_view(self, camera_pose: Pose, scan: Optional[Scan],
-                         lidar_pose: Optional[Pose] = None) -> float:
-        """m^2 of free floor nobody looked at that a frame from camera_pose would cover."""
-        w = self._wedge(camera_pose, scan, lidar_pose)
-        if w is None:
-            return 0.0
-        r0, c0, ok, _ = w
-        hh, ww = ok.shape
-        new = ok & (self.looked[r0:r0 + hh, c0:c0 + ww] < 1.0) & \
-            self.grid.free()[r0:r0 + hh, c0:c0 + ww]
-        return float(new.sum()) * self.grid.resolution ** 2
-
     def unlooked_by_heading(self, viewer: Pose, headings: Sequence[float],
                             scan: Optional[Scan], lidar_pose: Optional[Pose] = None
                             ) -> List[float]:
-        """unlooked_in_view for a camera at viewer's position turned to each of `headings`
-        (world angles): the distances, bearings and LiDAR free ranges of the window are
+        """m^2 of free floor nobody looked at that a frame would cover from a camera at
+        viewer's position turned to each of `headings` (world angles): the distances, bearings and LiDAR free ranges of the window are
         computed once and only the field-of-view mask differs per heading (the camera's
         few cm of offset between headings is ignored: this ranks turns, it records
         nothing)."""
         w = self._wedge(Pose(viewer.x, viewer.y, 0.0), scan, lidar_pose, full_circle=True)
         if w is None:
             return [0.0 for _ in headings]
-        r0, c0, ok, _dist, bearing = w
+        r0, c0, ok, _, bearing = w
         hh, ww = ok.shape
         base = ok & (self.looked[r0:r0 + hh, c0:c0 + ww] < 1.0) & \
             self.grid.free()[r0:r0 + hh, c0:c0 + ww]
@@ -110,6 +98,9 @@ class CameraCoverage:
 
     def _wedge(self, camera_pose: Pose, scan: Optional[Scan], lidar_pose: Optional[Pose],
                full_circle: bool = False):
+        """(r0, c0, seen mask, distances, bearings) over the look range's window around the
+        camera: within range, not behind the first LiDAR return, and inside the horizontal
+        field of view unless full_circle."""
         self._follow()
         g = self.grid
         res = g.resolution
@@ -136,9 +127,7 @@ class CameraCoverage:
         if scan is not None and lidar_pose is not None:
             free = free_range_at(scan, lidar_pose, bearing, camera_pose)
             ok &= dist <= free + 0.5 * res
-        if full_circle:
-            return r0, c0, ok, dist, bearing
-        return r0, c0, ok, dist
+        return r0, c0, ok, dist, bearing
 
 
 def free_range_at(scan: Scan, lidar_pose: Pose, bearing: np.ndarray,

@@ -234,12 +234,9 @@ class Navigator:
             if not visible.visible and not (fresh or at_seen) and self.verify_frames == 0:
                 self.park(h, "cannot be seen from the view ring (%s)" % visible.reason)
                 return None
-            self.verify_frames += 1
-            if self.verify_frames <= SIGHTING_FRAMES:
-                self.state = FACE
-                return Decision(FACE, "facing the sighting from %.2f m: look again (%d/%d)"
-                                % (d, self.verify_frames, SIGHTING_FRAMES), face_xy=h.xy,
-                                target=self.memory.goal)
+            again = self._look_again(h, SIGHTING_FRAMES, "facing the sighting from %.2f m" % d)
+            if again is not None:
+                return again
             self.park(h, "faced from %.2f m, not seen again in %d frames"
                       % (d, SIGHTING_FRAMES))
             return None
@@ -270,6 +267,17 @@ class Navigator:
         self.explore_goal = None
         return Decision(APPROACH, reason, cell, ctx.grid.cell_to_world(*cell), face_xy=h.xy,
                         target=self.memory.goal)
+
+    def _look_again(self, h: Hypothesis, limit: int, what: str) -> Optional[Decision]:
+        """Another frame facing h (frames cost no primitive), up to `limit` in a row; None
+        (and the count reset) once they are used up."""
+        self.verify_frames += 1
+        if self.verify_frames > limit:
+            self.verify_frames = 0
+            return None
+        self.state = FACE
+        return Decision(FACE, "%s: look again (%d/%d)" % (what, self.verify_frames, limit),
+                        face_xy=h.xy, target=self.memory.goal)
 
     def _face_tolerance(self) -> float:
         # with coarse rotations, within half a step is as faced as it gets
@@ -311,14 +319,10 @@ class Navigator:
             if not visible.visible and not v.declare:
                 self.park(h, "near it but cannot see it (%s)" % visible.reason)
                 return None
-            self.verify_frames += 1
-            if self.verify_frames <= VERIFY_FRAMES:
-                self.state = FACE
-                return Decision(FACE, "facing the goal estimate, %s: look again (%d/%d)"
-                                % ("not seen in the last frame" if v.declare else v.reason,
-                                   self.verify_frames, VERIFY_FRAMES), face_xy=h.xy,
-                                target=self.memory.goal)
-            self.verify_frames = 0
+            again = self._look_again(h, VERIFY_FRAMES, "facing the goal estimate, %s" % (
+                "not seen in the last frame" if v.declare else v.reason))
+            if again is not None:
+                return again
             if v.declare and h.hits >= SURE_HITS and h.confidence >= SURE_CONFIDENCE:
                 # seen clearly and often before, poorly framed from this spot (frames
                 # from one spot count as one miss: they share the occlusion)
