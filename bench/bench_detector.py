@@ -22,7 +22,6 @@ import os
 import statistics
 import sys
 import tempfile
-import time
 
 import cv2
 import numpy as np
@@ -35,6 +34,7 @@ sys.path.insert(0, ROOT)
 from runtime.config import Settings  # noqa: E402
 from runtime.perception.detector import Detector  # noqa: E402
 from runtime.perception.letterbox import unletterbox_boxes  # noqa: E402
+from timing import samples  # noqa: E402  (bench/timing.py)
 
 
 def load_builder():
@@ -124,12 +124,7 @@ def same_boxes(a, b, tol: float = 0.01) -> bool:
 
 
 def timed(fn, repeat):
-    fn()
-    ts = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
+    ts = samples(fn, repeat)
     timed.best = min(ts) * 1e3  # the least disturbed run, shown for inference
     return statistics.median(ts) * 1e3
 

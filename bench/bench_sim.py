@@ -35,6 +35,7 @@ from drivers.sim.splits import split_seeds  # noqa: E402
 from drivers.sim.world import SimWorld  # noqa: E402
 from runtime.config import Settings  # noqa: E402
 from runtime.types import Primitive  # noqa: E402
+from timing import median_s  # noqa: E402  (bench/timing.py)
 
 
 def numpy_cast(ox, oy, angles, boxes, circles, max_range):
@@ -83,15 +84,7 @@ def brute_cast(ox, oy, angles, boxes, circles, max_range, out):
         out[i] = np.inf if best >= max_range else best
 
 
-def timeit(fn, repeat: int) -> float:
-    """Median seconds per call over `repeat` calls (after one warm-up call)."""
-    fn()
-    ts = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
+timeit = median_s   # median seconds per call over `repeat` calls (after one warm-up)
 
 
 async def episode(seed: int, steps: int) -> list:

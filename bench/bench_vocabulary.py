@@ -11,14 +11,13 @@ from __future__ import annotations
 import argparse
 import difflib
 import os
-import statistics
 import sys
-import time
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from timing import median_s  # noqa: E402  (bench/timing.py)
 from runtime.perception.vocabulary import (STOPWORDS, Vocabulary,  # noqa: E402
                                            normalise)
 
@@ -46,13 +45,8 @@ def ours(vocab: Vocabulary, text: str):
 
 
 def timed(fn, repeat: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts) * 1e3
+    """Median milliseconds per call."""
+    return median_s(fn, repeat) * 1e3
 
 
 def random_words(rng, n_chars: int) -> str:
