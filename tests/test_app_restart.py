@@ -100,7 +100,8 @@ def test_restart_elsewhere_starts_clean_and_the_shell_can_resume(tmp_path):
 def test_grip_hil_target_runs_one_short_episode(tmp_path):
     env = dict(os.environ, PYTHONPATH=ROOT)
     p = subprocess.run([sys.executable, "-m", "runtime", "hil", "--seed", "1", "--target",
-                        "tv", "--time-scale", "2", "--max-steps", "6", "--json"], cwd=ROOT, env=env, capture_output=True, text=True,
+                        "tv", "--time-scale", "1", "--max-steps", "6", "--json"], cwd=ROOT, env=env,
+                       capture_output=True, text=True,
                        timeout=360)
     assert p.returncode == 0, p.stderr[-3000:]
     both = json.loads(p.stdout.strip().splitlines()[-1])
