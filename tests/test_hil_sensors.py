@@ -105,3 +105,31 @@ def test_camera_driver_reads_rendered_frames(rig):
     expected = rig.world.render_frame(160, 120)
     assert np.abs(frame.image.astype(int) - expected.astype(int)).mean() < 1.0
     assert rig.frames.served >= 1
+
+
+def test_a_slow_frame_does_not_hold_the_imu_and_plant_link_back():
+    """The frame server draws outside the world lock: while one frame takes 0.5 s, the
+    IMU fake's reads and the plant link's ticks (which take the lock every sample and
+    every control tick) still run at once. Drawn under the lock, each waited the 0.5 s."""
+    from drivers.sim.box_room import BoxRoom
+
+    class SlowRoom(BoxRoom):
+        def render_frame(self, width, height, pose=None):
+            started.set()
+            time.sleep(0.5)
+            return super().render_frame(width, height, pose=pose)
+
+    started = threading.Event()
+    r = HilRig(Settings(), SlowRoom(), firmware=False)
+    try:
+        t = threading.Thread(target=r._render, args=(32, 24))
+        t.start()
+        assert started.wait(2.0)
+        t0 = time.monotonic()
+        r._imu_source()
+        r._apply(0.0, 0.0)
+        waited = time.monotonic() - t0
+        t.join()
+    finally:
+        r.close()
+    assert waited < 0.2

@@ -97,10 +97,12 @@ class BoxRoom:
             ay = self.speed * self.yaw_rate  # centripetal
             return ImuSample(stamp, (0.0, ay, GRAVITY), (0.0, 0.0, self.yaw_rate), mag, 24.0)
 
-    def render_frame(self, width: int, height: int) -> np.ndarray:
+    def render_frame(self, width: int, height: int, pose: Optional[Pose] = None
+                     ) -> np.ndarray:
         """A floor/wall image whose wall colour shows the heading (cheap, deterministic)."""
         img = np.empty((height, width, 3), dtype=np.uint8)
-        hue = int(((self.pose.theta + math.pi) / (2 * math.pi)) * 255) & 0xFF
+        theta = (self.pose if pose is None else pose).theta
+        hue = int(((theta + math.pi) / (2 * math.pi)) * 255) & 0xFF
         img[: height // 2] = (hue, 128, 255 - hue)
         img[height // 2:] = (60, 60, 60)
         return img

@@ -195,8 +195,11 @@ class HilRig:
         self._hist.append((start + dur, th_last + dth, s_last + (ds if fwd else -ds)))
 
     def _render(self, width: int, height: int) -> np.ndarray:
+        # Only the pose is read under the lock: a frame takes tens of milliseconds to
+        # draw, and the plant link and the IMU fake wait for the lock on every tick.
         with self.lock:
-            return self.world.render_frame(width, height)
+            pose = self.world.pose
+        return self.world.render_frame(width, height, pose=pose)
 
     def _apply(self, d_left: float, d_right: float) -> Tuple[bool, bool, float, float]:
         """Plant-link callback: one firmware control tick of intended wheel travel.

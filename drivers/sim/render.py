@@ -104,7 +104,7 @@ def build_mesh(scene: Scene) -> Tuple[np.ndarray, np.ndarray]:
     return np.array(tris, dtype=np.float64), np.array(cols, dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _raster_tri(p, col, fx, fy, cx, cy, img, zbuf):
     """Rasterise one camera-frame triangle (all z > near) with a depth test on 1/z."""
     H = img.shape[0]
@@ -141,7 +141,9 @@ def _raster_tri(p, col, fx, fy, cx, cy, img, zbuf):
                 img[yy, xx, 2] = col[2]
 
 
-@njit(cache=True)
+# nogil: the HIL rig renders in the frame server's thread while its IMU and LiDAR
+# threads must keep sampling on time.
+@njit(cache=True, nogil=True)
 def rasterize(tris, cols, fx, fy, cx, cy, near, img, zbuf):
     """Draw camera-frame triangles (T, 3, 3) with colours (T, 3) into img (H, W, 3)."""
     poly = np.empty((4, 3))

@@ -37,8 +37,8 @@ What it exposes:
   noise comes from a generator of its own per observation, seeded by (world seed, frame
   counter, stamp, true pose): independent across observations (never the same first draw
   at every pose), reproducible for an episode replayed with the same seed.
-- ``render_frame(width, height) -> np.ndarray``: BGR uint8 first-person view, consistent
-  with the detection boxes (render.py).
+- ``render_frame(width, height, pose=None) -> np.ndarray``: BGR uint8 first-person view
+  (from the robot's pose by default), consistent with the detection boxes (render.py).
 """
 from __future__ import annotations
 
@@ -312,12 +312,14 @@ class SimWorld:
         return np.random.default_rng([self.seed & 0xFFFFFFFF, 0x5EED, self._frames]
                                      + [int(b) for b in bits])
 
-    def render_frame(self, width: Optional[int] = None, height: Optional[int] = None
-                     ) -> np.ndarray:
-        """BGR uint8 first-person view (default size: hardware.camera width x height)."""
+    def render_frame(self, width: Optional[int] = None, height: Optional[int] = None,
+                     pose: Optional[Pose] = None) -> np.ndarray:
+        """BGR uint8 first-person view (default size: hardware.camera width x height)
+        from `pose` (default: the robot's); the scene is static, so a caller holding a
+        pose may render without holding the world still."""
         if self._renderer is None:
             from drivers.sim.render import Renderer
             self._renderer = Renderer(self.scene, self.settings, self.intrinsics)
         w = self.intrinsics.width if width is None else width
         h = self.intrinsics.height if height is None else height
-        return self._renderer.render(self._pose, w, h)
+        return self._renderer.render(self._pose if pose is None else pose, w, h)
