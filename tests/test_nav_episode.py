@@ -167,3 +167,38 @@ def test_random_choices_are_the_same_in_every_process():
         assert out.returncode == 0, out.stderr[-2000:]
         draws.add(out.stdout.strip().splitlines()[-1])
     assert len(draws) == 1, draws
+
+
+def test_a_second_episode_recalls_the_goal_the_kept_scene_graph_holds():
+    """The service keeps map and scene graph between episodes: an episode whose goal the
+    graph already holds starts with it as a place to look (not as a sighting: it still
+    needs fresh ones before it declares) and gets there sooner than the first episode,
+    though the goal is in the other room (without the recall: 112 primitives, 94 first)."""
+    from drivers.sim.simple_scenes import two_rooms_scene
+    s = Settings()
+    s.nav.max_steps = 300
+    start = Pose(0.5, 2.5, math.pi)
+    scene = two_rooms_scene(depth=6.0, width=3.0, split=3.0, door=(0.6, 0.9), objects=[
+        {"name": "backpack", "pos": (5.6, 2.6, 0.22), "size": (0.3, 0.2, 0.44)}])
+
+    async def go():
+        robot = SimRobot(s, scene=scene, seed=3, start_pose=start)
+        await robot.start()
+        first = NavEpisode(robot, s, "backpack", trace=TraceWriter())
+        r1 = await first.run()
+        # carried back to where it started: the map frame's origin (the first start)
+        robot.world.set_pose(start)
+        tw = TraceWriter()
+        second = NavEpisode(robot, s, "backpack", symbolic=first.symbolic, grid=first.grid,
+                            trace=tw)
+        r2 = await second.run()
+        await robot.close()
+        return r1, r2, tw, second
+    r1, r2, tw, second = asyncio.run(go())
+    assert r1.declared_success and r2.declared_success
+    recalled = tw.of_kind("start")[0]["recalled"]
+    assert len(recalled) == 1 and recalled[0]["hits"] == 0
+    # map frame: the start pose faces away from it, so the backpack is 5.1 m behind
+    assert math.hypot(recalled[0]["x"] + 5.1, recalled[0]["y"] + 0.1) < 0.5
+    assert second.memory.best().hits >= 2          # declared on fresh sightings
+    assert r2.primitives < r1.primitives

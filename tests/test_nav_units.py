@@ -302,3 +302,24 @@ def test_two_weak_sightings_do_not_ground_a_goal_but_a_clear_one_does():
     m2.observe([_obs("clock", 2.0, 0.0, 0.5, score=0.8)], 1.0)
     m2.observe([_obs("clock", 2.0, 0.0, 0.5, score=0.45)], 2.0)
     assert stop_rule.grounded(m2.best())
+
+
+def test_a_recalled_goal_needs_fresh_sightings_and_clear_misses_drop_it():
+    from runtime.nav import stop_rule
+    from runtime.nav.target_memory import RECALL_MAX
+    cam = Settings().robot.camera
+    m = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
+    ids = m.recall([((2.0, 0.0, 0.22), 0.1, 0.95, 5.0), ((0.0, 3.0, 0.22), 0.1, 0.02, 5.0)])
+    assert len(ids) == 1                       # the unsure node is not recalled
+    h = m.best()
+    assert h.hits == 0 and h.confidence == RECALL_MAX and not stop_rule.grounded(h)
+    m.observe([_obs("backpack", 2.05, 0.0, 0.22, score=0.8)], 10.0)
+    m.observe([_obs("backpack", 2.0, 0.05, 0.22, score=0.8)], 11.0)
+    assert m.best() is h and h.hits == 2 and stop_rule.grounded(h)
+    # a recalled goal that is not there: misses from distinct clear views drop it
+    m2 = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
+    m2.recall([((2.0, 0.0, 0.22), 0.1, 0.9, 5.0)])
+    for k in range(8):
+        m2.missed(Pose(0.0, 0.3 * k - 1.0, math.atan2(-(0.3 * k - 1.0), 2.0)), None, None,
+                  [], 10.0 + k)
+    assert m2.best() is None and len(m2.dropped) == 1

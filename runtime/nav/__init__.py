@@ -5,6 +5,8 @@ Contract between the loop and its callers (the evaluation harness, `grip sim epi
 
     episode = NavEpisode(robot, settings, goal="backpack",
                          symbolic=None,      # a SymbolicLayer; built from settings if None
+                                             # (the service passes its kept one: goal nodes
+                                             # in it start the episode as places to look)
                          grid=None,          # a SemanticGrid in the map frame (oracle-grid
                                              # variant); a fresh one if None
                          trace=None,         # a TraceWriter (JSON lines) or None

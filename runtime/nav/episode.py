@@ -230,6 +230,10 @@ class NavEpisode:
         self.coverage = CameraCoverage(self.grid, hfov, self.look_range,
                                        lidar_yaw=math.radians(lidar.mount_yaw_deg))
         self.memory = TargetMemory(self.goal, hfov, vfov, cam.z, cam.max_range)
+        g = self.symbolic.graph   # a map kept from earlier episodes: where the goal was
+        self.recalled = self.memory.recall(
+            (n.position, math.sqrt(max(n.variance, 0.0)), g.confidence(n), n.last_seen)
+            for n in g.find(self.goal))
         self.explorer = Explorer(nav.explore_policy, self.rng)
         self.relays = RelayPolicy(nav.relay_policy, self.goal, self.symbolic, settings,
                                   self.rng)
@@ -555,7 +559,9 @@ class NavEpisode:
         robot = self.robot
         self._t0 = robot.clock.now()
         self._event("start", goal=self.goal, text=self.goal_text, relay_policy=nav.relay_policy,
-                    explore_policy=nav.explore_policy, use_kg=nav.use_kg)
+                    explore_policy=nav.explore_policy, use_kg=nav.use_kg,
+                    recalled=[h.to_dict() for h in self.memory.hypotheses
+                              if h.id in self.recalled])
         await self._sense(self._t0, matched=False)
         while True:
             if self.primitives >= nav.max_steps:

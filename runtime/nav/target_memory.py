@@ -37,6 +37,8 @@ SCORE_REF = 0.7
 MISS_MIN, MISS_MAX = 0.3, 1.2
 SAME_VIEW_M = 0.25        # a miss from within this of an earlier miss's camera ...
 SAME_VIEW_RAD = 0.35      # ... and heading is the same view: counted once
+RECALL_MAX = 0.5          # a goal remembered from an earlier episode: it may have moved
+RECALL_MIN = 0.1          # scene-graph nodes less sure than this are not recalled
 
 
 def miss_logodds(h: "Hypothesis") -> float:
@@ -44,10 +46,12 @@ def miss_logodds(h: "Hypothesis") -> float:
     scored s about in proportion to s, so a miss says little about a goal only ever seen
     at a low score (a small or partly hidden box) and much about one seen clearly: the
     log-odds of missing, -ln(1 - p), with p growing with the best score, scaled so a
-    goal seen at SCORE_REF costs MISS_LOGODDS."""
+    goal seen at SCORE_REF costs MISS_LOGODDS (so does one only recalled, not seen)."""
+    best = h.best_score if h.hits > 0 else SCORE_REF
+
     def weight(score: float) -> float:
         return -math.log(max(1e-3, 1.0 - 0.85 * min(score, 0.99)))
-    w = MISS_LOGODDS * weight(h.best_score) / weight(SCORE_REF)
+    w = MISS_LOGODDS * weight(best) / weight(SCORE_REF)
     return max(MISS_MIN, min(MISS_MAX, w))
 
 
@@ -110,6 +114,28 @@ class TargetMemory:
         """Does h stand on furniture (its bottom, from the label's typical height, is above
         the floor)? A toilet's or a chair's centre is high, its bottom is not."""
         return h.z - 0.5 * self.goal_height > SUPPORT_MIN_Z
+
+    def recall(self, nodes: Iterable[Tuple[Sequence[float], float, float, float]]
+               ) -> List[int]:
+        """Hypotheses from where the scene graph remembers the goal (position, sigma,
+        confidence and when last seen, per node, from earlier episodes of a long-running
+        service or a resumed one): places to
+        look first, not sightings. They carry no hits, so the stop rule still needs two
+        fresh ones; their confidence is capped at RECALL_MAX and misses in clear view
+        lower it as for a goal seen at SCORE_REF."""
+        out: List[int] = []
+        for pos, sigma, conf, seen in nodes:
+            conf = min(float(conf), RECALL_MAX)
+            if conf < RECALL_MIN:
+                continue
+            x, y, z = (float(v) for v in pos)
+            lo = math.log(conf / (1.0 - conf))
+            h = Hypothesis(self._next, x, y, z, max(float(sigma), 0.05), conf, 0, 0, 0.0,
+                           float(seen), float(seen), "memory", lo)
+            self._next += 1
+            self.hypotheses.append(h)
+            out.append(h.id)
+        return out
 
     def observe(self, observations: Iterable[ObjectObservation], stamp: float,
                 camera_xy: Optional[Tuple[float, float]] = None) -> List[int]:
