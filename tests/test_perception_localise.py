@@ -417,6 +417,33 @@ def test_object_on_a_support_with_its_top_above_the_image_is_placed_on_the_suppo
     assert abs(obs.position[0] - centre) < 0.3
 
 
+def tv_on_stand(s, edge, tv_face, stand_top=0.5, tv_h=0.6, tv_w=0.9, tv_d=0.08):
+    """The box of a tv (width tv_w, facing the camera) whose face is tv_face ahead on a
+    stand whose front edge, edge ahead, hides its lower part, the scan of the stand's
+    front, and the tv's centre (robot x)."""
+    c = s.robot.camera
+    u1, v_top = project(s, (c.x + tv_face, 0.5 * tv_w, stand_top + tv_h))
+    u2, _ = project(s, (c.x + tv_face, -0.5 * tv_w, stand_top + tv_h))
+    _, v_bot = project(s, (c.x + edge, 0.0, stand_top))
+    det = Detection("tv", 0.9, (u1, v_top, u2, v_bot), 62)
+    stand = ((c.x + edge, -0.7), (c.x + edge, 0.7))
+    return det, scan_of(s, [stand, WALL], n=1440), c.x + tv_face + 0.5 * tv_d
+
+
+def test_a_tall_tv_whose_height_range_falls_short_of_its_stand_is_placed_on_it():
+    """Issue 14's tvs without an estimate (12 of 13 in the bench): a 0.6 m tv 3 m away on
+    its stand, the typical one 0.5 m. Its height range fell 0.3 m short of the stand's
+    edge, the stand was taken for something else, and the box alone was less sure than
+    max_sigma. What an object stands on is in front of it: within a sigma of the edge
+    the height prior is what errs, and the edge bounds the range."""
+    s = settings()
+    det, scan, centre = tv_on_stand(s, edge=3.0, tv_face=3.21)
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert abs(obs.position[0] - centre) < 0.3
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+
+
 def couch_footprint(s, cx, cy, yaw, w=1.96, d=0.9, h=0.85):
     """A couch's footprint corners (robot frame) and its unclipped projected box."""
     cs, sn = math.cos(yaw), math.sin(yaw)

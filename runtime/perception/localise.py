@@ -27,7 +27,8 @@ geometry at hand, best first:
 2. A group under the object that the box's bottom clears (its support: a counter, a
    table, a nightstand) gives the support's edge height z_s = cam_z + r_s slope_bottom,
    since from a camera below the support top the visible part starts at that edge; the
-   object's top then stands at z_s + H and the top edge ray ranges it. When the top
+   object's top then stands at z_s + H and the top edge ray ranges it (not in front of
+   the edge: a range a height-prior sigma short of it is placed at it). When the top
    leaves the image (close up), the object stands between the support's edge and where
    the tallest plausible one would meet the image's top ray: the middle of the two.
    A support range more than twice the box's sigma off the box's own range (3./4.) is a
@@ -567,10 +568,24 @@ class Localiser:
                              math.hypot(0.29 * (far - support) + _ON_SUPPORT_SD_M,
                                         support * box.dslope_bot), "support")
         near = (z_s + pr.height - cam.z) / box.slope_top
-        if not support - 0.1 <= near <= support + 1.2:
-            return None
         sd_z = math.hypot(support * box.dslope_bot, pr.height * pr.height_rel_sd)
         sd = math.hypot(sd_z / box.slope_top, near * box.dslope_top / box.slope_top)
+        if not support - 0.1 <= near <= support + 1.2:
+            # What it stands on is in front of it: a height range up to one height-prior
+            # sigma short of the support's edge is the prior's error (a 0.6 m tv, the
+            # typical one 0.5 m), and the edge bounds it, when the box's own range agrees
+            # (else the surface hit is background, and a nearer one may carry it).
+            # Farther short, or beyond 1.2 m behind, it is not what the object stands on.
+            short = support - near
+            if not 0.0 < short <= 0.1 + pr.height * pr.height_rel_sd / box.slope_top:
+                return None
+            cam_only = self._camera_estimates(box, pr)
+            if not cam_only:
+                return None
+            cam_est = _fuse_camera(cam_only)
+            if abs(support + pr.half_depth - cam_est.rng) > _CONFLICT_SD * cam_est.sd:
+                return None
+            near = support
         return _Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd), "support")
 
 
