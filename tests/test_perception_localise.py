@@ -444,6 +444,36 @@ def test_a_tall_tv_whose_height_range_falls_short_of_its_stand_is_placed_on_it()
     assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
 
 
+def test_a_tv_seen_from_the_side_on_its_stand_is_centred_behind_its_near_end():
+    """Issue 14's tv tail: a 1 m wide tv 3 m away on a 1.3 m stand, both turned 65
+    degrees from facing the camera: its box is a 0.4 m sliver and its top edge the near
+    end's. The centre was put the mean half depth (0.25 m) behind that end, 0.25 m
+    short; seen this narrow, the tv runs away from the camera by most of its length."""
+    s = settings()
+    c = s.robot.camera
+    cx, yaw = c.x + 3.1, math.radians(65.0)
+    ax, ay = math.sin(yaw), math.cos(yaw)       # the long axis (0 deg: across the view)
+
+    def rect(length, depth):
+        return [(cx + sl * length / 2 * ax - sd * depth / 2 * ay,
+                 sl * length / 2 * ay + sd * depth / 2 * ax)
+                for sl, sd in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    tv, stand = rect(1.0, 0.08), rect(1.3, 0.42)
+    sides = [(stand[i], stand[(i + 1) % 4]) for i in range(4)]
+    scan = scan_of(s, sides + [WALL], n=1440)
+    # the stand's top edge on the box's middle ray hides the tv's lower part
+    rel, dist = Localiser(s)._returns(scan, 0.0)
+    edge = float(dist[np.argmin(np.abs(rel))])
+    us = [project(s, (x, y, 1.0))[0] for x, y in tv]
+    v_top = min(project(s, (x, y, 1.0))[1] for x, y in tv)
+    _, v_bot = project(s, (c.x + edge, 0.0, 0.5))
+    det = Detection("tv", 0.9, (min(us), v_top, max(us), v_bot), 62)
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    err = math.hypot(obs.position[0] - cx, obs.position[1])
+    assert err < 0.15 and err < 2.0 * obs.sigma
+
+
 def couch_footprint(s, cx, cy, yaw, w=1.96, d=0.9, h=0.85):
     """A couch's footprint corners (robot frame) and its unclipped projected box."""
     cs, sn = math.cos(yaw), math.sin(yaw)

@@ -4,7 +4,8 @@ import pytest
 
 from drivers.sim.generator import generate_scene
 from drivers.sim.splits import split_seeds
-from runtime.perception.object_sizes import SIZES, ObjectSize, prior, typical_height
+from runtime.perception.object_sizes import (SIZES, ObjectSize, flat_half_depth, prior,
+                                             typical_height)
 
 
 def test_every_generated_object_lies_within_the_table():
@@ -30,3 +31,17 @@ def test_priors_read_the_table():
     assert typical_height("no such thing") == (0.40, 0.60)
     with pytest.raises(ValueError, match="lo <= hi"):
         ObjectSize((0.2, 0.2, 0.3), (0.1, 0.2, 0.3))
+
+
+def test_a_flat_things_centre_lies_behind_its_near_end_by_what_its_width_hides():
+    # a tv (0.55-1.2 m wide, 0.07-0.16 m thick) seen face-on: half its thickness
+    half, sd = flat_half_depth("tv", 1.2)
+    assert half == pytest.approx(0.25 * (0.0 + 0.0) + 0.5 * 0.115) and sd < 0.05
+    # seen edge-on (0.1 m of it visible): about half its length, as unsure as that is
+    half, sd = flat_half_depth("tv", 0.1)
+    run = [(n * n - 0.01) ** 0.5 for n in (0.55, 1.2)]
+    assert half == pytest.approx(0.25 * sum(run) + 0.5 * 0.115)
+    assert sd == pytest.approx(0.25 * (run[1] - run[0]) + 0.03)
+    # not flat, or not in the table: no such estimate
+    assert flat_half_depth("laptop", 0.2) is None and flat_half_depth("bottle", 0.05) is None
+    assert flat_half_depth("no such thing", 0.3) is None

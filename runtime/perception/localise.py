@@ -28,7 +28,9 @@ geometry at hand, best first:
    table, a nightstand) gives the support's edge height z_s = cam_z + r_s slope_bottom,
    since from a camera below the support top the visible part starts at that edge; the
    object's top then stands at z_s + H and the top edge ray ranges it (not in front of
-   the edge: a range a height-prior sigma short of it is placed at it). When the top
+   the edge: a range a height-prior sigma short of it is placed at it), the nearest
+   top point's: a flat thing (a tv) seen at an angle has its centre behind that by half
+   of what its box's width leaves of its length (flat_half_depth). When the top
    leaves the image (close up), the object stands between the support's edge and where
    the tallest plausible one would meet the image's top ray: the middle of the two.
    A support range more than twice the box's sigma off the box's own range (3./4.) is a
@@ -65,7 +67,7 @@ import numpy as np
 from runtime.perception.camera import CameraModel
 from runtime.perception.footprint import fit_box
 from runtime.perception.legs import fit_legs, leg_points
-from runtime.perception.object_sizes import SIZES, Prior, prior
+from runtime.perception.object_sizes import SIZES, Prior, flat_half_depth, prior
 from runtime.types import Detection, ObjectObservation, Pose, Scan, wrap_angle
 
 log = logging.getLogger(__name__)
@@ -586,7 +588,14 @@ class Localiser:
             if abs(support + pr.half_depth - cam_est.rng) > _CONFLICT_SD * cam_est.sd:
                 return None
             near = support
-        return _Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd), "support")
+        # the top edge is the object's nearest top point: a flat thing seen at an angle
+        # (a tv from the side, its box a sliver) has its centre well behind it
+        half, half_sd = pr.half_depth, pr.half_depth_sd
+        flat = None if box.left_cut or box.right_cut else \
+            flat_half_depth(pr.label, near * box.angular_width)
+        if flat is not None:
+            half, half_sd = flat
+        return _Estimate(near + half, math.hypot(sd, half_sd), "support")
 
 
 def _fuse_camera(cam_only: List[_Estimate], clear: bool = False) -> _Estimate:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 Size3 = Tuple[float, float, float]
 
@@ -148,6 +148,23 @@ def prior(label: str) -> Prior:
         face_lo = narrow
     return Prior(h, rel, diag, narrow, face, face_rel, face_lo, half, half_sd, s.mount, True,
                  label, s.shape, max(s.hi[0], s.hi[1]))
+
+
+def flat_half_depth(label: str, visible: float) -> Optional[Tuple[float, float]]:
+    """(mean, sd) of the centre's distance behind the nearest point of a flat thing (a
+    tv, a keyboard: its long side over twice its short one) whose visible width is
+    `visible` metres: seen at an angle its long side runs away from the camera, by
+    sqrt(L^2 - visible^2) for a length L, so the centre lies half of that (plus half its
+    thickness) behind. None for a label that is not flat."""
+    s = SIZES.get(label)
+    if s is None or s.shape != "box":
+        return None
+    i = 0 if s.lo[0] + s.hi[0] >= s.lo[1] + s.hi[1] else 1
+    thick = _mid(s.lo[1 - i], s.hi[1 - i])
+    if _mid(s.lo[i], s.hi[i]) <= 2.0 * thick:
+        return None
+    run = [math.sqrt(max(n * n - visible * visible, 0.0)) for n in (s.lo[i], s.hi[i])]
+    return 0.25 * (run[0] + run[1]) + 0.5 * thick, 0.25 * (run[1] - run[0]) + 0.03
 
 
 def typical_height(label: str) -> Tuple[float, float]:
