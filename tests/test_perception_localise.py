@@ -417,6 +417,26 @@ def test_object_on_a_support_with_its_top_above_the_image_is_placed_on_the_suppo
     assert abs(obs.position[0] - centre) < 0.3
 
 
+def test_a_close_tv_with_its_top_above_the_image_stands_no_deeper_than_furniture():
+    """Issue 14's close-up tvs: 1.2 m from a stand's edge, the tv 0.2 m behind it, its top
+    above the image. The tallest plausible tv meets the image's top ray 1.2 m behind the
+    edge, and the middle of the two put it 0.4 m too far; what it stands on is no deeper
+    than a furniture top (0.8 m), which bounds it first."""
+    s = settings()
+    c = s.robot.camera
+    edge, tv_face, stand_top, tv_h = 1.2, 1.4, 0.5, 0.6
+    centre = c.x + tv_face + 0.04
+    u1, _ = project(s, (c.x + tv_face, 0.45, stand_top + tv_h))
+    u2, _ = project(s, (c.x + tv_face, -0.45, stand_top + tv_h))
+    _, v_bot = project(s, (c.x + edge, 0.0, stand_top))
+    det = Detection("tv", 0.9, (u1, 0.0, u2, v_bot), 62)
+    stand = ((c.x + edge, -0.7), (c.x + edge, 0.7))
+    obs = localise(det, scan_of(s, [stand, WALL], n=1440), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert abs(obs.position[0] - centre) < 0.25
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+
+
 def tv_on_stand(s, edge, tv_face, stand_top=0.5, tv_h=0.6, tv_w=0.9, tv_d=0.08):
     """The box of a tv (width tv_w, facing the camera) whose face is tv_face ahead on a
     stand whose front edge, edge ahead, hides its lower part, the scan of the stand's

@@ -32,7 +32,8 @@ geometry at hand, best first:
    top point's: a flat thing (a tv) seen at an angle has its centre behind that by half
    of what its box's width leaves of its length (flat_half_depth). When the top
    leaves the image (close up), the object stands between the support's edge and where
-   the tallest plausible one would meet the image's top ray: the middle of the two.
+   the tallest plausible one would meet the image's top ray, at most a furniture top's
+   depth (0.8 m) behind the edge: the middle of the two.
    A support range more than twice the box's sigma off the box's own range (3./4.) is a
    conflict (the surface hit may be background or something low in front): no estimate;
    with the top cut off, so is one three width-range sigmas off the box width's range.
@@ -76,6 +77,7 @@ log = logging.getLogger(__name__)
 _VERTICAL_SLACK = 0.03       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
+_SUPPORT_DEPTH_M = 0.8        # furniture tops are rarely deeper (a dining table's 0.8 m)
 _ON_SUPPORT_SD_M = 0.05       # where on its support an object stands, beyond the bounds
 _LONG_M = 1.0                 # footprints this long are fitted from their faces (footprint.py)
 _CONFLICT_SD = 2.0            # a support range this many box sigmas off the box's: conflict
@@ -559,8 +561,10 @@ class Localiser:
             # Close up the top leaves the image: the object stands somewhere on the support
             # behind its front edge (where on it, a prior), and its top, above the image's
             # top ray, bounds how far: (z_s + H_max - cam_z) / slope_top.
+            # Nor does it stand farther behind the edge than a furniture top is deep.
             h_max = pr.height * (1.0 + 2.0 * pr.height_rel_sd)
-            far = max(support, (z_s + h_max - cam.z) / box.slope_top)
+            far = max(support, min((z_s + h_max - cam.z) / box.slope_top,
+                                   support + _SUPPORT_DEPTH_M))
             near = 0.5 * (support + far)
             s = SIZES.get(pr.label)
             behind = 0.5 * min(s.lo[0], s.lo[1]) if s is not None and s.shape == "box" \
