@@ -603,6 +603,28 @@ def placed_on_counter(s, det, face_d, edge):
     assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15
 
 
+def test_a_bottle_on_a_table_the_beams_pass_under_stands_on_the_legs_beside_it():
+    """Issue 14's small things on coffee tables and desks: the beams pass under the table
+    top, so nothing in the bottle's narrow box span carried it (the wall behind was
+    rejected) and the box's width alone ranged it, 0.3-0.7 m short in the bench. The
+    table's legs, thin posts either side of the box, are what it stands on: the nearest
+    pair that agrees ranges the table's near edge."""
+    s = settings()
+    c = s.robot.camera
+    edge, face_d, top = 2.5, 2.7, 0.42
+    det = bottle_on_table(s, face_d=face_d, edge=edge, top=top)
+
+    def post(x, y, r=0.02):
+        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
+    legs = [sg for x in (edge + 0.04, edge + 0.46) for y in (-0.45, 0.45)
+            for sg in post(c.x + x, y)]
+    obs = localise(det, scan_of(s, legs + [WALL], n=720), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    centre = c.x + face_d + half("bottle")
+    assert abs(obs.position[0] - centre) < 0.15
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+
+
 def test_a_support_range_that_conflicts_with_the_box_gives_no_estimate():
     """A bottle on a table the beams pass under (its legs elsewhere), a footstool 1.2 m
     away below the line of sight: the stool looked like the bottle's support and placed

@@ -25,15 +25,17 @@ geometry at hand, best first:
    the face's surface: past something nearer in front, and past a box edge the image
    border cuts (the LiDAR sees beyond the camera).
 2. A group under the object that the box's bottom clears (its support: a counter, a
-   table, a nightstand) gives the support's edge height z_s = cam_z + r_s slope_bottom,
-   since from a camera below the support top the visible part starts at that edge; the
-   object's top then stands at z_s + H and the top edge ray ranges it (not in front of
-   the edge: a range a height-prior sigma short of it is placed at it), the nearest
-   top point's: a flat thing (a tv) seen at an angle has its centre behind that by half
-   of what its box's width leaves of its length (flat_half_depth). When the top
-   leaves the image (close up), the object stands between the support's edge and where
-   the tallest plausible one would meet the image's top ray, at most a furniture top's
-   depth (0.8 m) behind the edge: the middle of the two.
+   table, a nightstand; on a table the beams pass under, with nothing in the box's
+   span, the nearest of the thin posts beside it, its legs, that agrees) gives the
+   support's edge height z_s = cam_z + r_s slope_bottom, since from a camera below the
+   support top the visible part starts at that edge; the object's top then stands at
+   z_s + H and the top edge ray ranges it (not in front of the edge: a range a
+   height-prior sigma short of it is placed at it), the nearest top point's: a flat
+   thing (a tv) seen at an angle has its centre behind that by half of what its box's
+   width leaves of its length (flat_half_depth). When the top leaves the image (close
+   up), the object stands between the support's edge and where the tallest plausible
+   one would meet the image's top ray, at most a furniture top's depth (0.8 m) behind
+   the edge: the middle of the two.
    A support range more than twice the box's sigma off the box's own range (3./4.) is a
    conflict (the surface hit may be background or something low in front): no estimate;
    with the top cut off, so is one three width-range sigmas off the box width's range.
@@ -78,6 +80,7 @@ _VERTICAL_SLACK = 0.03       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
 _SUPPORT_DEPTH_M = 0.8        # furniture tops are rarely deeper (a dining table's 0.8 m)
+_TABLE_HALF_M = 0.6           # a table's legs stand this far either side of what is on it
 _ON_SUPPORT_SD_M = 0.05       # where on its support an object stands, beyond the bounds
 _LONG_M = 1.0                 # footprints this long are fitted from their faces (footprint.py)
 _CONFLICT_SD = 2.0            # a support range this many box sigmas off the box's: conflict
@@ -370,6 +373,10 @@ class Localiser:
                 found = self._support_estimate(face, box, pr)
                 if found is not None and found.rng - pr.half_depth <= bound:
                     return found
+        if not main:
+            found = self._support_on_posts(rel, dist, box, pr, bound)
+            if found is not None:
+                return found
         if cands:
             floor = [e for e in cam_only if e.source == "floor"]
             if pr.shape == "legs" and floor and len(main) > 1:
@@ -549,6 +556,29 @@ class Localiser:
                     return face + 0.5 * small, 0.1 * small + 0.05
                 return face + 0.5 * big, 0.15 * big + 0.05
         return face + pr.half_depth, pr.half_depth_sd
+
+    def _support_on_posts(self, rel: np.ndarray, dist: np.ndarray, box: "_Box", pr: Prior,
+                          bound: float) -> Optional[_Estimate]:
+        """An object above the scan plane on a table the beams pass under (nothing it
+        stands on in its box's span): the table's legs, thin posts (legs.py) within half
+        a table's length of the box's middle ray that the box's bottom clears, range its
+        near edge (2.), the nearest that agrees first (the far legs are the back edge's)."""
+        if box.slope_bot <= 0.0 or box.bottom_cut:
+            return None
+        mid = 0.5 * (box.rel_left + box.rel_right)
+        ahead = np.abs(rel - mid) < 0.5 * math.pi
+        depths = []
+        for x, y in leg_points(rel[ahead], dist[ahead], box.beam_step):
+            a, d = math.atan2(y, x), math.hypot(x, y)
+            depth = d * math.cos(a - mid)
+            if abs(d * math.sin(a - mid)) <= _TABLE_HALF_M and depth <= bound and \
+                    self._vertical(depth, box) == "under":
+                depths.append(depth)
+        for depth in sorted(depths):
+            found = self._support_estimate(depth, box, pr)
+            if found is not None and found.rng - pr.half_depth <= bound:
+                return found
+        return None
 
     def _support_estimate(self, support: float, box: "_Box", pr: Prior
                           ) -> Optional[_Estimate]:
