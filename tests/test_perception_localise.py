@@ -652,6 +652,21 @@ def test_a_support_range_far_off_the_width_range_gives_no_estimate_when_the_top_
     placed_on_counter(s, det, face_d=1.8, edge=1.7)
 
 
+def test_a_support_too_far_for_the_box_to_fit_under_the_object_is_not_its_support():
+    """Issue 14's worst small thing: a laptop 1.2 m away on a coffee table the beams pass
+    under, its box cut by the image's top and right border, a cabinet 2.6 m away under
+    it. Placed on the cabinet it was 1.6 m too far: at that range the box would span
+    0.4 m of height, more than a laptop has. No cue is left: no estimate."""
+    s = settings()
+    c = s.robot.camera
+    face_d, edge, top = 1.2, 1.05, 0.42
+    u1, _ = project(s, (c.x + face_d, 0.17, top + 0.22))
+    _, v_bot = project(s, (c.x + edge, 0.0, top))
+    det = Detection("laptop", 0.8, (u1, 0.0, s.hardware.camera.width, v_bot), 63)
+    cabinet = ((c.x + 2.6, -2.5), (c.x + 2.6, 1.0))
+    assert localise(det, scan_of(s, [cabinet, WALL], n=720), Pose(), s) is None
+
+
 def test_a_sliver_seen_past_a_door_jamb_is_less_sure_and_beyond_max_sigma_not_placed():
     """Issue 14's doorway tail: a couch 3.7 m away seen through a door, its visible part a
     0.6 m sliver beside the jamb, was placed 1.1 m off with sigma 0.65 m: its centre may lie

@@ -35,7 +35,8 @@ geometry at hand, best first:
    width leaves of its length (flat_half_depth). When the top leaves the image (close
    up), the object stands between the support's edge and where the tallest plausible
    one would meet the image's top ray, at most a furniture top's depth (0.8 m) behind
-   the edge: the middle of the two.
+   the edge: the middle of the two (and not on a support so far that the box, cut
+   short, would span more height than the object has).
    A support range more than twice the box's sigma off the box's own range (3./4.) is a
    conflict (the surface hit may be background or something low in front): no estimate;
    with the top cut off, so is one three width-range sigmas off the box width's range.
@@ -592,7 +593,12 @@ class Localiser:
             # behind its front edge (where on it, a prior), and its top, above the image's
             # top ray, bounds how far: (z_s + H_max - cam_z) / slope_top.
             # Nor does it stand farther behind the edge than a furniture top is deep.
+            # The box spans less than the object (its top is cut): at the support's range
+            # the box's span must fit under the tallest plausible one.
             h_max = pr.height * (1.0 + 2.0 * pr.height_rel_sd)
+            span = box.slope_top - box.slope_bot - box.dspan
+            if span > 0.0 and support > h_max / span:
+                return None
             far = max(support, min((z_s + h_max - cam.z) / box.slope_top,
                                    support + _SUPPORT_DEPTH_M))
             near = 0.5 * (support + far)
