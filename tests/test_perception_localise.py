@@ -625,6 +625,28 @@ def test_a_bottle_on_a_table_the_beams_pass_under_stands_on_the_legs_beside_it()
     assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
 
 
+def test_a_bottle_at_the_front_of_a_desk_against_a_wall_stands_on_its_legs():
+    """Issue 14's desks: the beams pass under a desk against a wall, and the wall in the
+    bottle's box span, 0.6 m behind the desk's front, looked like its support: the
+    height range put the bottle at the wall (0.5-0.6 m too far, sigma 0.2). A range at
+    the surface itself, not behind an edge, may be of a wall behind a table: the desk's
+    front legs, the thin posts in front of it, range it when the box agrees better."""
+    s = settings()
+    c = s.robot.camera
+    edge, face_d, top, wall = 2.0, 2.05, 0.75, 2.65
+    det = bottle_on_table(s, face_d=face_d, edge=edge, top=top)
+
+    def post(x, y, r=0.02):
+        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
+    legs = [sg for y in (-0.5, 0.5) for sg in post(c.x + edge + 0.04, y)]
+    back = ((c.x + wall, -3.0), (c.x + wall, 3.0))
+    obs = localise(det, scan_of(s, legs + [back], n=720), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    centre = c.x + face_d + half("bottle")
+    assert abs(obs.position[0] - centre) < 0.15
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+
+
 def test_a_support_range_that_conflicts_with_the_box_gives_no_estimate():
     """A bottle on a table the beams pass under (its legs elsewhere), a footstool 1.2 m
     away below the line of sight: the stool looked like the bottle's support and placed

@@ -26,7 +26,9 @@ geometry at hand, best first:
    border cuts (the LiDAR sees beyond the camera).
 2. A group under the object that the box's bottom clears (its support: a counter, a
    table, a nightstand; on a table the beams pass under, with nothing in the box's
-   span, the nearest of the thin posts beside it, its legs, that agrees) gives the
+   span, the nearest of the thin posts beside it, its legs, that agrees; and when a
+   surface in the span puts the object at the surface itself, not behind an edge, it
+   may be the wall behind a desk: its legs in front, if the box agrees better) gives the
    support's edge height z_s = cam_z + r_s slope_bottom, since from a camera below the
    support top the visible part starts at that edge; the object's top then stands at
    z_s + H and the top edge ray ranges it (not in front of the edge: a range a
@@ -373,7 +375,8 @@ class Localiser:
             for face in sorted(supports, reverse=True):
                 found = self._support_estimate(face, box, pr)
                 if found is not None and found.rng - pr.half_depth <= bound:
-                    return found
+                    return self._wall_or_legs(found, face, rel, dist, box, pr, bound,
+                                              cam_only)
         if not main:
             found = self._support_on_posts(rel, dist, box, pr, bound)
             if found is not None:
@@ -558,12 +561,31 @@ class Localiser:
                 return face + 0.5 * big, 0.15 * big + 0.05
         return face + pr.half_depth, pr.half_depth_sd
 
+    def _wall_or_legs(self, found: _Estimate, face: float, rel: np.ndarray,
+                      dist: np.ndarray, box: "_Box", pr: Prior, bound: float,
+                      cam_only: List[_Estimate]) -> _Estimate:
+        """A support range `found` on the surface at `face` that puts the object's near
+        face at the surface itself (within 0.1 m behind it) may be of a wall behind a
+        desk the beams pass under, not of an edge the object stands behind: the desk's
+        legs, thin posts up to a furniture top's depth in front of the surface, then
+        range it, when the box's own range agrees with them better."""
+        if box.top_cut or not cam_only or found.rng - pr.half_depth - face >= 0.1:
+            return found
+        legs = self._support_on_posts(rel, dist, box, pr, bound,
+                                      (face - _SUPPORT_DEPTH_M, face - 0.1))
+        if legs is None:
+            return found
+        cam_est = _fuse_camera(cam_only)
+        return legs if abs(legs.rng - cam_est.rng) < abs(found.rng - cam_est.rng) else found
+
     def _support_on_posts(self, rel: np.ndarray, dist: np.ndarray, box: "_Box", pr: Prior,
-                          bound: float) -> Optional[_Estimate]:
+                          bound: float, between: Tuple[float, float] = (0.0, math.inf)
+                          ) -> Optional[_Estimate]:
         """An object above the scan plane on a table the beams pass under (nothing it
         stands on in its box's span): the table's legs, thin posts (legs.py) within half
-        a table's length of the box's middle ray that the box's bottom clears, range its
-        near edge (2.), the nearest that agrees first (the far legs are the back edge's)."""
+        a table's length of the box's middle ray that the box's bottom clears (and at a
+        depth `between`), range its near edge (2.), the nearest that agrees first (the
+        far legs are the back edge's)."""
         if box.slope_bot <= 0.0 or box.bottom_cut:
             return None
         mid = 0.5 * (box.rel_left + box.rel_right)
@@ -573,7 +595,7 @@ class Localiser:
             a, d = math.atan2(y, x), math.hypot(x, y)
             depth = d * math.cos(a - mid)
             if abs(d * math.sin(a - mid)) <= _TABLE_HALF_M and depth <= bound and \
-                    self._vertical(depth, box) == "under":
+                    between[0] <= depth < between[1] and self._vertical(depth, box) == "under":
                 depths.append(depth)
         for depth in sorted(depths):
             found = self._support_estimate(depth, box, pr)
