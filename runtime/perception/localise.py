@@ -614,13 +614,13 @@ class Localiser:
             # Close up the top leaves the image: the object stands somewhere on the support
             # behind its front edge (where on it, a prior), and its top, above the image's
             # top ray, bounds how far: (z_s + H_max - cam_z) / slope_top.
-            # Nor does it stand farther behind the edge than a furniture top is deep.
             # The box spans less than the object (its top is cut): at the support's range
             # the box's span must fit under the tallest plausible one.
             h_max = pr.height * (1.0 + 2.0 * pr.height_rel_sd)
             span = box.slope_top - box.slope_bot - box.dspan
             if span > 0.0 and support > h_max / span:
                 return None
+            # Nor does it stand farther behind the edge than a furniture top is deep.
             far = max(support, min((z_s + h_max - cam.z) / box.slope_top,
                                    support + _SUPPORT_DEPTH_M))
             near = 0.5 * (support + far)
