@@ -417,6 +417,83 @@ def test_object_on_a_support_with_its_top_above_the_image_is_placed_on_the_suppo
     assert abs(obs.position[0] - centre) < 0.3
 
 
+def test_a_close_tv_with_its_top_above_the_image_stands_no_deeper_than_furniture():
+    """Issue 14's close-up tvs: 1.2 m from a stand's edge, the tv 0.2 m behind it, its top
+    above the image. The tallest plausible tv meets the image's top ray 1.2 m behind the
+    edge, and the middle of the two put it 0.4 m too far; what it stands on is no deeper
+    than a furniture top (0.8 m), which bounds it first."""
+    s = settings()
+    c = s.robot.camera
+    edge, tv_face, stand_top, tv_h = 1.2, 1.4, 0.5, 0.6
+    centre = c.x + tv_face + 0.04
+    u1, _ = project(s, (c.x + tv_face, 0.45, stand_top + tv_h))
+    u2, _ = project(s, (c.x + tv_face, -0.45, stand_top + tv_h))
+    _, v_bot = project(s, (c.x + edge, 0.0, stand_top))
+    det = Detection("tv", 0.9, (u1, 0.0, u2, v_bot), 62)
+    stand = ((c.x + edge, -0.7), (c.x + edge, 0.7))
+    obs = localise(det, scan_of(s, [stand, WALL], n=1440), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert abs(obs.position[0] - centre) < 0.25
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+
+
+def tv_on_stand(s, edge, tv_face, stand_top=0.5, tv_h=0.6, tv_w=0.9, tv_d=0.08):
+    """The box of a tv (width tv_w, facing the camera) whose face is tv_face ahead on a
+    stand whose front edge, edge ahead, hides its lower part, the scan of the stand's
+    front, and the tv's centre (robot x)."""
+    c = s.robot.camera
+    u1, v_top = project(s, (c.x + tv_face, 0.5 * tv_w, stand_top + tv_h))
+    u2, _ = project(s, (c.x + tv_face, -0.5 * tv_w, stand_top + tv_h))
+    _, v_bot = project(s, (c.x + edge, 0.0, stand_top))
+    det = Detection("tv", 0.9, (u1, v_top, u2, v_bot), 62)
+    stand = ((c.x + edge, -0.7), (c.x + edge, 0.7))
+    return det, scan_of(s, [stand, WALL], n=1440), c.x + tv_face + 0.5 * tv_d
+
+
+def test_a_tall_tv_whose_height_range_falls_short_of_its_stand_is_placed_on_it():
+    """Issue 14's tvs without an estimate (12 of 13 in the bench): a 0.6 m tv 3 m away on
+    its stand, the typical one 0.5 m. Its height range fell 0.3 m short of the stand's
+    edge, the stand was taken for something else, and the box alone was less sure than
+    max_sigma. What an object stands on is in front of it: within a sigma of the edge
+    the height prior is what errs, and the edge bounds the range."""
+    s = settings()
+    det, scan, centre = tv_on_stand(s, edge=3.0, tv_face=3.21)
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    assert abs(obs.position[0] - centre) < 0.3
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+
+
+def test_a_tv_seen_from_the_side_on_its_stand_is_centred_behind_its_near_end():
+    """Issue 14's tv tail: a 1 m wide tv 3 m away on a 1.3 m stand, both turned 65
+    degrees from facing the camera: its box is a 0.4 m sliver and its top edge the near
+    end's. The centre was put the mean half depth (0.25 m) behind that end, 0.25 m
+    short; seen this narrow, the tv runs away from the camera by most of its length."""
+    s = settings()
+    c = s.robot.camera
+    cx, yaw = c.x + 3.1, math.radians(65.0)
+    ax, ay = math.sin(yaw), math.cos(yaw)       # the long axis (0 deg: across the view)
+
+    def rect(length, depth):
+        return [(cx + sl * length / 2 * ax - sd * depth / 2 * ay,
+                 sl * length / 2 * ay + sd * depth / 2 * ax)
+                for sl, sd in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    tv, stand = rect(1.0, 0.08), rect(1.3, 0.42)
+    sides = [(stand[i], stand[(i + 1) % 4]) for i in range(4)]
+    scan = scan_of(s, sides + [WALL], n=1440)
+    # the stand's top edge on the box's middle ray hides the tv's lower part
+    rel, dist = Localiser(s)._returns(scan, 0.0)
+    edge = float(dist[np.argmin(np.abs(rel))])
+    us = [project(s, (x, y, 1.0))[0] for x, y in tv]
+    v_top = min(project(s, (x, y, 1.0))[1] for x, y in tv)
+    _, v_bot = project(s, (c.x + edge, 0.0, 0.5))
+    det = Detection("tv", 0.9, (min(us), v_top, max(us), v_bot), 62)
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    err = math.hypot(obs.position[0] - cx, obs.position[1])
+    assert err < 0.15 and err < 2.0 * obs.sigma
+
+
 def couch_footprint(s, cx, cy, yaw, w=1.96, d=0.9, h=0.85):
     """A couch's footprint corners (robot frame) and its unclipped projected box."""
     cs, sn = math.cos(yaw), math.sin(yaw)
@@ -526,6 +603,50 @@ def placed_on_counter(s, det, face_d, edge):
     assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15
 
 
+def test_a_bottle_on_a_table_the_beams_pass_under_stands_on_the_legs_beside_it():
+    """Issue 14's small things on coffee tables and desks: the beams pass under the table
+    top, so nothing in the bottle's narrow box span carried it (the wall behind was
+    rejected) and the box's width alone ranged it, 0.3-0.7 m short in the bench. The
+    table's legs, thin posts either side of the box, are what it stands on: the nearest
+    pair that agrees ranges the table's near edge."""
+    s = settings()
+    c = s.robot.camera
+    edge, face_d, top = 2.5, 2.7, 0.42
+    det = bottle_on_table(s, face_d=face_d, edge=edge, top=top)
+
+    def post(x, y, r=0.02):
+        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
+    legs = [sg for x in (edge + 0.04, edge + 0.46) for y in (-0.45, 0.45)
+            for sg in post(c.x + x, y)]
+    obs = localise(det, scan_of(s, legs + [WALL], n=720), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    centre = c.x + face_d + half("bottle")
+    assert abs(obs.position[0] - centre) < 0.15
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+
+
+def test_a_bottle_at_the_front_of_a_desk_against_a_wall_stands_on_its_legs():
+    """Issue 14's desks: the beams pass under a desk against a wall, and the wall in the
+    bottle's box span, 0.6 m behind the desk's front, looked like its support: the
+    height range put the bottle at the wall (0.5-0.6 m too far, sigma 0.2). A range at
+    the surface itself, not behind an edge, may be of a wall behind a table: the desk's
+    front legs, the thin posts in front of it, range it when the box agrees better."""
+    s = settings()
+    c = s.robot.camera
+    edge, face_d, top, wall = 2.0, 2.05, 0.75, 2.65
+    det = bottle_on_table(s, face_d=face_d, edge=edge, top=top)
+
+    def post(x, y, r=0.02):
+        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
+    legs = [sg for y in (-0.5, 0.5) for sg in post(c.x + edge + 0.04, y)]
+    back = ((c.x + wall, -3.0), (c.x + wall, 3.0))
+    obs = localise(det, scan_of(s, legs + [back], n=720), Pose(), s)
+    assert obs is not None and obs.range_source == "support"
+    centre = c.x + face_d + half("bottle")
+    assert abs(obs.position[0] - centre) < 0.15
+    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+
+
 def test_a_support_range_that_conflicts_with_the_box_gives_no_estimate():
     """A bottle on a table the beams pass under (its legs elsewhere), a footstool 1.2 m
     away below the line of sight: the stool looked like the bottle's support and placed
@@ -551,6 +672,21 @@ def test_a_support_range_far_off_the_width_range_gives_no_estimate_when_the_top_
     cabinet = ((c.x + 2.9, -1.0), (c.x + 2.9, 1.0))
     assert localise(det, scan_of(s, [cabinet, WALL], n=720), Pose(), s) is None
     placed_on_counter(s, det, face_d=1.8, edge=1.7)
+
+
+def test_a_support_too_far_for_the_box_to_fit_under_the_object_is_not_its_support():
+    """Issue 14's worst small thing: a laptop 1.2 m away on a coffee table the beams pass
+    under, its box cut by the image's top and right border, a cabinet 2.6 m away under
+    it. Placed on the cabinet it was 1.6 m too far: at that range the box would span
+    0.4 m of height, more than a laptop has. No cue is left: no estimate."""
+    s = settings()
+    c = s.robot.camera
+    face_d, edge, top = 1.2, 1.05, 0.42
+    u1, _ = project(s, (c.x + face_d, 0.17, top + 0.22))
+    _, v_bot = project(s, (c.x + edge, 0.0, top))
+    det = Detection("laptop", 0.8, (u1, 0.0, s.hardware.camera.width, v_bot), 63)
+    cabinet = ((c.x + 2.6, -2.5), (c.x + 2.6, 1.0))
+    assert localise(det, scan_of(s, [cabinet, WALL], n=720), Pose(), s) is None
 
 
 def test_a_sliver_seen_past_a_door_jamb_is_less_sure_and_beyond_max_sigma_not_placed():

@@ -25,11 +25,20 @@ geometry at hand, best first:
    the face's surface: past something nearer in front, and past a box edge the image
    border cuts (the LiDAR sees beyond the camera).
 2. A group under the object that the box's bottom clears (its support: a counter, a
-   table, a nightstand) gives the support's edge height z_s = cam_z + r_s slope_bottom,
-   since from a camera below the support top the visible part starts at that edge; the
-   object's top then stands at z_s + H and the top edge ray ranges it. When the top
-   leaves the image (close up), the object stands between the support's edge and where
-   the tallest plausible one would meet the image's top ray: the middle of the two.
+   table, a nightstand; on a table the beams pass under, with nothing in the box's
+   span, the nearest of the thin posts beside it, its legs, that agrees; and when a
+   surface in the span puts the object at the surface itself, not behind an edge, it
+   may be the wall behind a desk: its legs in front, if the box agrees better) gives the
+   support's edge height z_s = cam_z + r_s slope_bottom, since from a camera below the
+   support top the visible part starts at that edge; the object's top then stands at
+   z_s + H and the top edge ray ranges it (not in front of the edge: a range a
+   height-prior sigma short of it is placed at it), the nearest top point's: a flat
+   thing (a tv) seen at an angle has its centre behind that by half of what its box's
+   width leaves of its length (flat_half_depth). When the top leaves the image (close
+   up), the object stands between the support's edge and where the tallest plausible
+   one would meet the image's top ray, at most a furniture top's depth (0.8 m) behind
+   the edge: the middle of the two (and not on a support so far that the box, cut
+   short, would span more height than the object has).
    A support range more than twice the box's sigma off the box's own range (3./4.) is a
    conflict (the surface hit may be background or something low in front): no estimate;
    with the top cut off, so is one three width-range sigmas off the box width's range.
@@ -64,7 +73,7 @@ import numpy as np
 from runtime.perception.camera import CameraModel
 from runtime.perception.footprint import fit_box
 from runtime.perception.legs import fit_legs, leg_points
-from runtime.perception.object_sizes import SIZES, Prior, prior
+from runtime.perception.object_sizes import SIZES, Prior, flat_half_depth, prior
 from runtime.types import Detection, ObjectObservation, Pose, Scan, wrap_angle
 
 log = logging.getLogger(__name__)
@@ -73,6 +82,8 @@ log = logging.getLogger(__name__)
 _VERTICAL_SLACK = 0.03       # m
 _VERTICAL_SLACK_PER_M = 0.03  # m per m of range
 _EDGE_PX = 1.5                # a box this close to the image border is truncated there
+_SUPPORT_DEPTH_M = 0.8        # furniture tops are rarely deeper (a dining table's 0.8 m)
+_TABLE_HALF_M = 0.6           # a table's legs stand this far either side of what is on it
 _ON_SUPPORT_SD_M = 0.05       # where on its support an object stands, beyond the bounds
 _LONG_M = 1.0                 # footprints this long are fitted from their faces (footprint.py)
 _CONFLICT_SD = 2.0            # a support range this many box sigmas off the box's: conflict
@@ -364,7 +375,12 @@ class Localiser:
             for face in sorted(supports, reverse=True):
                 found = self._support_estimate(face, box, pr)
                 if found is not None and found.rng - pr.half_depth <= bound:
-                    return found
+                    return self._wall_or_legs(found, face, rel, dist, box, pr, bound,
+                                              cam_only)
+        if not main:
+            found = self._support_on_posts(rel, dist, box, pr, bound)
+            if found is not None:
+                return found
         if cands:
             floor = [e for e in cam_only if e.source == "floor"]
             if pr.shape == "legs" and floor and len(main) > 1:
@@ -545,6 +561,48 @@ class Localiser:
                 return face + 0.5 * big, 0.15 * big + 0.05
         return face + pr.half_depth, pr.half_depth_sd
 
+    def _wall_or_legs(self, found: _Estimate, face: float, rel: np.ndarray,
+                      dist: np.ndarray, box: "_Box", pr: Prior, bound: float,
+                      cam_only: List[_Estimate]) -> _Estimate:
+        """A support range `found` on the surface at `face` that puts the object's near
+        face at the surface itself (within 0.1 m behind it) may be of a wall behind a
+        desk the beams pass under, not of an edge the object stands behind: the desk's
+        legs, thin posts up to a furniture top's depth in front of the surface, then
+        range it, when the box's own range agrees with them better."""
+        if box.top_cut or not cam_only or found.rng - pr.half_depth - face >= 0.1:
+            return found
+        legs = self._support_on_posts(rel, dist, box, pr, bound,
+                                      (face - _SUPPORT_DEPTH_M, face - 0.1))
+        if legs is None:
+            return found
+        cam_est = _fuse_camera(cam_only)
+        return legs if abs(legs.rng - cam_est.rng) < abs(found.rng - cam_est.rng) else found
+
+    def _support_on_posts(self, rel: np.ndarray, dist: np.ndarray, box: "_Box", pr: Prior,
+                          bound: float, between: Tuple[float, float] = (0.0, math.inf)
+                          ) -> Optional[_Estimate]:
+        """An object above the scan plane on a table the beams pass under (nothing it
+        stands on in its box's span): the table's legs, thin posts (legs.py) within half
+        a table's length of the box's middle ray that the box's bottom clears (and at a
+        depth `between`), range its near edge (2.), the nearest that agrees first (the
+        far legs are the back edge's)."""
+        if box.slope_bot <= 0.0 or box.bottom_cut:
+            return None
+        mid = 0.5 * (box.rel_left + box.rel_right)
+        ahead = np.abs(rel - mid) < 0.5 * math.pi
+        depths = []
+        for x, y in leg_points(rel[ahead], dist[ahead], box.beam_step):
+            a, d = math.atan2(y, x), math.hypot(x, y)
+            depth = d * math.cos(a - mid)
+            if abs(d * math.sin(a - mid)) <= _TABLE_HALF_M and depth <= bound and \
+                    between[0] <= depth < between[1] and self._vertical(depth, box) == "under":
+                depths.append(depth)
+        for depth in sorted(depths):
+            found = self._support_estimate(depth, box, pr)
+            if found is not None and found.rng - pr.half_depth <= bound:
+                return found
+        return None
+
     def _support_estimate(self, support: float, box: "_Box", pr: Prior
                           ) -> Optional[_Estimate]:
         """Range of an object standing on what the LiDAR hit at `support` (2.)."""
@@ -556,8 +614,15 @@ class Localiser:
             # Close up the top leaves the image: the object stands somewhere on the support
             # behind its front edge (where on it, a prior), and its top, above the image's
             # top ray, bounds how far: (z_s + H_max - cam_z) / slope_top.
+            # The box spans less than the object (its top is cut): at the support's range
+            # the box's span must fit under the tallest plausible one.
             h_max = pr.height * (1.0 + 2.0 * pr.height_rel_sd)
-            far = max(support, (z_s + h_max - cam.z) / box.slope_top)
+            span = box.slope_top - box.slope_bot - box.dspan
+            if span > 0.0 and support > h_max / span:
+                return None
+            # Nor does it stand farther behind the edge than a furniture top is deep.
+            far = max(support, min((z_s + h_max - cam.z) / box.slope_top,
+                                   support + _SUPPORT_DEPTH_M))
             near = 0.5 * (support + far)
             s = SIZES.get(pr.label)
             behind = 0.5 * min(s.lo[0], s.lo[1]) if s is not None and s.shape == "box" \
@@ -567,11 +632,32 @@ class Localiser:
                              math.hypot(0.29 * (far - support) + _ON_SUPPORT_SD_M,
                                         support * box.dslope_bot), "support")
         near = (z_s + pr.height - cam.z) / box.slope_top
-        if not support - 0.1 <= near <= support + 1.2:
-            return None
         sd_z = math.hypot(support * box.dslope_bot, pr.height * pr.height_rel_sd)
         sd = math.hypot(sd_z / box.slope_top, near * box.dslope_top / box.slope_top)
-        return _Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd), "support")
+        if not support - 0.1 <= near <= support + 1.2:
+            # What it stands on is in front of it: a height range up to one height-prior
+            # sigma short of the support's edge is the prior's error (a 0.6 m tv, the
+            # typical one 0.5 m), and the edge bounds it, when the box's own range agrees
+            # (else the surface hit is background, and a nearer one may carry it).
+            # Farther short, or beyond 1.2 m behind, it is not what the object stands on.
+            short = support - near
+            if not 0.0 < short <= 0.1 + pr.height * pr.height_rel_sd / box.slope_top:
+                return None
+            cam_only = self._camera_estimates(box, pr)
+            if not cam_only:
+                return None
+            cam_est = _fuse_camera(cam_only)
+            if abs(support + pr.half_depth - cam_est.rng) > _CONFLICT_SD * cam_est.sd:
+                return None
+            near = support
+        # the top edge is the object's nearest top point: a flat thing seen at an angle
+        # (a tv from the side, its box a sliver) has its centre well behind it
+        half, half_sd = pr.half_depth, pr.half_depth_sd
+        flat = None if box.left_cut or box.right_cut else \
+            flat_half_depth(pr.label, near * box.angular_width)
+        if flat is not None:
+            half, half_sd = flat
+        return _Estimate(near + half, math.hypot(sd, half_sd), "support")
 
 
 def _fuse_camera(cam_only: List[_Estimate], clear: bool = False) -> _Estimate:
