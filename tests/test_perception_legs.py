@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from runtime.perception.legs import fit_legs, leg_points
+from runtime.perception.legs import fit_legs, leg_fits, leg_points
 
 CHAIR = ((0.45, 0.70), (0.45, 0.70))   # object_sizes.SIZES["chair"]: w and d ranges
 STEP = math.radians(1.0)
@@ -109,3 +109,43 @@ def test_a_receding_pair_of_posts_is_a_side_with_the_chair_beside_it():
     fit = fit_legs(near_pair, CHAIR, right - 0.5 * STEP, left + 0.5 * STEP, STEP)
     assert fit is not None and fit.legs == 2
     assert math.hypot(fit.x - 2.5, fit.y) < 0.08
+
+
+def test_a_post_seen_past_a_nearer_leg_is_a_post():
+    """Issue 14: a chair behind another chair shows a leg right beside the nearer chair's
+    leg; with one neighbour nearer it was no post, so the chair behind was ranged from
+    whatever else its box held. With the other side clearly background it is one; a
+    surface's end seen past the leg (its next return only a little farther) is not."""
+    near_leg = [(1.0, -0.02)]
+    far_leg = [(2.0, 0.02)]          # bearing next to the near leg's, seen past it
+    rel, dist = cast(near_leg + far_leg, radius=0.02, wall=4.0)
+    posts = leg_points(rel, dist, STEP)
+    assert any(abs(math.hypot(*p) - 2.0) < 0.05 for p in posts)
+    # a wall's end at 2 m seen past the leg, with something just behind it: no post
+    rel, dist = cast(near_leg, radius=0.02, wall=4.0)
+    end = (rel > math.atan2(0.0, 1.0)) & (rel < math.radians(8.0))
+    dist = np.where(end, np.where(rel < math.radians(3.5), 2.0, 2.15), dist)
+    posts = leg_points(rel, dist, STEP)
+    assert not any(abs(math.hypot(*p) - 2.0) < 0.05 for p in posts)
+
+
+def test_three_posts_whose_fourth_corner_the_beams_see_through_are_not_a_chair():
+    """Issue 14's dining chairs (val seed 1002): a table leg in front and two posts of
+    the chair behind make a right-angled corner of a chair's size, nearer than the
+    chair's own three posts, so it ranked first; the beams at its fourth corner go on
+    to the wall, so it is nobody's."""
+    def at(r, deg):
+        return (r * math.cos(math.radians(deg)), r * math.sin(math.radians(deg)))
+    own = [at(2.67, -4.2), at(2.71, 3.9), at(3.11, 3.0)]
+    table_leg = at(2.23, -3.2)
+    rel, dist = cast(own + [table_leg], wall=4.5)
+    posts = leg_points(rel, dist, STEP)
+    assert len(posts) == 4
+    right, left = math.radians(-4.5), math.radians(4.5)
+    centre = 0.5 * (np.array(own[0]) + np.array(own[2]))
+    fits = list(leg_fits(posts, CHAIR, right, left, STEP, (rel, dist)))
+    assert fits and fits[0].legs == 3
+    assert math.hypot(fits[0].x - centre[0], fits[0].y - centre[1]) < 0.05
+    # without the scan to look through, the nearer false corner ranks first
+    blind = next(leg_fits(posts, CHAIR, right, left, STEP))
+    assert math.hypot(blind.x - centre[0], blind.y - centre[1]) > 0.15

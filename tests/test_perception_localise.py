@@ -646,3 +646,44 @@ def test_a_box_with_nothing_in_front_trusts_its_height_over_a_disagreeing_floor_
     other = localise(det, scan_of(s, [post, far_wall], n=360), Pose(), s)
     assert other is not None and other.range_source == "floor"
     assert other.sigma > obs.sigma
+
+
+def chair_scene(s, cx, cy, yaw_deg, side=0.5, extra_posts=()):
+    """A chair's four round legs (and other posts) as short segments, its detection box
+    the projection of its footprint's corners up to 0.88 m, clipped to the image."""
+    yaw = math.radians(yaw_deg)
+    h = 0.5 * side - 0.0375
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    legs = [(cx + cs * sx * h - sn * sy * h, cy + sn * sx * h + cs * sy * h)
+            for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+
+    def post(x, y, r=0.025):
+        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r)),
+                ((x - r, y + r), (x + r, y + r))]
+    segs = [sg for x, y in legs + list(extra_posts) for sg in post(x, y)]
+    corners = [(cx + cs * sx * side / 2 - sn * sy * side / 2,
+                cy + sn * sx * side / 2 + cs * sy * side / 2)
+               for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    pix = [project(s, (x, y, z)) for x, y in corners for z in (0.0, 0.88)]
+    us, vs = [p[0] for p in pix], [p[1] for p in pix]
+    w, hgt = s.hardware.camera.width, s.hardware.camera.height
+    box = (max(0.0, min(us)), max(0.0, min(vs)), min(float(w), max(us)), min(float(hgt), max(vs)))
+    return Detection("chair", 0.8, box, 56), segs
+
+
+def test_a_chair_cut_by_the_image_border_is_placed_from_its_posts_past_it():
+    """Issue 14: a chair the image's edge cuts shows the camera part of itself, but the
+    LiDAR sees all its legs; only those inside the box were sought, so two posts made a
+    side of a footprint that could not fill the (cut) box and the depth groups ranged the
+    nearest leg. Past a cut edge its posts are sought too, and the footprint must reach
+    the edge, not stop at it."""
+    s = settings()
+    c = s.robot.camera
+    b = math.radians(-32.0)   # the centre past the image's right edge
+    cx, cy = c.x + 1.6 * math.cos(b), c.y + 1.6 * math.sin(b)
+    det, segs = chair_scene(s, cx, cy, 25.0)
+    assert det.box[2] >= s.hardware.camera.width - 1.0   # cut on the right
+    obs = localise(det, scan_of(s, segs + [WALL, ((-3.0, -3.5), (4.0, -3.5))], n=360),
+                   Pose(), s)
+    assert obs is not None and obs.range_source == "lidar"
+    assert math.hypot(obs.position[0] - cx, obs.position[1] - cy) < 0.06   # was 0.30

@@ -2,13 +2,16 @@
 
 Below the seat or the top, a planar scanner meets only legs: thin posts at the corners,
 each one or two beams wide, with what lies behind them seen between. leg_points finds the
-returns that are such posts (a short run of beams nearer than both of its neighbours);
-fit_legs picks the posts that can be one object's (no two farther apart than its
-footprint's diagonal, spanning the detection box's bearings as the corner posts of its
-silhouette do) and places the centre: the middle of the farthest-apart pair when that is a
-diagonal, or half the other side behind or beside a pair that is a side. Three or four
-posts must make a right-angled corner of the object's size; two are ambiguous (a side, a
-diagonal, two things' legs), so the footprint their reading implies must span the box.
+returns that are such posts (a short run of beams nearer than both of its neighbours, or
+nearer than one with the other a nearer thing's edge and clearly background beyond: a
+chair's leg seen past the leg of a chair in front); leg_fits reads the posts that can be
+one object's (no two farther apart than its footprint's diagonal, spanning the detection
+box's bearings as the corner posts of its silhouette do), best first, and places the
+centre: the middle of the farthest-apart pair when that is a diagonal, or half the other
+side behind or beside a pair that is a side. Three or four posts must make a right-angled
+corner of the object's size whose fourth corner, when the beams saw through its place,
+is no corner; two are ambiguous (a side, a diagonal, two things' legs), so the footprint
+their reading implies must span the box (past an edge the image cuts, reach it).
 The depth groups of localise.py treat a leg like a surface, so one chair's front legs join
 another chair's or the table's at the same depth, and a lone post counts for nothing
 below min_beams: with two to four of its legs hit, the common case from 1 to 4 m, this
@@ -21,7 +24,7 @@ from __future__ import annotations
 
 import math
 from itertools import combinations
-from typing import List, Optional, Sequence, Tuple
+from typing import Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -29,10 +32,13 @@ Range = Tuple[float, float]
 
 _POST_MAX_M = 0.10         # a run of returns wider than this is no leg
 _JUMP_M = 0.10             # the returns either side of a post are at least this much farther
+_BEHIND_M = 0.30           # ... and beside one seen past an occluder, this much farther
 _RUN_DEPTH_M = 0.06        # returns of one post lie within this depth of each other
 _INSET_M = 0.04            # leg centres sit this far inside the footprint's edge
 _FIT_M = 0.10              # slack when matching leg spacings to the size table
 _RIGHT_ANGLE_M = 0.04      # a corner post's two sides and the diagonal: hypot agrees this well
+_LEG_SEEN_M = 0.02        # beams this near a leg's axis (laterally) hit it
+_PAST_M = 0.15             # a return this far behind a leg's place went past it
 _MAX_LEGS = 10             # the nearest posts considered (4 of 10: 210 subsets)
 
 
@@ -60,15 +66,37 @@ def leg_points(rel: np.ndarray, dist: np.ndarray, step: float) -> List[Tuple[flo
             j += 1
         rr = float(np.mean(r[i:j + 1]))
         width = (a[j] - a[i] + step) * rr
-        # neighbours beyond the run (within two beams): farther, or none (nothing behind)
-        left_ok = i == 0 or a[i] - a[i - 1] > 2.5 * step or r[i - 1] > rr + _JUMP_M
-        right_ok = j == n - 1 or a[j + 1] - a[j] > 2.5 * step or r[j + 1] > rr + _JUMP_M
-        if width <= _POST_MAX_M + step * rr and left_ok and right_ok:
+        # neighbours beyond the run (within two beams): farther, or none (nothing behind);
+        # on one side nearer is an occluder's edge (a leg seen past another thing's leg)
+        # when the other side is clearly background: a surface's end shows the same
+        # past an occluder, but seldom with its next return that much farther
+        left = _side(i == 0, a[i] - a[i - 1] > 2.5 * step if i else False, r[i - 1] - rr)
+        right = _side(j == n - 1, a[j + 1] - a[j] > 2.5 * step if j < n - 1 else False,
+                      r[(j + 1) % n] - rr)
+        sides = {left, right}
+        post = sides <= {"end", "gap", "behind", "far"} or \
+            ("near" in sides and bool(sides & {"gap", "behind"}))
+        if width <= _POST_MAX_M + step * rr and post:
             b = float(np.mean(a[i:j + 1]))
             rc = rr + 0.02                       # a leg's surface to its axis
             out.append((rc * math.cos(b), rc * math.sin(b)))
         i = j + 1
     return out
+
+
+def _side(end: bool, gap: bool, jump: float) -> str:
+    """What lies beside a run: "end" (the returns given end), "gap" (no return there:
+    nothing behind), "behind" (a return well behind), "far" (a jump farther), "near" (an
+    occluder's edge, a jump nearer) or "" (the same surface continues)."""
+    if end:
+        return "end"
+    if gap:
+        return "gap"
+    if jump > _BEHIND_M:
+        return "behind"
+    if jump > _JUMP_M:
+        return "far"
+    return "near" if jump < -_JUMP_M else ""
 
 
 def _spacings(dims: Tuple[Range, Range]) -> Tuple[Range, Range]:
@@ -139,20 +167,37 @@ def _centre(sub: Sequence[Tuple[float, float]], sp: Tuple[Range, Range]) -> Opti
     return out
 
 
-def fit_legs(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
-             box_right: float, box_left: float, step: float) -> Optional[LegFit]:
-    """The centre of a legged object with footprint dims ((lo, hi) per side, metres) from
-    post centres `legs`, given the detection box's edge bearings; None when no two posts
-    can be its corners."""
+def _seen_through(q: np.ndarray, returns: Optional[Tuple[np.ndarray, np.ndarray]]) -> bool:
+    """Whether the beams aimed at a leg's place at q went past it: every return within a
+    leg's width of its bearing lies well behind it (none hit it, nothing hides it)."""
+    if returns is None:
+        return False
+    rel, dist = returns
+    rho = float(np.hypot(q[0], q[1]))
+    at = np.abs(rel - math.atan2(q[1], q[0])) <= _LEG_SEEN_M / max(rho, 0.1)
+    return bool(np.any(at)) and bool(np.all(dist[at] > rho + _PAST_M))
+
+
+def leg_fits(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
+             box_right: float, box_left: float, step: float,
+             returns: Optional[Tuple[np.ndarray, np.ndarray]] = None,
+             cut: Tuple[bool, bool] = (False, False)) -> Iterator[LegFit]:
+    """The readings of a legged object with footprint dims ((lo, hi) per side, metres)
+    from post centres `legs`, given the detection box's edge bearings, best first (more
+    posts, then corners nearer the box's edges, then nearer): the caller's own checks
+    may reject one. With `returns` (bearings, ranges of the scan) three posts whose
+    fourth corner the beams saw through are no object's: three posts of different
+    things make a right angle by chance, and among chairs round a table often. `cut`
+    (right, left): a box edge the image border cuts, past which the object may go on."""
     if len(legs) < 2:
-        return None
+        return
     sp = _spacings(dims)
     diag = math.hypot(sp[0][1], sp[1][1]) + _FIT_M
     legs = sorted(legs, key=lambda q: q[0] * q[0] + q[1] * q[1])[:_MAX_LEGS]
     pts = np.asarray(legs, np.float64)
     bear = np.arctan2(pts[:, 1], pts[:, 0])
     rng = np.hypot(pts[:, 0], pts[:, 1])
-    best = None
+    subsets = []
     for k in range(2, min(4, len(legs)) + 1):
         for sub in combinations(range(len(legs)), k):
             p = pts[list(sub)]
@@ -161,27 +206,44 @@ def fit_legs(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
             # the corner posts of the silhouette stand at the box's edges
             lo, hi = float(bear[list(sub)].min()), float(bear[list(sub)].max())
             miss = max(0.0, lo - box_right) + max(0.0, box_left - hi)
+            if cut[0] and lo < box_right:
+                miss = max(0.0, box_left - hi)
+            if cut[1] and hi > box_left:
+                miss = max(0.0, lo - box_right)
             if k >= 3 and miss > 0.5 * (box_left - box_right) + step:
                 continue   # (a pair's reading is checked against the box below)
-            score = (k, -round(miss / step), -float(rng[list(sub)].min()))
-            if best is not None and score <= best[0]:
+            subsets.append(((k, -round(miss / step), -float(rng[list(sub)].min())), sub))
+    subsets.sort(key=lambda s: s[0], reverse=True)
+    for _, sub in subsets:
+        readings = _centre([legs[i] for i in sub], sp)
+        if not readings:
+            continue
+        if len(sub) == 3:
+            i, j = max(combinations(sub, 2),
+                       key=lambda ij: float(np.hypot(*(pts[ij[0]] - pts[ij[1]]))))
+            k = next(m for m in sub if m not in (i, j))
+            if _seen_through(pts[i] + pts[j] - pts[k], returns):
                 continue
-            readings = _centre([legs[i] for i in sub], sp)
-            if not readings:
+        fits = []
+        for c in readings:
+            if c[3] is None:
+                fits.append((0.0, c))
                 continue
-            fits = []
-            for c in readings:
-                if c[3] is None:
-                    fits.append((0.0, c))
-                    continue
-                # two posts are read as a side or a diagonal: the footprint that reading
-                # implies must fill the box as the object's silhouette does
-                cb = np.arctan2(c[3][:, 1], c[3][:, 0])
-                off = max(abs(float(cb.min()) - box_right), abs(float(cb.max()) - box_left))
-                if off <= 1.5 * step + 0.1 * (box_left - box_right):
-                    fits.append((off, c))
-            if not fits:
-                continue
+            # two posts are read as a side or a diagonal: the footprint that reading
+            # implies must fill the box as the object's silhouette does
+            cb = np.arctan2(c[3][:, 1], c[3][:, 0])
+            off_r, off_l = float(cb.min()) - box_right, box_left - float(cb.max())
+            # past a cut edge the footprint may go on, but must reach it
+            off = max(max(off_r, 0.0) if cut[0] else abs(off_r),
+                      max(off_l, 0.0) if cut[1] else abs(off_l))
+            if off <= 1.5 * step + 0.1 * (box_left - box_right):
+                fits.append((off, c))
+        if fits:
             c = min(fits, key=lambda f: f[0])[1]
-            best = (score, LegFit(c[0], c[1], c[2], k))
-    return best[1] if best is not None else None
+            yield LegFit(c[0], c[1], c[2], len(sub))
+
+
+def fit_legs(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
+             box_right: float, box_left: float, step: float) -> Optional[LegFit]:
+    """The best reading of leg_fits; None when no two posts can be the object's corners."""
+    return next(leg_fits(legs, dims, box_right, box_left, step), None)

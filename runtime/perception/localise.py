@@ -63,7 +63,7 @@ import numpy as np
 
 from runtime.perception.camera import CameraModel
 from runtime.perception.footprint import fit_box
-from runtime.perception.legs import fit_legs, leg_points
+from runtime.perception.legs import leg_fits, leg_points
 from runtime.perception.object_sizes import SIZES, Prior, prior
 from runtime.types import Detection, ObjectObservation, Pose, Scan, wrap_angle
 
@@ -81,6 +81,7 @@ _LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no 
 _IN_FRONT_M = 0.4             # a return this far before a box's near face may hide part of it
 _BELOW_PX = 3.0               # a box whose top is this far below another's bottom: not its support
 _FLOOR_MATCH_M = 0.3          # ... when its floor line is within this of the support's range
+_PAST_CUT = math.radians(15.0)  # a legged thing's posts are sought this far past a cut edge
 
 
 class _Estimate:
@@ -453,24 +454,30 @@ class Localiser:
         win = (rel >= box.rel_right - 0.5 * step) & (rel <= box.rel_left + 0.5 * step)
         if np.count_nonzero(win) < 2:
             return None
-        # what lies behind the posts is what shows them thin: all returns find them
+        # what lies behind the posts is what shows them thin: all returns find them, and
+        # those a few beams past the box's edges tell whether a post at an edge is one
         far = bound + math.hypot(size.hi[0], size.hi[1])
-        posts = [q for q in leg_points(rel[win], dist[win], step) if math.hypot(*q) <= far]
-        fit = fit_legs(posts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])),
-                       box.rel_right, box.rel_left, step)
-        if fit is None:
-            return None
-        rng = math.hypot(fit.x, fit.y)
-        near = rng - pr.half_depth
-        if near > bound:
-            return None   # farther than the box allows: another thing's legs
-        # nothing at the scan plane in front of these posts hides the object there, so
-        # a box far shorter than it would be at their range says they are another's
+        # (past an edge the image border cuts the object may go on: its posts are there)
+        right = box.rel_right - (_PAST_CUT if box.right_cut else 0.5 * step)
+        left = box.rel_left + (_PAST_CUT if box.left_cut else 0.5 * step)
+        near_win = (rel >= right - 3.0 * step) & (rel <= left + 3.0 * step)
+        posts = [q for q in leg_points(rel[near_win], dist[near_win], step)
+                 if math.hypot(*q) <= far and right <= math.atan2(q[1], q[0]) <= left]
         span = box.slope_top - box.slope_bot
-        if not (box.top_cut or box.bottom_cut) and \
-                span * near < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
-            return None
-        return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
+        for fit in leg_fits(posts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])),
+                            box.rel_right, box.rel_left, step, (rel, dist),
+                            (box.right_cut, box.left_cut)):
+            rng = math.hypot(fit.x, fit.y)
+            near = rng - pr.half_depth
+            if near > bound:
+                continue   # farther than the box allows: another thing's legs
+            # nothing at the scan plane in front of these posts hides the object there, so
+            # a box far shorter than it would be at their range says they are another's
+            if not (box.top_cut or box.bottom_cut) and \
+                    span * near < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
+                continue
+            return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
+        return None
 
     def _returns(self, scan: Scan, bearing: float) -> Tuple[np.ndarray, np.ndarray]:
         """The valid returns seen from the camera: bearing relative to `bearing` (left
