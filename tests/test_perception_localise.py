@@ -687,3 +687,30 @@ def test_a_chair_cut_by_the_image_border_is_placed_from_its_posts_past_it():
                    Pose(), s)
     assert obs is not None and obs.range_source == "lidar"
     assert math.hypot(obs.position[0] - cx, obs.position[1] - cy) < 0.06   # was 0.30
+
+
+def test_a_thing_in_front_of_an_object_the_lidar_barely_sees_is_not_the_object():
+    """Issue 14: an oven's dark front returned two beams, a chair's leg in front of it
+    three; no group spanned half the box, and the widest part (the chair's back leg,
+    behind its front one) ranged it 1 m short. Of partial groups, one the box's own range agrees with places it."""
+    s = settings()
+    c = s.robot.camera
+    d = 2.6
+    oven = face((c.x + d, c.y), 0.6, 0.0, 0.9, math.pi)
+    det = Detection("oven", 0.8, box_of(s, oven), 69)
+    legs = [face((c.x + 1.0, c.y - 0.06), 0.05, 0.0, 0.45, math.pi),   # a chair's front
+            face((c.x + 1.6, c.y + 0.05), 0.05, 0.0, 0.45, math.pi)]   # and back leg
+    scan = scan_of(s, [oven[:2]] + [g[:2] for g in legs] + [WALL], n=360)
+    # the dark front returns only its two beams nearest the right edge
+    lid = s.hardware.lidar
+    ang = scan.angles + math.radians(lid.mount_yaw_deg)
+    hits = np.isfinite(scan.ranges) & (np.abs(scan.ranges * np.cos(ang) - d) < 0.05)
+    keep = np.flatnonzero(hits)[np.argsort(scan.ranges[hits] * np.sin(ang[hits]))][:2]
+    drop = hits.copy()
+    drop[keep] = False
+    scan.ranges[drop] = np.inf
+    scan.quality[drop] = 0
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None
+    centre = c.x + d + half("oven")
+    assert abs(obs.position[0] - centre) < 0.15   # was 1.0 (the leg + a half depth)

@@ -17,7 +17,8 @@ geometry at hand, best first:
    any group, but not a wide run of adjacent returns, which no leg makes, nor a lone leg
    off the box's middle: legs stand at the corners; first, though, a legged object is
    placed from three or four of its own posts in a right-angled corner, legs.py); without
-   one, the object's support (2.) before a partial occluder. The
+   one, the object's support (2.) before a partial group, and of those one the camera's
+   range (3./4.) agrees with, else that range (a chair's leg before a dark oven). The
    near face is the group's lower quartile depth; the centre lies the prior's half depth
    behind it along the ray (the face's width tells which side is seen when the
    footprint is long). A long box (a couch, a bed) is placed from the L of its visible
@@ -81,6 +82,7 @@ _LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no 
 _IN_FRONT_M = 0.4             # a return this far before a box's near face may hide part of it
 _BELOW_PX = 3.0               # a box whose top is this far below another's bottom: not its support
 _FLOOR_MATCH_M = 0.3          # ... when its floor line is within this of the support's range
+_PARTIAL_SD = 2.5             # a partial LiDAR group within this many camera sigmas: the object's
 _PAST_CUT = math.radians(15.0)  # a legged thing's posts are sought this far past a cut edge
 
 
@@ -377,6 +379,16 @@ class Localiser:
             if main:
                 cover, face, idx = min(main, key=lambda c: c[1])
             else:
+                # Only parts of the box: the object's own returns, its face mostly hidden,
+                # or what stands in front (a chair's legs before an oven). Of them, one the
+                # camera's range agrees with; with none, the camera's range holds.
+                if cam_only:
+                    e = _fuse_camera(cam_only)
+                    agree = [c for c in cands
+                             if abs(c[1] + pr.half_depth - e.rng) <= _PARTIAL_SD * e.sd]
+                    if not agree:
+                        return None
+                    cands = agree
                 cover, face, idx = max(cands, key=lambda c: (c[0], -c[1]))
             seg = depth[idx]
             # something nearer just past a box edge (a door jamb) may hide part of the
