@@ -66,9 +66,41 @@ def test_the_long_side_square_on_is_half_the_short_side_deep():
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 10.0, 170.0])
 def test_a_face_no_longer_than_the_short_side_is_ambiguous(yaw_deg):
-    """The couch end-on: its 0.9 m face may be the short side or a cut long one."""
+    """The couch end-on: its 0.9 m face may be the short side or a cut long one; told
+    that the face is whole (both its ends jumps to something farther), the short side."""
     box = corners(3.0, 0.0, 2.0, 0.9, math.radians(yaw_deg))   # long axis along the ray
-    assert fit_box(cast([box], noise=0.01), COUCH) is None
+    pts = cast([box], noise=0.01)
+    assert fit_box(pts, COUCH) is None
+    fit = fit_box(pts, COUCH, whole=True)
+    assert fit is not None and math.hypot(fit.x - 3.0, fit.y) < 0.15
+
+
+def test_a_long_face_a_little_longer_than_the_short_side_is_the_long_side():
+    """Issue 14: a couch's front seen 1.1 m long (the rest hidden) at 1.6 m was taken for
+    possibly its 0.9 m side (the margin was 1.15 x 0.9 + 0.1 m) and placed at the box's
+    middle; the ends are known to about a beam's spacing, so 1.1 m is the long side."""
+    box = corners(2.05, 0.0, 2.0, 0.9, math.radians(90.0))
+    pts = cast([box], noise=0.005)
+    pts = pts[pts[:, 1] > -0.12]         # the right part hidden: 1.1 m of the face seen
+    assert 1.07 < float(np.ptp(pts[:, 1])) < 1.13
+    fit = fit_box(pts, COUCH)
+    assert fit is not None and fit.faces == 1
+    assert fit.x == pytest.approx(2.05, abs=0.05)
+
+
+def test_a_face_square_on_ends_at_the_box_edges_where_the_lidar_sees_less_of_it():
+    """Issue 14: a coffee table before a couch hides the right part of its front from the
+    LiDAR; the centre was the middle of the returns, 0.4 m aside. The detection box's own
+    edges are the face's ends too."""
+    box = corners(2.7, 0.0, 1.96, 0.9, math.radians(90.0))
+    pts = cast([box], noise=0.005)
+    pts = pts[pts[:, 1] > -0.35]
+    near_y = np.array([[2.25, 0.98], [2.25, -0.98]])            # the face's ends
+    left, right = (math.atan2(p[1], p[0]) for p in near_y)
+    fit = fit_box(pts, COUCH, (right, left))
+    assert fit is not None and math.hypot(fit.x - 2.7, fit.y) < 0.06
+    blind = fit_box(pts, COUCH)
+    assert blind is not None and abs(blind.y) > 0.25
 
 
 def test_a_thin_thing_in_front_does_not_pull_the_edges():

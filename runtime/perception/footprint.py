@@ -7,11 +7,14 @@ edges restricted to those that face the camera): the orientation whose two perpe
 camera-facing edge lines the returns hug best. The centre then lies half the object's
 extent behind each seen edge, the extents being the returns' own where they are longer
 than the size table's typical ones (object_sizes.py) and the typical ones otherwise (a
-face whose far end the box or an occluder cuts off). Which side is which is told only by
-a face longer than the short side can be (one of the two at a corner; a bed's 0.9-1.8 by
-2.0 m never tells); otherwise, and when the returns do not lie on the fitted edges or
-spread beyond the largest size (a corner into a wall, another thing in line), fit_box
-returns None and the caller falls back on the size prior's mean half depth. Returns off
+face whose far end the box or an occluder cuts off). Which side is which is told by a
+face longer than the short side can be (one of the two at a corner; a bed's 0.9-1.8 by
+2.0 m never tells), or by a face the caller knows whole (a jump to something farther at
+each end) no longer than the short side: that side, end-on; otherwise, and when the
+returns do not lie on the fitted edges or spread beyond the largest size (a corner into
+a wall, another thing in line), fit_box returns None and the caller falls back on the
+size prior's mean half depth. A face seen square-on spans the detection box's own edges
+too (something low in front may hide part of it from the scanner only). Returns off
 their neighbours' surface (a leg in front, a gap) are left out first.
 
 Points are 2-D, metres, in a frame whose origin is the camera.
@@ -84,9 +87,17 @@ def _score(pts: np.ndarray, theta: float) -> float:
     return float(np.sum(1.0 / np.maximum(best[np.isfinite(best)], _D0)))
 
 
-def fit_box(pts: np.ndarray, dims: Tuple[Range, Range]) -> Optional[BoxFit]:
+def fit_box(pts: np.ndarray, dims: Tuple[Range, Range],
+            edges: Tuple[Optional[float], Optional[float]] = (None, None),
+            whole: bool = False) -> Optional[BoxFit]:
     """The centre of a box whose footprint is dims ((lo, hi) of each side, metres), from
-    returns `pts` (N x 2) on its visible faces; None when the returns do not tell."""
+    returns `pts` (N x 2) on its visible faces; None when the returns do not tell.
+    `edges`: the bearings (radians) of the detection box's right and left edges where
+    they are the object's own (not cut by the image border), else None: a face seen
+    square-on ends there, however much of it the LiDAR saw. `whole`: the returns' ends
+    are the face's (a jump to something farther beyond each): a face that short is the
+    short side, seen end-on."""
+    box_edges = edges
     pts = np.asarray(pts, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[0] < _MIN_POINTS:
         return None
@@ -120,7 +131,9 @@ def fit_box(pts: np.ndarray, dims: Tuple[Range, Range]) -> Optional[BoxFit]:
     short, long_ = dims[short_k], dims[1 - short_k]
     # a face longer than the short side can be is the long side (seen whole or not);
     # shorter, it may be either (its far end hidden), and the returns do not tell
-    surely_long = [e > 1.15 * short[1] + 0.1 for e in ext]
+    # (the ends are known to about a beam's spacing each)
+    rr = float(np.median(np.hypot(pts[:, 0], pts[:, 1])))
+    surely_long = [e > short[1] + 0.1 + 0.035 * rr for e in ext]
     if seen[0] and seen[1]:
         if surely_long[0] == surely_long[1]:
             return None
@@ -140,6 +153,16 @@ def fit_box(pts: np.ndarray, dims: Tuple[Range, Range]) -> Optional[BoxFit]:
     if seen[0] != seen[1]:
         k = 0 if seen[0] else 1
         if not surely_long[1 - k]:
+            if whole and ext[1 - k] <= short[1] + tol and ext[1 - k] < long_[0] - 2.0 * tol:
+                # the whole short side faces the camera: the centre is half the long
+                # side behind it
+                depth = 0.5 * (long_[0] + long_[1])
+                edge, e_lo, _ = edges[k]
+                sign = 1.0 if edge == e_lo else -1.0
+                mid_along = 0.5 * (edges[1 - k][1] + edges[1 - k][2])
+                centre = (edge + sign * 0.5 * depth) * axes[k] + mid_along * axes[1 - k]
+                sd = 0.25 * (long_[1] - long_[0]) + 0.5 * tol
+                return BoxFit(float(centre[0]), float(centre[1]), sd, 1)
             return None   # a face this short may be either side
         if ext[1 - k] > long_[1] + _EXTRA_M or ext[k] > short[1] + _EXTRA_M:
             return None
@@ -147,7 +170,20 @@ def fit_box(pts: np.ndarray, dims: Tuple[Range, Range]) -> Optional[BoxFit]:
         depth = 0.5 * (short[0] + short[1])
         edge, e_lo, _ = edges[k]
         sign = 1.0 if edge == e_lo else -1.0
-        mid_along = 0.5 * (edges[1 - k][1] + edges[1 - k][2])
+        lo_a, hi_a = edges[1 - k][1], edges[1 - k][2]
+        # where the box's own edges meet the face's line: the face spans those too
+        # (the LiDAR's view of it may be cut short by something low in front)
+        for b in box_edges:
+            if b is None:
+                continue
+            ray = np.array([math.cos(b), math.sin(b)])
+            den = float(ray @ axes[k])
+            if abs(den) > 1e-6 and edge / den > 0.0:
+                at = float((edge / den) * (ray @ axes[1 - k]))
+                lo_a, hi_a = min(lo_a, at), max(hi_a, at)
+        if hi_a - lo_a > long_[1] + _EXTRA_M:
+            lo_a, hi_a = edges[1 - k][1], edges[1 - k][2]   # the box is loose: returns only
+        mid_along = 0.5 * (lo_a + hi_a)
         centre = (edge + sign * 0.5 * depth) * axes[k] + mid_along * axes[1 - k]
         sd = 0.25 * (short[1] - short[0]) + 0.5 * tol
         return BoxFit(float(centre[0]), float(centre[1]), sd, 1)

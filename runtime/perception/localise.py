@@ -406,7 +406,10 @@ class Localiser:
                 # wall or the next piece of furniture: then up to its length only
                 for reach in (math.hypot(size.hi[0], size.hi[1]) + 0.1,
                               max(size.hi[0], size.hi[1]) + 0.05):
-                    fit = fit_box(self._whole_face(pts, rel, dist, box, reach), dims)
+                    face_pts, whole = self._whole_face(pts, rel, dist, box, reach)
+                    fit = fit_box(face_pts, dims,
+                                  (None if box.right_cut else box.rel_right,
+                                   None if box.left_cut else box.rel_left), whole)
                     if fit is not None:
                         break
                 if fit is not None:
@@ -421,24 +424,27 @@ class Localiser:
         return None
 
     def _whole_face(self, pts: np.ndarray, rel: np.ndarray, dist: np.ndarray,
-                    box: "_Box", reach: float) -> np.ndarray:
+                    box: "_Box", reach: float) -> Tuple[np.ndarray, bool]:
         """The face's returns with the rest of its surface: past something nearer in
         front (an occluder splits a face into pieces), and past a box edge cut by the
         image border (the LiDAR sees beyond the camera). The surface continues while each
         next return is within a few beams' spacing of the last, up to `reach` metres from
         the face's other end; a nearer return is skipped, a farther jump ends it, and so
-        does an uncut box edge."""
+        does an uncut box edge. Also whether the face is whole: both its ends are such a
+        jump, with nothing nearer between (then its length is the object's side's)."""
         ang = np.arctan2(pts[:, 1], pts[:, 0])
         order = np.argsort(rel)
         r_s, d_s = rel[order], dist[order]
         step = box.beam_step
         extra = []
+        free = 0
         for sign, cut, edge in ((1.0, box.left_cut, box.rel_left),
                                 (-1.0, box.right_cut, box.rel_right)):
             i_end = int(np.argmax(ang * sign))
             last = pts[i_end]
             other = pts[int(np.argmin(ang * sign))]
             pos = int(np.searchsorted(r_s, float(ang[i_end]) + 0.5 * step * sign))
+            hidden = False
             for j in (range(pos, r_s.size) if sign > 0 else range(pos - 1, -1, -1)):
                 a, d = float(r_s[j]), float(d_s[j])
                 if not cut and (a - edge) * sign > step:
@@ -446,14 +452,18 @@ class Localiser:
                 p = np.array([d * math.cos(a), d * math.sin(a)])
                 lr = float(np.hypot(*last))
                 if d < lr - self.p.cluster_gap:
+                    hidden = True
                     continue                   # something in front
                 if float(np.hypot(*(p - last))) > max(0.15, 3.0 * step * d) * \
                         (1.0 + abs(a - math.atan2(last[1], last[0])) / step / 3.0) or \
                         float(np.hypot(*(p - other))) > reach:
+                    free += int(not hidden and d > lr + self.p.cluster_gap)
                     break
                 extra.append(p)
                 last = p
-        return np.vstack([pts] + [np.array(extra)]) if extra else pts
+                hidden = False
+        out = np.vstack([pts] + [np.array(extra)]) if extra else pts
+        return out, free == 2
 
     def _legs_estimate(self, rel: np.ndarray, dist: np.ndarray, box: "_Box", pr: Prior,
                        bound: float) -> Optional[_Estimate]:
