@@ -149,3 +149,21 @@ def test_three_posts_whose_fourth_corner_the_beams_see_through_are_not_a_chair()
     # without the scan to look through, the nearer false corner ranks first
     blind = next(leg_fits(posts, CHAIR, right, left, STEP))
     assert math.hypot(blind.x - centre[0], blind.y - centre[1]) > 0.15
+
+
+def test_a_pair_s_footprint_may_go_on_past_a_box_edge_something_nearer_hides():
+    """Issue 14: a chair behind another one is boxed only where it shows, so the box
+    stops short of its silhouette where the nearer chair hides it, and the footprint its
+    two visible posts imply did not fill the box. Past an edge with a return well in
+    front of the footprint just beyond it, the footprint may go on (and must reach it)."""
+    posts = [(2.0, -0.25), (2.0, 0.25)]
+    half_box = math.atan2(0.25 + 0.0375, 2.0 - 0.0375)
+    right, left = -half_box, 0.4 * half_box            # the left part hidden
+    assert fit_legs(posts, CHAIR, right, left, STEP) is None
+    rel = np.array([left + 0.5 * STEP, left + 1.5 * STEP, -half_box, half_box])
+    dist = np.array([1.2, 1.2, 2.0, 2.0])               # a nearer chair's leg past the edge
+    fit = next(leg_fits(posts, CHAIR, right, left, STEP, (rel, dist)), None)
+    assert fit is not None and fit.x == pytest.approx(2.25, abs=0.01)
+    # a return past it no nearer than the footprint does not open the edge
+    far = np.array([2.1, 2.1, 2.0, 2.0])
+    assert next(leg_fits(posts, CHAIR, right, left, STEP, (rel, far)), None) is None

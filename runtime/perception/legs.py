@@ -11,7 +11,8 @@ centre: the middle of the farthest-apart pair when that is a diagonal, or half t
 side behind or beside a pair that is a side. Three or four posts must make a right-angled
 corner of the object's size whose fourth corner, when the beams saw through its place,
 is no corner; two are ambiguous (a side, a diagonal, two things' legs), so the footprint
-their reading implies must span the box (past an edge the image cuts, reach it).
+their reading implies must span the box (past an edge the image cuts, or something well
+in front hides, reach it: a chair behind another is boxed only where it shows).
 The depth groups of localise.py treat a leg like a surface, so one chair's front legs join
 another chair's or the table's at the same depth, and a lone post counts for nothing
 below min_beams: with two to four of its legs hit, the common case from 1 to 4 m, this
@@ -33,6 +34,7 @@ Range = Tuple[float, float]
 _POST_MAX_M = 0.10         # a run of returns wider than this is no leg
 _JUMP_M = 0.10             # the returns either side of a post are at least this much farther
 _BEHIND_M = 0.30           # ... and beside one seen past an occluder, this much farther
+_HIDES_M = 0.40             # a return this much nearer than a footprint past a box edge hides it
 _RUN_DEPTH_M = 0.06        # returns of one post lie within this depth of each other
 _INSET_M = 0.04            # leg centres sit this far inside the footprint's edge
 _FIT_M = 0.10              # slack when matching leg spacings to the size table
@@ -178,6 +180,17 @@ def _seen_through(q: np.ndarray, returns: Optional[Tuple[np.ndarray, np.ndarray]
     return bool(np.any(at)) and bool(np.all(dist[at] > rho + _PAST_M))
 
 
+def _hidden(edge: float, step: float, near: float,
+            returns: Optional[Tuple[np.ndarray, np.ndarray]]) -> bool:
+    """Whether a return within three beams past a box edge (step signed outward) lies
+    nearer than `near`: something in front hides the object there."""
+    if returns is None:
+        return False
+    rel, dist = returns
+    past = (rel - edge) * math.copysign(1.0, step)
+    return bool(np.any((past > 0.0) & (past <= 3.0 * abs(step)) & (dist < near - _HIDES_M)))
+
+
 def leg_fits(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
              box_right: float, box_left: float, step: float,
              returns: Optional[Tuple[np.ndarray, np.ndarray]] = None,
@@ -233,9 +246,13 @@ def leg_fits(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
             # implies must fill the box as the object's silhouette does
             cb = np.arctan2(c[3][:, 1], c[3][:, 0])
             off_r, off_l = float(cb.min()) - box_right, box_left - float(cb.max())
-            # past a cut edge the footprint may go on, but must reach it
-            off = max(max(off_r, 0.0) if cut[0] else abs(off_r),
-                      max(off_l, 0.0) if cut[1] else abs(off_l))
+            # past a cut edge, or one something nearer hides, the footprint may go on,
+            # but must reach it
+            near = float(np.min(np.hypot(c[3][:, 0], c[3][:, 1])))
+            open_r = cut[0] or _hidden(box_right, -step, near, returns)
+            open_l = cut[1] or _hidden(box_left, step, near, returns)
+            off = max(max(off_r, 0.0) if open_r else abs(off_r),
+                      max(off_l, 0.0) if open_l else abs(off_l))
             if off <= 1.5 * step + 0.1 * (box_left - box_right):
                 fits.append((off, c))
         if fits:
