@@ -714,3 +714,22 @@ def test_a_thing_in_front_of_an_object_the_lidar_barely_sees_is_not_the_object()
     assert obs is not None
     centre = c.x + d + half("oven")
     assert abs(obs.position[0] - centre) < 0.15   # was 1.0 (the leg + a half depth)
+
+
+def test_a_box_bottom_too_low_for_its_height_does_not_bound_the_lidar_face():
+    """Issue 14: an oven's box, loose at the bottom (merged with a chair's in front),
+    put its floor line 0.9 m short of its height range; the nearer of the two bounded
+    the LiDAR face, so the oven's own face was taken for background (on val a chair's
+    leg in front then ranged it, 0.7 m short; here the camera's range, 0.2 m off).
+    Camera ranges that disagree beyond their noise bound the face by the looser."""
+    s = settings()
+    c = s.robot.camera
+    d = 2.4
+    oven = face((c.x + d, c.y), 0.6, 0.0, 0.9, math.pi)
+    x1, y1, x2, y2 = box_of(s, oven)
+    det = Detection("oven", 0.8, (x1, y1, x2, y2 + 18.0), 69)
+    legs = [face((c.x + 1.4, c.y + 0.08), 0.05, 0.0, 0.45, math.pi)]
+    scan = scan_of(s, [oven[:2]] + [g[:2] for g in legs] + [WALL], n=360)
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None
+    assert abs(obs.position[0] - (c.x + d + half("oven"))) < 0.1

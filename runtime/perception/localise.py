@@ -9,7 +9,8 @@ geometry at hand, best first:
    the object's only if the box's vertical extent at that range contains the scan plane,
    it is not wider than the object can be (object_sizes.py), and it is not beyond the
    camera-only ranges below: occlusion only shrinks a box, so those are upper bounds of
-   the near face (the wall seen past an object is rejected). The nearest group must also
+   the near face (the wall seen past an object is rejected; when the two disagree beyond
+   their noise, one is off, and only the looser bounds it). The nearest group must also
    fit the box's size: nothing in front of it can hide the object there, so a box far
    narrower or shorter than the object at that range means the object is farther, seen
    past these returns (door jambs, a counter end). Of the groups that span at least half
@@ -299,9 +300,13 @@ class Localiser:
         depth = (dist[inside] * np.cos(rel[inside]))[order]
         # Occlusion only shrinks a box, so every camera-only range is an upper bound of the
         # near face (exact when nothing hides the object): returns beyond it are background.
-        bound = math.inf
-        for e in cam_only:
-            bound = min(bound, e.rng - pr.half_depth + 2.5 * e.sd + 0.1)
+        bounds = [e.rng - pr.half_depth + 2.5 * e.sd + 0.1 for e in cam_only]
+        bound = min(bounds) if bounds else math.inf
+        if len(cam_only) == 2 and abs(cam_only[0].rng - cam_only[1].rng) > \
+                2.0 * math.hypot(cam_only[0].sd, cam_only[1].sd):
+            # the two disagree beyond their noise: one is off (a loose box edge), so
+            # only the looser bounds the face
+            bound = max(bounds)
         if pr.shape == "legs":
             found = self._legs_estimate(rel, dist, box, pr, bound)
             if found is not None:
