@@ -569,9 +569,10 @@ def test_a_sliver_seen_past_a_door_jamb_is_less_sure_and_beyond_max_sigma_not_pl
     open_view = scan_of(s, [rect[:2], WALL], n=1440)
     hidden, clear = localise(det, scan, Pose(), s), localise(det, open_view, Pose(), s)
     assert hidden is not None and clear is not None
-    # half of the 1.6 m unseen of a 2.2 m couch, as a uniform spread's sd, on top
+    # half of the 1.6 m unseen of a 2.2 m couch, as a uniform spread's sd, on top (and,
+    # the face's width cut by the jamb, which side is seen is no longer known either)
     extra = (2.2 - 0.6) / (2.0 * math.sqrt(3.0))
-    assert hidden.sigma == pytest.approx(math.hypot(clear.sigma, extra), rel=0.05)
+    assert hidden.sigma >= 0.95 * math.hypot(clear.sigma, extra)
     s.perception.max_sigma = 0.5 * (clear.sigma + hidden.sigma)
     assert localise(det, scan, Pose(), s) is None
     assert localise(det, open_view, Pose(), s) is not None
@@ -733,3 +734,17 @@ def test_a_box_bottom_too_low_for_its_height_does_not_bound_the_lidar_face():
     obs = localise(det, scan, Pose(), s)
     assert obs is not None
     assert abs(obs.position[0] - (c.x + d + half("oven"))) < 0.1
+
+
+def test_a_couch_seen_end_on_is_ranged_on_its_end():
+    """Issue 14: a couch end-on shows its 0.9 m end; the nearest group had to fill a box
+    at least 0.6 of the couch's narrowest front (1.7 m) wide, so the end was taken for
+    something in front and the box's height ranged it. A couch or a bed on the floor
+    is seen end-on too: its depth is the narrowest it shows."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy = c.x + 2.6, 0.05
+    foot, box = couch_footprint(s, cx, cy, math.radians(2.0))
+    det = Detection("couch", 0.9, box, 57)
+    err, sigma = couch_error(s, det, foot, cx, cy)
+    assert err < 0.3 and err < 2.0 * sigma

@@ -317,6 +317,9 @@ class Localiser:
         cut_sides = box.left_cut or box.right_cut
         cands = []
         supports: List[float] = []
+        # a long piece of furniture on the floor (a couch, a bed) is seen end-on too
+        narrowest = min(pr.width_lo, pr.width_min) \
+            if pr.mount == "floor" and pr.length >= _LONG_M else pr.width_lo
         for idx in groups:
             if idx.size < self.p.min_beams:
                 continue
@@ -345,7 +348,7 @@ class Localiser:
             # box would be at least as wide as its narrowest side: a narrower box means
             # the object is farther, seen past these returns (door jambs, a table end).
             if pr.known and face <= nearest + self.p.cluster_gap:
-                if not cut_sides and box_ang < 0.6 * pr.width_lo / face:
+                if not cut_sides and box_ang < 0.6 * narrowest / face:
                     continue
                 span = box.slope_top - box.slope_bot
                 if not (box.top_cut or box.bottom_cut) and \
