@@ -693,7 +693,8 @@ def test_a_chair_cut_by_the_image_border_is_placed_from_its_posts_past_it():
 def test_a_thing_in_front_of_an_object_the_lidar_barely_sees_is_not_the_object():
     """Issue 14: an oven's dark front returned two beams, a chair's leg in front of it
     three; no group spanned half the box, and the widest part (the chair's back leg,
-    behind its front one) ranged it 1 m short. Of partial groups, one the box's own range agrees with places it."""
+    behind its front one) ranged it 1 m short. Of partial groups, one the box's own
+    range agrees with places it."""
     s = settings()
     c = s.robot.camera
     d = 2.6
@@ -748,3 +749,31 @@ def test_a_couch_seen_end_on_is_ranged_on_its_end():
     det = Detection("couch", 0.9, box, 57)
     err, sigma = couch_error(s, det, foot, cx, cy)
     assert err < 0.3 and err < 2.0 * sigma
+
+
+def test_of_pairs_of_posts_read_as_a_side_the_camera_range_picks():
+    """Issue 14 (val seed 1000, the returns as recorded): a chair among a table's and
+    another chair's legs shows two of its own posts; another pair a side's length apart
+    also fills its box, ranked first, and was taken (0.47 m off). Of pairs, the one the
+    box's floor line agrees with."""
+    s = settings()
+    c = s.robot.camera
+    det = Detection("chair", 0.8, (83.65, 0.0, 243.70, 288.55), 56)   # top cut
+    b0 = math.radians(16.113)                                         # the box's bearing
+    seen = [(-13.9, 2.29), (-13.0, 3.05), (-12.0, 2.65), (-11.0, 3.1), (-10.0, 3.08),
+            (-9.0, 3.08), (-7.9, 3.07), (-6.9, 3.06), (-5.8, 1.5), (-4.7, 2.09),
+            (-3.7, 2.27), (-2.8, 2.98), (-1.8, 3.02), (-0.6, 3.01), (0.2, 3.02),
+            (1.2, 3.06), (2.3, 3.02), (3.3, 3.01), (4.3, 3.03), (5.4, 2.06), (6.6, 1.72),
+            (8.3, 3.06), (9.3, 3.1), (10.4, 3.08), (11.4, 3.08), (12.5, 3.12), (13.5, 2.32)]
+    lid = s.hardware.lidar
+    pts = [(c.x + d * math.cos(b0 + math.radians(a)), c.y + d * math.sin(b0 + math.radians(a)))
+           for a, d in seen]
+    angles = np.array([math.atan2(y - lid.mount_y, x - lid.mount_x)
+                       - math.radians(lid.mount_yaw_deg) for x, y in pts]) % (2 * math.pi)
+    ranges = np.array([math.hypot(x - lid.mount_x, y - lid.mount_y) for x, y in pts])
+    scan = Scan(1.0, angles, ranges, np.full(len(pts), 47), lid.range_min, lid.range_max)
+    truth = (c.x + 1.896 * math.cos(b0 + math.radians(0.37)),
+             c.y + 1.896 * math.sin(b0 + math.radians(0.37)))
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None and obs.range_source == "lidar"
+    assert math.hypot(obs.position[0] - truth[0], obs.position[1] - truth[1]) < 0.15

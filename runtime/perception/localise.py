@@ -308,7 +308,7 @@ class Localiser:
             # only the looser bounds the face
             bound = max(bounds)
         if pr.shape == "legs":
-            found = self._legs_estimate(rel, dist, box, pr, bound)
+            found = self._legs_estimate(rel, dist, box, pr, bound, cam_only)
             if found is not None:
                 return found
         groups = self._depth_groups(depth, side, box.beam_step, pr.shape != "legs")
@@ -474,9 +474,12 @@ class Localiser:
         return out, free == 2
 
     def _legs_estimate(self, rel: np.ndarray, dist: np.ndarray, box: "_Box", pr: Prior,
-                       bound: float) -> Optional[_Estimate]:
-        """A legged object placed from the posts among the returns in its box (legs.py);
-        None when they do not show one footprint's corners."""
+                       bound: float, cam_only: Sequence[_Estimate] = ()
+                       ) -> Optional[_Estimate]:
+        """A legged object placed from the posts among the returns in its box (legs.py):
+        the best reading of three or four that passes the checks below, else of the
+        pairs the one nearest the camera-only range; None when none shows one
+        footprint's corners."""
         size = SIZES.get(pr.label)
         if size is None:
             return None
@@ -494,6 +497,8 @@ class Localiser:
         posts = [q for q in leg_points(rel[near_win], dist[near_win], step)
                  if math.hypot(*q) <= far and right <= math.atan2(q[1], q[0]) <= left]
         span = box.slope_top - box.slope_bot
+        cam = _fuse_camera(cam_only) if cam_only else None
+        pairs = []
         for fit in leg_fits(posts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])),
                             box.rel_right, box.rel_left, step, (rel, dist),
                             (box.right_cut, box.left_cut)):
@@ -506,6 +511,13 @@ class Localiser:
             if not (box.top_cut or box.bottom_cut) and \
                     span * near < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
                 continue
+            if fit.legs >= 3 or not cam_only:
+                return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
+            pairs.append((abs(rng - cam.rng) / math.hypot(cam.sd, fit.sd), fit, rng))
+        if pairs:
+            # pairs of posts read as a side are many among chairs round a table (any two
+            # of their legs a side's length apart): of those, the camera's range picks
+            _, fit, rng = min(pairs, key=lambda p: p[0])
             return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
         return None
 
