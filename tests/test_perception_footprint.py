@@ -116,3 +116,19 @@ def test_a_thin_thing_in_front_does_not_pull_the_edges():
 def test_too_few_or_too_close_together_returns_tell_nothing():
     assert fit_box(np.zeros((3, 2)) + [2.0, 0.0], COUCH) is None
     assert fit_box(np.array([[2.0, y] for y in np.linspace(0, 0.1, 8)]), COUCH) is None
+
+
+BED = ((0.9, 1.8), (2.0, 2.0))        # object_sizes.SIZES["bed"]: w across, d along
+
+
+@pytest.mark.parametrize("yaw_deg", [30.0, 45.0, 60.0])
+def test_a_bed_seen_corner_on_is_centred_between_the_two_readings_of_its_corner(yaw_deg):
+    """Issue 14's beds: 0.9-1.8 m wide and 2.0 m long, their two faces at a corner never
+    tell which is the side and which the foot, so fit_box gave up and the near face plus
+    a mean half depth at the box's bearing was 0.3-0.6 m off. The corner still fixes the
+    centre between the two readings, with their spread in the sigma."""
+    box = corners(2.9, 0.0, 2.0, 1.4, math.radians(yaw_deg))
+    fit = fit_box(cast([box], noise=0.01), BED)
+    assert fit is not None and fit.faces == 2
+    err = math.hypot(fit.x - 2.9, fit.y)
+    assert err < 0.3 and err < 2.0 * fit.sd

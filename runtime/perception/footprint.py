@@ -8,9 +8,10 @@ camera-facing edge lines the returns hug best. The centre then lies half the obj
 extent behind each seen edge, the extents being the returns' own where they are longer
 than the size table's typical ones (object_sizes.py) and the typical ones otherwise (a
 face whose far end the box or an occluder cuts off). Which side is which is told by a
-face longer than the short side can be (one of the two at a corner; a bed's 0.9-1.8 by
-2.0 m never tells), or by a face the caller knows whole (a jump to something farther at
-each end) no longer than the short side: that side, end-on; otherwise, and when the
+face longer than the short side can be (one of the two at a corner), or by a face the
+caller knows whole (a jump to something farther at each end) no longer than the short
+side: that side, end-on. Sides too alike ever to tell (a bed's 0.9-1.8 by 2.0 m) seen at
+a corner place the centre between the two readings; otherwise, and when the
 returns do not lie on the fitted edges or spread beyond the largest size (a corner into
 a wall, another thing in line), fit_box returns None and the caller falls back on the
 size prior's mean half depth. A face seen square-on spans the detection box's own edges
@@ -34,6 +35,7 @@ _MIN_SPREAD_M = 0.25
 _SLAB_MARGIN_M = 0.05      # the camera this far inside an axis' extent sees no edge on it
 _EXTRA_M = 0.15            # returns spread this much beyond the largest size are not one box
 _ON_EDGE_SHARE = 0.85      # share of the returns that must lie on the fitted edges
+_ALIKE = 0.8              # sides this alike (short max / long min) are never told apart
 _D0 = 0.01                 # closeness floor (m): points on a line count alike
 
 
@@ -135,21 +137,35 @@ def fit_box(pts: np.ndarray, dims: Tuple[Range, Range],
     rr = float(np.median(np.hypot(pts[:, 0], pts[:, 1])))
     surely_long = [e > short[1] + 0.1 + 0.035 * rr for e in ext]
     if seen[0] and seen[1]:
-        if surely_long[0] == surely_long[1]:
+        if surely_long[0] and surely_long[1]:
             return None
-        along = (long_, short) if surely_long[0] else (short, long_)
-        if ext[0] > along[0][1] + _EXTRA_M or ext[1] > along[1][1] + _EXTRA_M:
-            return None   # more than the object: the returns run on into something else
-        centre = np.zeros(2)
-        sd2 = 0.0
-        for k in (0, 1):
-            lo, hi = along[k]
-            size = min(hi, max(ext[k], 0.5 * (lo + hi)))
-            edge, e_lo, _ = edges[k]
-            sign = 1.0 if edge == e_lo else -1.0
-            centre += (edge + sign * 0.5 * size) * axes[k]
-            sd2 += (0.25 * (hi - lo)) ** 2 + (0.5 * tol) ** 2
-        return BoxFit(float(centre[0]), float(centre[1]), math.sqrt(sd2), 2)
+        readings = [(long_, short), (short, long_)]
+        if surely_long[0] != surely_long[1]:
+            readings = [readings[0] if surely_long[0] else readings[1]]
+        elif short[1] < _ALIKE * long_[0]:
+            return None   # the sides differ, yet neither face shows which it is
+        fits = []
+        for along in readings:
+            if ext[0] > along[0][1] + _EXTRA_M or ext[1] > along[1][1] + _EXTRA_M:
+                continue   # more than the object: the returns run on into something else
+            centre = np.zeros(2)
+            sd2 = 0.0
+            for k in (0, 1):
+                lo, hi = along[k]
+                size = min(hi, max(ext[k], 0.5 * (lo + hi)))
+                edge, e_lo, _ = edges[k]
+                sign = 1.0 if edge == e_lo else -1.0
+                centre += (edge + sign * 0.5 * size) * axes[k]
+                sd2 += (0.25 * (hi - lo)) ** 2 + (0.5 * tol) ** 2
+            fits.append((centre, sd2))
+        if not fits:
+            return None
+        # which face is which undecided (a bed's sides), the corner still fixes the
+        # centre to between the two readings
+        centre = 0.5 * (fits[0][0] + fits[-1][0])
+        apart = 0.5 * float(np.hypot(*(fits[0][0] - fits[-1][0])))
+        sd = math.sqrt(max(f[1] for f in fits) + apart ** 2)
+        return BoxFit(float(centre[0]), float(centre[1]), sd, 2)
     if seen[0] != seen[1]:
         k = 0 if seen[0] else 1
         if not surely_long[1 - k]:
