@@ -34,12 +34,12 @@ Range = Tuple[float, float]
 _POST_MAX_M = 0.10         # a run of returns wider than this is no leg
 _JUMP_M = 0.10             # the returns either side of a post are at least this much farther
 _BEHIND_M = 0.30           # ... and beside one seen past an occluder, this much farther
-_HIDES_M = 0.40             # a return this much nearer than a footprint past a box edge hides it
+_HIDES_M = 0.40            # a return this much nearer than a footprint past a box edge hides it
 _RUN_DEPTH_M = 0.06        # returns of one post lie within this depth of each other
 _INSET_M = 0.04            # leg centres sit this far inside the footprint's edge
 _FIT_M = 0.10              # slack when matching leg spacings to the size table
 _RIGHT_ANGLE_M = 0.04      # a corner post's two sides and the diagonal: hypot agrees this well
-_LEG_SEEN_M = 0.02        # beams this near a leg's axis (laterally) hit it
+_LEG_SEEN_M = 0.02         # beams this near a leg's axis (laterally) hit it
 _PAST_M = 0.15             # a return this far behind a leg's place went past it
 _MAX_LEGS = 10             # the nearest posts considered (4 of 10: 210 subsets)
 
@@ -201,7 +201,8 @@ def leg_fits(legs: Sequence[Tuple[float, float]], dims: Tuple[Range, Range],
     may reject one. With `returns` (bearings, ranges of the scan) three posts whose
     fourth corner the beams saw through are no object's: three posts of different
     things make a right angle by chance, and among chairs round a table often. `cut`
-    (right, left): a box edge the image border cuts, past which the object may go on."""
+    (right, left): a box edge the image border cuts, past which the object may go on
+    (as past one where `returns` show something well in front)."""
     if len(legs) < 2:
         return
     sp = _spacings(dims)
