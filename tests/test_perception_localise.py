@@ -777,3 +777,18 @@ def test_of_pairs_of_posts_read_as_a_side_the_camera_range_picks():
     obs = localise(det, scan, Pose(), s)
     assert obs is not None and obs.range_source == "lidar"
     assert math.hypot(obs.position[0] - truth[0], obs.position[1] - truth[1]) < 0.15
+
+
+def test_a_couch_boxed_only_in_part_is_fitted_with_its_face_past_the_box():
+    """Issue 14: a coffee table's top hides most of a couch from the camera, not from the
+    LiDAR; the box holds 0.6 m of the couch's 2 m front, too short to tell the side, so
+    the centre was put at the box's middle, 0.77 m aside. When the face within the box
+    tells nothing, it is followed past the box's own edges too."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy = c.x + 2.9, -0.6
+    foot, _ = couch_footprint(s, cx, cy, math.radians(90.0))   # its front square-on
+    front = face((cx - 0.45, 0.1), 0.6, 0.0, 0.85, math.pi)    # the part the camera sees
+    det = Detection("couch", 0.9, box_of(s, front), 57)
+    err, sigma = couch_error(s, det, foot, cx, cy)
+    assert err < 0.15 and err < sigma

@@ -411,13 +411,16 @@ class Localiser:
                 dims = ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1]))
                 fit = None
                 # followed up to the footprint's diagonal the surface may run on into a
-                # wall or the next piece of furniture: then up to its length only
-                for reach in (math.hypot(size.hi[0], size.hi[1]) + 0.1,
-                              max(size.hi[0], size.hi[1]) + 0.05):
-                    face_pts, whole = self._whole_face(pts, rel, dist, box, reach)
+                # wall or the next piece of furniture: then up to its length only; last,
+                # past the box's own edges too (something above the scan plane, a coffee
+                # table's top, may hide the rest of it from the camera only)
+                for reach, past in ((math.hypot(size.hi[0], size.hi[1]) + 0.1, False),
+                                    (max(size.hi[0], size.hi[1]) + 0.05, False),
+                                    (max(size.hi[0], size.hi[1]) + 0.05, True)):
+                    face_pts, whole = self._whole_face(pts, rel, dist, box, reach, past)
                     fit = fit_box(face_pts, dims,
-                                  (None if box.right_cut else box.rel_right,
-                                   None if box.left_cut else box.rel_left), whole)
+                                  (None if box.right_cut or past else box.rel_right,
+                                   None if box.left_cut or past else box.rel_left), whole)
                     if fit is not None:
                         break
                 if fit is not None:
@@ -432,13 +435,15 @@ class Localiser:
         return None
 
     def _whole_face(self, pts: np.ndarray, rel: np.ndarray, dist: np.ndarray,
-                    box: "_Box", reach: float) -> Tuple[np.ndarray, bool]:
+                    box: "_Box", reach: float, past: bool = False
+                    ) -> Tuple[np.ndarray, bool]:
         """The face's returns with the rest of its surface: past something nearer in
         front (an occluder splits a face into pieces), and past a box edge cut by the
         image border (the LiDAR sees beyond the camera). The surface continues while each
         next return is within a few beams' spacing of the last, up to `reach` metres from
         the face's other end; a nearer return is skipped, a farther jump ends it, and so
-        does an uncut box edge. Also whether the face is whole: both its ends are such a
+        does an uncut box edge unless `past` (then the face goes on past it only
+        unbroken). Also whether the face is whole: both its ends are such a
         jump, with nothing nearer between (then its length is the object's side's)."""
         ang = np.arctan2(pts[:, 1], pts[:, 0])
         order = np.argsort(rel)
@@ -455,11 +460,14 @@ class Localiser:
             hidden = False
             for j in (range(pos, r_s.size) if sign > 0 else range(pos - 1, -1, -1)):
                 a, d = float(r_s[j]), float(d_s[j])
-                if not cut and (a - edge) * sign > step:
+                beyond = not cut and (a - edge) * sign > step
+                if beyond and not past:
                     break                      # the object's own edge in the image
                 p = np.array([d * math.cos(a), d * math.sin(a)])
                 lr = float(np.hypot(*last))
                 if d < lr - self.p.cluster_gap:
+                    if beyond:
+                        break                  # past its own edge, unbroken only
                     hidden = True
                     continue                   # something in front
                 if float(np.hypot(*(p - last))) > max(0.15, 3.0 * step * d) * \
