@@ -705,9 +705,10 @@ def test_a_sliver_seen_past_a_door_jamb_is_less_sure_and_beyond_max_sigma_not_pl
     open_view = scan_of(s, [rect[:2], WALL], n=1440)
     hidden, clear = localise(det, scan, Pose(), s), localise(det, open_view, Pose(), s)
     assert hidden is not None and clear is not None
-    # half of the 1.6 m unseen of a 2.2 m couch, as a uniform spread's sd, on top
+    # half of the 1.6 m unseen of a 2.2 m couch, as a uniform spread's sd, on top (and,
+    # the face's width cut by the jamb, which side is seen is no longer known either)
     extra = (2.2 - 0.6) / (2.0 * math.sqrt(3.0))
-    assert hidden.sigma == pytest.approx(math.hypot(clear.sigma, extra), rel=0.05)
+    assert hidden.sigma >= 0.95 * math.hypot(clear.sigma, extra)
     s.perception.max_sigma = 0.5 * (clear.sigma + hidden.sigma)
     assert localise(det, scan, Pose(), s) is None
     assert localise(det, open_view, Pose(), s) is not None
@@ -782,3 +783,148 @@ def test_a_box_with_nothing_in_front_trusts_its_height_over_a_disagreeing_floor_
     other = localise(det, scan_of(s, [post, far_wall], n=360), Pose(), s)
     assert other is not None and other.range_source == "floor"
     assert other.sigma > obs.sigma
+
+
+def chair_scene(s, cx, cy, yaw_deg, side=0.5, extra_posts=()):
+    """A chair's four round legs (and other posts) as short segments, its detection box
+    the projection of its footprint's corners up to 0.88 m, clipped to the image."""
+    yaw = math.radians(yaw_deg)
+    h = 0.5 * side - 0.0375
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    legs = [(cx + cs * sx * h - sn * sy * h, cy + sn * sx * h + cs * sy * h)
+            for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+
+    def post(x, y, r=0.025):
+        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r)),
+                ((x - r, y + r), (x + r, y + r))]
+    segs = [sg for x, y in legs + list(extra_posts) for sg in post(x, y)]
+    corners = [(cx + cs * sx * side / 2 - sn * sy * side / 2,
+                cy + sn * sx * side / 2 + cs * sy * side / 2)
+               for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    pix = [project(s, (x, y, z)) for x, y in corners for z in (0.0, 0.88)]
+    us, vs = [p[0] for p in pix], [p[1] for p in pix]
+    w, hgt = s.hardware.camera.width, s.hardware.camera.height
+    box = (max(0.0, min(us)), max(0.0, min(vs)), min(float(w), max(us)), min(float(hgt), max(vs)))
+    return Detection("chair", 0.8, box, 56), segs
+
+
+def test_a_chair_cut_by_the_image_border_is_placed_from_its_posts_past_it():
+    """Issue 14: a chair the image's edge cuts shows the camera part of itself, but the
+    LiDAR sees all its legs; only those inside the box were sought, so two posts made a
+    side of a footprint that could not fill the (cut) box and the depth groups ranged the
+    nearest leg. Past a cut edge its posts are sought too, and the footprint must reach
+    the edge, not stop at it."""
+    s = settings()
+    c = s.robot.camera
+    b = math.radians(-32.0)   # the centre past the image's right edge
+    cx, cy = c.x + 1.6 * math.cos(b), c.y + 1.6 * math.sin(b)
+    det, segs = chair_scene(s, cx, cy, 25.0)
+    assert det.box[2] >= s.hardware.camera.width - 1.0   # cut on the right
+    obs = localise(det, scan_of(s, segs + [WALL, ((-3.0, -3.5), (4.0, -3.5))], n=360),
+                   Pose(), s)
+    assert obs is not None and obs.range_source == "lidar"
+    assert math.hypot(obs.position[0] - cx, obs.position[1] - cy) < 0.06   # was 0.30
+
+
+def test_a_thing_in_front_of_an_object_the_lidar_barely_sees_is_not_the_object():
+    """Issue 14: an oven's dark front returned two beams, a chair's leg in front of it
+    three; no group spanned half the box, and the widest part (the chair's back leg,
+    behind its front one) ranged it 1 m short. Of partial groups, one the box's own
+    range agrees with places it."""
+    s = settings()
+    c = s.robot.camera
+    d = 2.6
+    oven = face((c.x + d, c.y), 0.6, 0.0, 0.9, math.pi)
+    det = Detection("oven", 0.8, box_of(s, oven), 69)
+    legs = [face((c.x + 1.0, c.y - 0.06), 0.05, 0.0, 0.45, math.pi),   # a chair's front
+            face((c.x + 1.6, c.y + 0.05), 0.05, 0.0, 0.45, math.pi)]   # and back leg
+    scan = scan_of(s, [oven[:2]] + [g[:2] for g in legs] + [WALL], n=360)
+    # the dark front returns only its two beams nearest the right edge
+    lid = s.hardware.lidar
+    ang = scan.angles + math.radians(lid.mount_yaw_deg)
+    hits = np.isfinite(scan.ranges) & (np.abs(scan.ranges * np.cos(ang) - d) < 0.05)
+    keep = np.flatnonzero(hits)[np.argsort(scan.ranges[hits] * np.sin(ang[hits]))][:2]
+    drop = hits.copy()
+    drop[keep] = False
+    scan.ranges[drop] = np.inf
+    scan.quality[drop] = 0
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None
+    centre = c.x + d + half("oven")
+    assert abs(obs.position[0] - centre) < 0.15   # was 1.0 (the leg + a half depth)
+
+
+def test_a_box_bottom_too_low_for_its_height_does_not_bound_the_lidar_face():
+    """Issue 14: an oven's box, loose at the bottom (merged with a chair's in front),
+    put its floor line 0.9 m short of its height range; the nearer of the two bounded
+    the LiDAR face, so the oven's own face was taken for background (on val a chair's
+    leg in front then ranged it, 0.7 m short; here the camera's range, 0.2 m off).
+    Camera ranges that disagree beyond their noise bound the face by the looser."""
+    s = settings()
+    c = s.robot.camera
+    d = 2.4
+    oven = face((c.x + d, c.y), 0.6, 0.0, 0.9, math.pi)
+    x1, y1, x2, y2 = box_of(s, oven)
+    det = Detection("oven", 0.8, (x1, y1, x2, y2 + 18.0), 69)
+    legs = [face((c.x + 1.4, c.y + 0.08), 0.05, 0.0, 0.45, math.pi)]
+    scan = scan_of(s, [oven[:2]] + [g[:2] for g in legs] + [WALL], n=360)
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None
+    assert abs(obs.position[0] - (c.x + d + half("oven"))) < 0.1
+
+
+def test_a_couch_seen_end_on_is_ranged_on_its_end():
+    """Issue 14: a couch end-on shows its 0.9 m end; the nearest group had to fill a box
+    at least 0.6 of the couch's narrowest front (1.7 m) wide, so the end was taken for
+    something in front and the box's height ranged it. A couch or a bed on the floor
+    is seen end-on too: its depth is the narrowest it shows."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy = c.x + 2.6, 0.05
+    foot, box = couch_footprint(s, cx, cy, math.radians(2.0))
+    det = Detection("couch", 0.9, box, 57)
+    err, sigma = couch_error(s, det, foot, cx, cy)
+    assert err < 0.3 and err < 2.0 * sigma
+
+
+def test_of_pairs_of_posts_read_as_a_side_the_camera_range_picks():
+    """Issue 14 (val seed 1000, the returns as recorded): a chair among a table's and
+    another chair's legs shows two of its own posts; another pair a side's length apart
+    also fills its box, ranked first, and was taken (0.47 m off). Of pairs, the one the
+    box's floor line agrees with."""
+    s = settings()
+    c = s.robot.camera
+    det = Detection("chair", 0.8, (83.65, 0.0, 243.70, 288.55), 56)   # top cut
+    b0 = math.radians(16.113)                                         # the box's bearing
+    seen = [(-13.9, 2.29), (-13.0, 3.05), (-12.0, 2.65), (-11.0, 3.1), (-10.0, 3.08),
+            (-9.0, 3.08), (-7.9, 3.07), (-6.9, 3.06), (-5.8, 1.5), (-4.7, 2.09),
+            (-3.7, 2.27), (-2.8, 2.98), (-1.8, 3.02), (-0.6, 3.01), (0.2, 3.02),
+            (1.2, 3.06), (2.3, 3.02), (3.3, 3.01), (4.3, 3.03), (5.4, 2.06), (6.6, 1.72),
+            (8.3, 3.06), (9.3, 3.1), (10.4, 3.08), (11.4, 3.08), (12.5, 3.12), (13.5, 2.32)]
+    lid = s.hardware.lidar
+    pts = [(c.x + d * math.cos(b0 + math.radians(a)), c.y + d * math.sin(b0 + math.radians(a)))
+           for a, d in seen]
+    angles = np.array([math.atan2(y - lid.mount_y, x - lid.mount_x)
+                       - math.radians(lid.mount_yaw_deg) for x, y in pts]) % (2 * math.pi)
+    ranges = np.array([math.hypot(x - lid.mount_x, y - lid.mount_y) for x, y in pts])
+    scan = Scan(1.0, angles, ranges, np.full(len(pts), 47), lid.range_min, lid.range_max)
+    truth = (c.x + 1.896 * math.cos(b0 + math.radians(0.37)),
+             c.y + 1.896 * math.sin(b0 + math.radians(0.37)))
+    obs = localise(det, scan, Pose(), s)
+    assert obs is not None and obs.range_source == "lidar"
+    assert math.hypot(obs.position[0] - truth[0], obs.position[1] - truth[1]) < 0.15
+
+
+def test_a_couch_boxed_only_in_part_is_fitted_with_its_face_past_the_box():
+    """Issue 14: a coffee table's top hides most of a couch from the camera, not from the
+    LiDAR; the box holds 0.6 m of the couch's 2 m front, too short to tell the side, so
+    the centre was put at the box's middle, 0.77 m aside. When the face within the box
+    tells nothing, it is followed past the box's own edges too."""
+    s = settings()
+    c = s.robot.camera
+    cx, cy = c.x + 2.9, -0.6
+    foot, _ = couch_footprint(s, cx, cy, math.radians(90.0))   # its front square-on
+    front = face((cx - 0.45, 0.1), 0.6, 0.0, 0.85, math.pi)    # the part the camera sees
+    det = Detection("couch", 0.9, box_of(s, front), 57)
+    err, sigma = couch_error(s, det, foot, cx, cy)
+    assert err < 0.15 and err < sigma

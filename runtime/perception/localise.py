@@ -9,7 +9,8 @@ geometry at hand, best first:
    the object's only if the box's vertical extent at that range contains the scan plane,
    it is not wider than the object can be (object_sizes.py), and it is not beyond the
    camera-only ranges below: occlusion only shrinks a box, so those are upper bounds of
-   the near face (the wall seen past an object is rejected). The nearest group must also
+   the near face (the wall seen past an object is rejected; when the two disagree beyond
+   their noise, one is off, and only the looser bounds it). The nearest group must also
    fit the box's size: nothing in front of it can hide the object there, so a box far
    narrower or shorter than the object at that range means the object is farther, seen
    past these returns (door jambs, a counter end). Of the groups that span at least half
@@ -17,7 +18,8 @@ geometry at hand, best first:
    any group, but not a wide run of adjacent returns, which no leg makes, nor a lone leg
    off the box's middle: legs stand at the corners; first, though, a legged object is
    placed from three or four of its own posts in a right-angled corner, legs.py); without
-   one, the object's support (2.) before a partial occluder. The
+   one, the object's support (2.) before a partial group, and of those one the camera's
+   range (3./4.) agrees with, else that range (a chair's leg before a dark oven). The
    near face is the group's lower quartile depth; the centre lies the prior's half depth
    behind it along the ray (the face's width tells which side is seen when the
    footprint is long). A long box (a couch, a bed) is placed from the L of its visible
@@ -72,7 +74,7 @@ import numpy as np
 
 from runtime.perception.camera import CameraModel
 from runtime.perception.footprint import fit_box
-from runtime.perception.legs import fit_legs, leg_points
+from runtime.perception.legs import leg_fits, leg_points
 from runtime.perception.object_sizes import SIZES, Prior, flat_half_depth, prior
 from runtime.types import Detection, ObjectObservation, Pose, Scan, wrap_angle
 
@@ -92,6 +94,8 @@ _LEG_RUN_M = 0.15             # a run of adjacent returns wider than this is no 
 _IN_FRONT_M = 0.4             # a return this far before a box's near face may hide part of it
 _BELOW_PX = 3.0               # a box whose top is this far below another's bottom: not its support
 _FLOOR_MATCH_M = 0.3          # ... when its floor line is within this of the support's range
+_PARTIAL_SD = 2.5             # a partial LiDAR group within this many camera sigmas: the object's
+_PAST_CUT = math.radians(15.0)  # a legged thing's posts are sought this far past a cut edge
 
 
 class _Estimate:
@@ -307,11 +311,15 @@ class Localiser:
         depth = (dist[inside] * np.cos(rel[inside]))[order]
         # Occlusion only shrinks a box, so every camera-only range is an upper bound of the
         # near face (exact when nothing hides the object): returns beyond it are background.
-        bound = math.inf
-        for e in cam_only:
-            bound = min(bound, e.rng - pr.half_depth + 2.5 * e.sd + 0.1)
+        bounds = [e.rng - pr.half_depth + 2.5 * e.sd + 0.1 for e in cam_only]
+        bound = min(bounds) if bounds else math.inf
+        if len(cam_only) == 2 and abs(cam_only[0].rng - cam_only[1].rng) > \
+                2.0 * math.hypot(cam_only[0].sd, cam_only[1].sd):
+            # the two disagree beyond their noise: one is off (a loose box edge), so
+            # only the looser bounds the face
+            bound = max(bounds)
         if pr.shape == "legs":
-            found = self._legs_estimate(rel, dist, box, pr, bound)
+            found = self._legs_estimate(rel, dist, box, pr, bound, cam_only)
             if found is not None:
                 return found
         groups = self._depth_groups(depth, side, box.beam_step, pr.shape != "legs")
@@ -320,6 +328,9 @@ class Localiser:
         cut_sides = box.left_cut or box.right_cut
         cands = []
         supports: List[float] = []
+        # a long piece of furniture on the floor (a couch, a bed) is seen end-on too
+        narrowest = min(pr.width_lo, pr.width_min) \
+            if pr.mount == "floor" and pr.length >= _LONG_M else pr.width_lo
         for idx in groups:
             if idx.size < self.p.min_beams:
                 continue
@@ -348,7 +359,7 @@ class Localiser:
             # box would be at least as wide as its narrowest side: a narrower box means
             # the object is farther, seen past these returns (door jambs, a table end).
             if pr.known and face <= nearest + self.p.cluster_gap:
-                if not cut_sides and box_ang < 0.6 * pr.width_lo / face:
+                if not cut_sides and box_ang < 0.6 * narrowest / face:
                     continue
                 span = box.slope_top - box.slope_bot
                 if not (box.top_cut or box.bottom_cut) and \
@@ -392,6 +403,16 @@ class Localiser:
             if main:
                 cover, face, idx = min(main, key=lambda c: c[1])
             else:
+                # Only parts of the box: the object's own returns, its face mostly hidden,
+                # or what stands in front (a chair's legs before an oven). Of them, one the
+                # camera's range agrees with; with none, the camera's range holds.
+                if cam_only:
+                    e = _fuse_camera(cam_only)
+                    agree = [c for c in cands
+                             if abs(c[1] + pr.half_depth - e.rng) <= _PARTIAL_SD * e.sd]
+                    if not agree:
+                        return None
+                    cands = agree
                 cover, face, idx = max(cands, key=lambda c: (c[0], -c[1]))
             seg = depth[idx]
             # something nearer just past a box edge (a door jamb) may hide part of the
@@ -406,10 +427,16 @@ class Localiser:
                 dims = ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1]))
                 fit = None
                 # followed up to the footprint's diagonal the surface may run on into a
-                # wall or the next piece of furniture: then up to its length only
-                for reach in (math.hypot(size.hi[0], size.hi[1]) + 0.1,
-                              max(size.hi[0], size.hi[1]) + 0.05):
-                    fit = fit_box(self._whole_face(pts, rel, dist, box, reach), dims)
+                # wall or the next piece of furniture: then up to its length only; last,
+                # past the box's own edges too (something above the scan plane, a coffee
+                # table's top, may hide the rest of it from the camera only)
+                for reach, past in ((math.hypot(size.hi[0], size.hi[1]) + 0.1, False),
+                                    (max(size.hi[0], size.hi[1]) + 0.05, False),
+                                    (max(size.hi[0], size.hi[1]) + 0.05, True)):
+                    face_pts, whole = self._whole_face(pts, rel, dist, box, reach, past)
+                    fit = fit_box(face_pts, dims,
+                                  (None if box.right_cut or past else box.rel_right,
+                                   None if box.left_cut or past else box.rel_left), whole)
                     if fit is not None:
                         break
                 if fit is not None:
@@ -424,44 +451,59 @@ class Localiser:
         return None
 
     def _whole_face(self, pts: np.ndarray, rel: np.ndarray, dist: np.ndarray,
-                    box: "_Box", reach: float) -> np.ndarray:
+                    box: "_Box", reach: float, past: bool = False
+                    ) -> Tuple[np.ndarray, bool]:
         """The face's returns with the rest of its surface: past something nearer in
         front (an occluder splits a face into pieces), and past a box edge cut by the
         image border (the LiDAR sees beyond the camera). The surface continues while each
         next return is within a few beams' spacing of the last, up to `reach` metres from
         the face's other end; a nearer return is skipped, a farther jump ends it, and so
-        does an uncut box edge."""
+        does an uncut box edge unless `past` (then the face goes on past it only
+        unbroken). Also whether the face is whole: both its ends are such a
+        jump, with nothing nearer between (then its length is the object's side's)."""
         ang = np.arctan2(pts[:, 1], pts[:, 0])
         order = np.argsort(rel)
         r_s, d_s = rel[order], dist[order]
         step = box.beam_step
         extra = []
+        free = 0
         for sign, cut, edge in ((1.0, box.left_cut, box.rel_left),
                                 (-1.0, box.right_cut, box.rel_right)):
             i_end = int(np.argmax(ang * sign))
             last = pts[i_end]
             other = pts[int(np.argmin(ang * sign))]
             pos = int(np.searchsorted(r_s, float(ang[i_end]) + 0.5 * step * sign))
+            hidden = False
             for j in (range(pos, r_s.size) if sign > 0 else range(pos - 1, -1, -1)):
                 a, d = float(r_s[j]), float(d_s[j])
-                if not cut and (a - edge) * sign > step:
+                beyond = not cut and (a - edge) * sign > step
+                if beyond and not past:
                     break                      # the object's own edge in the image
                 p = np.array([d * math.cos(a), d * math.sin(a)])
                 lr = float(np.hypot(*last))
                 if d < lr - self.p.cluster_gap:
+                    if beyond:
+                        break                  # past its own edge, unbroken only
+                    hidden = True
                     continue                   # something in front
                 if float(np.hypot(*(p - last))) > max(0.15, 3.0 * step * d) * \
                         (1.0 + abs(a - math.atan2(last[1], last[0])) / step / 3.0) or \
                         float(np.hypot(*(p - other))) > reach:
+                    free += int(not hidden and d > lr + self.p.cluster_gap)
                     break
                 extra.append(p)
                 last = p
-        return np.vstack([pts] + [np.array(extra)]) if extra else pts
+                hidden = False
+        out = np.vstack([pts] + [np.array(extra)]) if extra else pts
+        return out, free == 2
 
     def _legs_estimate(self, rel: np.ndarray, dist: np.ndarray, box: "_Box", pr: Prior,
-                       bound: float) -> Optional[_Estimate]:
-        """A legged object placed from the posts among the returns in its box (legs.py);
-        None when they do not show one footprint's corners."""
+                       bound: float, cam_only: Sequence[_Estimate] = ()
+                       ) -> Optional[_Estimate]:
+        """A legged object placed from the posts among the returns in its box (legs.py):
+        the best reading of three or four that passes the checks below, else of the
+        pairs the one nearest the camera-only range; None when none shows one
+        footprint's corners."""
         size = SIZES.get(pr.label)
         if size is None:
             return None
@@ -469,24 +511,39 @@ class Localiser:
         win = (rel >= box.rel_right - 0.5 * step) & (rel <= box.rel_left + 0.5 * step)
         if np.count_nonzero(win) < 2:
             return None
-        # what lies behind the posts is what shows them thin: all returns find them
+        # what lies behind the posts is what shows them thin: all returns find them, and
+        # those a few beams past the box's edges tell whether a post at an edge is one
         far = bound + math.hypot(size.hi[0], size.hi[1])
-        posts = [q for q in leg_points(rel[win], dist[win], step) if math.hypot(*q) <= far]
-        fit = fit_legs(posts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])),
-                       box.rel_right, box.rel_left, step)
-        if fit is None:
-            return None
-        rng = math.hypot(fit.x, fit.y)
-        near = rng - pr.half_depth
-        if near > bound:
-            return None   # farther than the box allows: another thing's legs
-        # nothing at the scan plane in front of these posts hides the object there, so
-        # a box far shorter than it would be at their range says they are another's
+        # (past an edge the image border cuts the object may go on: its posts are there)
+        right = box.rel_right - (_PAST_CUT if box.right_cut else 0.5 * step)
+        left = box.rel_left + (_PAST_CUT if box.left_cut else 0.5 * step)
+        near_win = (rel >= right - 3.0 * step) & (rel <= left + 3.0 * step)
+        posts = [q for q in leg_points(rel[near_win], dist[near_win], step)
+                 if math.hypot(*q) <= far and right <= math.atan2(q[1], q[0]) <= left]
         span = box.slope_top - box.slope_bot
-        if not (box.top_cut or box.bottom_cut) and \
-                span * near < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
-            return None
-        return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
+        cam = _fuse_camera(cam_only) if cam_only else None
+        pairs = []
+        for fit in leg_fits(posts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])),
+                            box.rel_right, box.rel_left, step, (rel, dist),
+                            (box.right_cut, box.left_cut)):
+            rng = math.hypot(fit.x, fit.y)
+            near = rng - pr.half_depth
+            if near > bound:
+                continue   # farther than the box allows: another thing's legs
+            # nothing at the scan plane in front of these posts hides the object there, so
+            # a box far shorter than it would be at their range says they are another's
+            if not (box.top_cut or box.bottom_cut) and \
+                    span * near < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
+                continue
+            if fit.legs >= 3 or not cam_only:
+                return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
+            pairs.append((abs(rng - cam.rng) / math.hypot(cam.sd, fit.sd), fit, rng))
+        if pairs:
+            # pairs of posts read as a side are many among chairs round a table (any two
+            # of their legs a side's length apart): of those, the camera's range picks
+            _, fit, rng = min(pairs, key=lambda p: p[0])
+            return _Estimate(rng, fit.sd, "lidar", math.atan2(fit.y, fit.x))
+        return None
 
     def _returns(self, scan: Scan, bearing: float) -> Tuple[np.ndarray, np.ndarray]:
         """The valid returns seen from the camera: bearing relative to `bearing` (left
