@@ -103,6 +103,7 @@ class App:
         self.episode: Any = None
         self.last_result: Any = None
         self.saved_snapshot: Optional[Snapshot] = None   # not resumed at start
+        self._matched_pose: Optional[Pose] = None   # the first scan's pose on the saved map
         self.resumed = ""
         self.warmup_report: Dict[str, float] = {}
         self.watchdog_s = watchdog_interval(self.cfg.watchdog_interval_s)
@@ -468,14 +469,20 @@ class App:
             self.trace.write("clean_start", reason=why)
         else:
             self._adopt(snap, "at start" if mode == "always" else "at start (scan matches)")
+            if mode == "auto" and self._matched_pose is not None:
+                # the robot stands where the first scan matched (near the map's origin),
+                # not where it was when the state was last saved
+                self._pose = self._matched_pose
+                self.pose_source = "matched"
 
     async def _same_start(self, snap: Snapshot) -> str:
         """'' when the first scan matches the saved map at its origin (the saved map's
         start pose, which is this start's map frame too); else why not."""
         if snap.grid is None:
             return "no saved map to compare the first scan with"
-        from runtime.mapping.frames import lidar_pose
+        from runtime.mapping.frames import lidar_pose, robot_pose_from_lidar
         from runtime.mapping.scan_match import match_scan
+        self._matched_pose = None
         try:
             scan = await self.robot.next_scan(timeout=10.0)  # the robot has not moved
         except Exception as exc:
@@ -489,6 +496,7 @@ class App:
             return ("the first scan does not match the saved map at its start pose (score "
                     "%.2f, need %.2f%s)" % (m.score, self.cfg.resume_min_score,
                                             "; " + m.reason if m.reason else ""))
+        self._matched_pose = robot_pose_from_lidar(m.pose, self.settings.hardware.lidar)
         return ""
 
     def _adopt(self, snap: Snapshot, how: str) -> None:
@@ -501,6 +509,7 @@ class App:
         layer = SymbolicLayer.from_settings(dataclasses.replace(self.settings, memory=mem),
                                             grid=grid, vocabulary=self.vocab)
         if snap.graph is not None:
+            snap.graph.rebase(self.clock.now())   # the saving process's clock
             layer = SymbolicLayer(self.settings, self.vocab, layer.kg, snap.graph, None, grid)
         from runtime.memory.store import SceneGraphStore
         layer.store = SceneGraphStore(self.store.path(GRAPH_FILE))

@@ -4,6 +4,7 @@ a truncated state file found at that restart is set aside with a message, not fa
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -48,12 +49,20 @@ def test_kill9_then_restart_reloads_the_map(tmp_path):
     graph = state / "scene_graph.json"
     text = graph.read_text()
     graph.write_text(text[: len(text) // 2])
+    # the last save was made elsewhere (mid-mission), and the robot was carried back to its
+    # start: the resumed pose is where the first scan matches the map, not the saved one
+    meta = json.loads((state / "service.json").read_text())
+    meta["pose"] = [1.2, -0.4, 0.5]
+    (state / "service.json").write_text(json.dumps(meta))
 
     svc = Service(cfg, str(tmp_path / "run2.log"))
     try:
         wait_for(lambda: _reachable(sock), 180, "the restarted service's shell", svc)
         st = _status(sock)
         assert st["resumed"].startswith("resumed at start (scan matches): map"), st
+        pose = st["pose"]
+        assert pose["source"] == "matched", st
+        assert math.hypot(pose["x"], pose["y"]) < 0.1 and abs(pose["theta_deg"]) < 3.0, st
         log = svc.log()
         assert "scene_graph.json is unusable" in log and "set aside as" in log
         aside = [n for n in os.listdir(str(state)) if n.startswith("scene_graph.json.bad-")]

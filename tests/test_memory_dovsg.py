@@ -232,3 +232,18 @@ def test_repeated_views_from_one_place_do_not_shrink_sigma():
     # the viewpoints survive a save and load
     g2 = SceneGraph.from_dict(g.to_dict(), VOCAB)
     assert g2.nodes[n.id].view_sigma == n.view_sigma
+
+
+def test_rebase_moves_a_saved_graph_onto_a_restarted_clock():
+    """A graph saved at t = 3000 s of the old process, loaded by one whose clock restarted:
+    without the rebase a node seen now (t = 20) would look 50 min older than the saved ones
+    and decay below them."""
+    g = graph(half_life_s=120.0)
+    g.update([obs("backpack", 1.0, 0.0)], 3000.0)
+    g.rebase(0.0)
+    assert g.stamp == 0.0
+    n = g.find("backpack")[0]
+    assert n.last_seen == n.first_seen == n.conf_stamp == 0.0
+    g.update([obs("cup", 3.0, 0.0)], 20.0)
+    old, new = g.find("backpack")[0], g.find("cup")[0]
+    assert g.confidence(new) > g.confidence(old) > 0.5 * old.confidence

@@ -171,34 +171,53 @@ def test_random_choices_are_the_same_in_every_process():
 
 def test_a_second_episode_recalls_the_goal_the_kept_scene_graph_holds():
     """The service keeps map and scene graph between episodes: an episode whose goal the
-    graph already holds starts with it as a place to look (not as a sighting: it still
-    needs fresh ones before it declares) and gets there sooner than the first episode,
-    though the goal is in the other room (without the recall: 112 primitives, 94 first)."""
+    graph already holds surveys, then heads for it as a place to look (not as a sighting:
+    it still needs fresh ones before it declares), and gets there sooner than with the
+    same map and a graph that lacks it. A robot process restarted with the same state
+    (its clock at 0, the graph's stamps from the old clock) must not take the recalled
+    goal for one seen a frame ago (it would face it from across the wall and park it)."""
+    import copy
     from drivers.sim.simple_scenes import two_rooms_scene
+    from runtime.clock import VirtualClock
     s = Settings()
     s.nav.max_steps = 300
     start = Pose(0.5, 2.5, math.pi)
     scene = two_rooms_scene(depth=6.0, width=3.0, split=3.0, door=(0.6, 0.9), objects=[
         {"name": "backpack", "pos": (5.6, 2.6, 0.22), "size": (0.3, 0.2, 0.44)}])
 
-    async def go():
-        robot = SimRobot(s, scene=scene, seed=3, start_pose=start)
+    async def episode(symbolic, grid, clock=None):
+        robot = SimRobot(s, scene=scene, seed=3, start_pose=start, clock=clock)
         await robot.start()
-        first = NavEpisode(robot, s, "backpack", trace=TraceWriter())
-        r1 = await first.run()
-        # carried back to where it started: the map frame's origin (the first start)
-        robot.world.set_pose(start)
         tw = TraceWriter()
-        second = NavEpisode(robot, s, "backpack", symbolic=first.symbolic, grid=first.grid,
-                            trace=tw)
-        r2 = await second.run()
+        ep = NavEpisode(robot, s, "backpack", symbolic=symbolic, grid=grid, trace=tw)
+        res = await ep.run()
+        end = robot.clock.now()
         await robot.close()
-        return r1, r2, tw, second
-    r1, r2, tw, second = asyncio.run(go())
-    assert r1.declared_success and r2.declared_success
+        return res, tw, ep, end
+
+    async def go():
+        r1, _, first, end = await episode(None, None)
+        kept = lambda: (copy.deepcopy(first.symbolic), copy.deepcopy(first.grid))  # noqa
+        # the map frame is the first start's: the robot is back there for each run
+        recall = await episode(*kept(), clock=VirtualClock(start=end + 1.0, auto=True))
+        sym, grid = kept()
+        for n in sym.graph.find("backpack"):   # the same state, without the goal node
+            del sym.graph.nodes[n.id]
+        sym.graph._arr = sym.graph._rel = sym.graph._edges = None
+        without = await episode(sym, grid, clock=VirtualClock(start=end + 1.0, auto=True))
+        restarted = await episode(*kept(), clock=VirtualClock(start=0.0, auto=True))
+        return r1, recall, without, restarted
+    r1, (r2, tw, second, _), (r3, _, _, _), (r4, tw4, _, _) = asyncio.run(go())
+    assert r1.declared_success and r2.declared_success and r3.declared_success
     recalled = tw.of_kind("start")[0]["recalled"]
     assert len(recalled) == 1 and recalled[0]["hits"] == 0
     # map frame: the start pose faces away from it, so the backpack is 5.1 m behind
     assert math.hypot(recalled[0]["x"] + 5.1, recalled[0]["y"] + 0.1) < 0.5
     assert second.memory.best().hits >= 2          # declared on fresh sightings
-    assert r2.primitives < r1.primitives
+    assert r2.primitives < r3.primitives
+    for trace in (tw, tw4):
+        states = [e["state"] for e in trace.of_kind("decision")]
+        first_other = next(st for st in states if st != "look_around")
+        assert states[0] == "look_around" and first_other == "approach"
+        assert not trace.of_kind("park")
+    assert r4.declared_success

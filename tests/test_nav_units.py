@@ -309,8 +309,9 @@ def test_a_recalled_goal_needs_fresh_sightings_and_clear_misses_drop_it():
     from runtime.nav.target_memory import RECALL_MAX
     cam = Settings().robot.camera
     m = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
-    ids = m.recall([((2.0, 0.0, 0.22), 0.1, 0.95, 5.0), ((0.0, 3.0, 0.22), 0.1, 0.02, 5.0)])
-    assert len(ids) == 1                       # the unsure node is not recalled
+    ids = m.recall([((2.0, 0.0, 0.22), 0.1, 0.95, 5.0), ((0.0, 3.0, 0.22), 0.1, 0.02, 5.0),
+                    ((1.0, 1.0, 0.22), float("nan"), 0.9, 5.0)])
+    assert len(ids) == 1                       # the unsure and the corrupt node are not
     h = m.best()
     assert h.hits == 0 and h.confidence == RECALL_MAX and not stop_rule.grounded(h)
     m.observe([_obs("backpack", 2.05, 0.0, 0.22, score=0.8)], 10.0)
@@ -323,3 +324,12 @@ def test_a_recalled_goal_needs_fresh_sightings_and_clear_misses_drop_it():
         m2.missed(Pose(0.0, 0.3 * k - 1.0, math.atan2(-(0.3 * k - 1.0), 2.0)), None, None,
                   [], 10.0 + k)
     assert m2.best() is None and len(m2.dropped) == 1
+
+
+def test_recalled_goals_rank_by_confidence_as_misses_lower_one():
+    cam = Settings().robot.camera
+    m = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
+    a, b = m.recall([((2.0, 0.0, 0.22), 0.1, 0.9, 5.0), ((0.0, 3.0, 0.22), 0.1, 0.9, 5.0)])
+    assert m.best().id == a
+    m.missed(Pose(0.0, 0.0, 0.0), None, None, [], 10.0)   # a clear view of a, no backpack
+    assert m.best().id == b

@@ -19,7 +19,8 @@ them with the real drivers:
 SimWorld is not thread-safe and four threads touch it (plant link, LiDAR, IMU, frame
 server), so every access goes through one lock. The world's sensor models add the
 noise and biases; the register and serial fakes add none of their own. `world` may be
-any object with the SimWorld methods used here (drivers/sim/box_room.BoxRoom in tests).
+any object with the SimWorld methods used here, render_frame taking a `pose` keyword
+(drivers/sim/box_room.BoxRoom in tests).
 """
 from __future__ import annotations
 

@@ -222,6 +222,20 @@ class SceneGraph:
             return node.confidence
         return node.confidence * 0.5 ** (max(0.0, t - node.conf_stamp) / hl)
 
+    def rebase(self, now: float) -> float:
+        """Shift every stamp so the graph's latest is `now`: a graph saved by another
+        process carries that process's clock (a monotonic clock restarts), and without
+        this its old nodes would look newer than what the new process sees, and decay
+        would favour them. The time between the processes is not known: it counts as
+        none. Returns the shift."""
+        shift = float(now) - self.stamp
+        for n in self.nodes.values():
+            n.first_seen += shift
+            n.last_seen += shift
+            n.conf_stamp += shift
+        self.stamp += shift
+        return shift
+
     def find(self, label: str, min_confidence: float = 0.0) -> List[Node]:
         """Nodes with this label, most confident first."""
         out = [n for n in self.nodes.values()

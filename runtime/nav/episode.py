@@ -232,7 +232,8 @@ class NavEpisode:
         self.memory = TargetMemory(self.goal, hfov, vfov, cam.z, cam.max_range)
         g = self.symbolic.graph   # a map kept from earlier episodes: where the goal was
         self.recalled = self.memory.recall(
-            (n.position, math.sqrt(max(n.variance, 0.0)), g.confidence(n), n.last_seen)
+            (n.position, math.sqrt(max(n.variance, 0.0)),
+             g.confidence(n, stamp=max(g.stamp, robot.clock.now())), n.last_seen)
             for n in g.find(self.goal))
         self.explorer = Explorer(nav.explore_policy, self.rng)
         self.relays = RelayPolicy(nav.relay_policy, self.goal, self.symbolic, settings,

@@ -50,6 +50,7 @@ SIGHTING_FRAMES = 6      # frames facing a single sighting before it is parked
 SURE_HITS, SURE_CONFIDENCE = 3, 0.9   # a goal this established may be declared unseen
 SEEN_FROM_M = 0.3        # this near the camera spot of the last sighting: at that view
 PARK_STEPS = 60          # primitives on one hypothesis without a new hit: park it
+RECALL_PARK_STEPS = 150  # ... one only recalled (a goal remembered across the apartment)
 VIEW_BAND = 1.0          # m: the view ring of an ungrounded goal is [lo, lo + VIEW_BAND]
 
 
@@ -132,8 +133,9 @@ class Navigator:
             if mark != self._goal_mark:
                 self._goal_mark = mark
                 self._goal_mark_steps = 0
-            elif self._goal_mark_steps > PARK_STEPS:
-                self.park(best, "%d primitives without a new sighting" % PARK_STEPS)
+            elif self._goal_mark_steps > (PARK_STEPS if best.hits else RECALL_PARK_STEPS):
+                self.park(best, "%d primitives without a new sighting"
+                          % self._goal_mark_steps)
                 return self.active_hypothesis()
         return best
 
@@ -149,7 +151,10 @@ class Navigator:
             self.recover_left -= 1
             return Decision(RECOVER, "back off after repeated failed primitives",
                             rotate=math.pi)
-        if h is not None:
+        # a goal only recalled from an earlier episode waits for the survey: the survey
+        # is cheap, and the goal may have moved into view or out of it
+        surveying = self.state == LOOK_AROUND and self.look_left > 0
+        if h is not None and not (surveying and h.hits == 0):
             d = self._goal_decision(ctx, h)
             if d is not None:
                 return d
@@ -217,7 +222,7 @@ class Navigator:
         lo, hi = self.view_ring(h)
         slack = 0.5 * self.nav.forward_step
         d = math.hypot(h.x - pose.x, h.y - pose.y)
-        fresh = h.last_seen >= ctx.last_frame_stamp - 1e-9
+        fresh = h.hits > 0 and h.last_seen >= ctx.last_frame_stamp - 1e-9
         seen = h.seen_from
         at_seen = seen is not None and math.hypot(seen[0] - pose.x, seen[1] - pose.y) <= \
             SEEN_FROM_M
@@ -305,7 +310,7 @@ class Navigator:
                 return Decision(FACE, "near the goal (%.2f m): turn to face it (%.0f deg)"
                                 % (v.distance, math.degrees(off)), face_xy=h.xy,
                                 target=self.memory.goal)
-            fresh = h.last_seen >= ctx.last_frame_stamp - 1e-9
+            fresh = h.hits > 0 and h.last_seen >= ctx.last_frame_stamp - 1e-9
             visible = ctx.can_see(h)
             if v.declare and (fresh or not visible.visible):
                 self.state = DECLARE

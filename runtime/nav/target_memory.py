@@ -126,9 +126,10 @@ class TargetMemory:
         out: List[int] = []
         for pos, sigma, conf, seen in nodes:
             conf = min(float(conf), RECALL_MAX)
-            if conf < RECALL_MIN:
-                continue
             x, y, z = (float(v) for v in pos)
+            if not conf >= RECALL_MIN or not all(
+                    math.isfinite(v) for v in (x, y, z, float(sigma), float(seen))):
+                continue   # unsure, or a corrupt node (NaN would spread through fusion)
             lo = math.log(conf / (1.0 - conf))
             h = Hypothesis(self._next, x, y, z, max(float(sigma), 0.05), conf, 0, 0, 0.0,
                            float(seen), float(seen), "memory", lo)
@@ -236,9 +237,10 @@ class TargetMemory:
         return out
 
     @staticmethod
-    def rank(h: Hypothesis) -> Tuple[float, int, int]:
-        """Order of hypotheses: confidence times (capped) sightings, then sightings."""
-        return (h.confidence * min(h.hits, 3), h.hits, -h.id)
+    def rank(h: Hypothesis) -> Tuple[float, int, float, int]:
+        """Order of hypotheses: confidence times (capped) sightings, then sightings, then
+        confidence (recalled ones have no sightings)."""
+        return (h.confidence * min(h.hits, 3), h.hits, h.confidence, -h.id)
 
     def best(self) -> Optional[Hypothesis]:
         if not self.hypotheses:
