@@ -114,3 +114,13 @@ def test_the_real_loop_gives_identical_records_serially_and_on_the_pool(specs):
     pool = run_jobs(jobs, s, "realistic", workers=2)
     assert all(r.primitives > 0 for r in serial)
     assert [r.comparable() for r in serial] == [r.comparable() for r in pool]
+
+
+def test_episodes_start_with_an_empty_scene_graph_whatever_the_config_says():
+    from runtime.config import Settings
+    from runtime.eval.runner import prepare_settings
+    from runtime.eval.variants import get_variant
+    s = Settings()
+    s.memory.path = "/var/lib/grip-r/scene_graph.json"   # a robot's saved graph
+    out = prepare_settings(s, get_variant("full"), "realistic")
+    assert out.memory.path == "" and s.memory.path.endswith("scene_graph.json")

@@ -14,6 +14,7 @@ the process that ran it (wall times aside).
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import math
 import os
@@ -162,9 +163,14 @@ def _scene_cache(settings: Settings) -> SceneCache:
 
 
 def prepare_settings(settings: Settings, variant: Variant, noise: str) -> Settings:
-    """The episode's settings: the noise preset, then the variant's overrides."""
+    """The episode's settings: the noise preset, then the variant's overrides. Every
+    episode starts with an empty scene graph: a memory.path from the config (a robot's
+    saved graph) would hand it another apartment's objects as places to look."""
     from drivers.sim.noise import apply_noise_preset
-    return variant.apply(apply_noise_preset(settings, noise))
+    s = variant.apply(apply_noise_preset(settings, noise))
+    if s.memory.path:
+        s = dataclasses.replace(s, memory=dataclasses.replace(s.memory, path=""))
+    return s
 
 
 def run_episode(spec: EpisodeSpec, settings: Settings, variant: Variant,
