@@ -626,8 +626,9 @@ class Localiser:
         desk the beams pass under, not of an edge the object stands behind: the desk's
         legs, thin posts up to a furniture top's depth in front of the surface, then
         range it, when the box's own range agrees with them better."""
-        if box.top_cut or not cam_only or found.rng - pr.half_depth - face >= 0.1:
-            return found
+        if box.top_cut or not cam_only or pr.mount == "wall" or \
+                found.rng - pr.half_depth - face >= 0.1:
+            return found   # (a clock is on its wall by definition)
         legs = self._support_on_posts(rel, dist, box, pr, bound,
                                       (face - _SUPPORT_DEPTH_M, face - 0.1))
         if legs is None:
