@@ -302,3 +302,32 @@ def test_two_weak_sightings_do_not_ground_a_goal_but_a_clear_one_does():
     m2.observe([_obs("clock", 2.0, 0.0, 0.5, score=0.8)], 1.0)
     m2.observe([_obs("clock", 2.0, 0.0, 0.5, score=0.45)], 2.0)
     assert stop_rule.grounded(m2.best())
+
+
+def test_small_leftover_floor_waits_until_larger_unseen_areas_are_visited():
+    """A patch of unlooked floor next to the robot (less than MIN_GAIN) waits while a view
+    of a larger unseen area exists; once that is looked at, the leftover is still chosen
+    (deferred, not dropped)."""
+    from runtime.nav.exploration import LEFTOVER_GAIN, MIN_GAIN, Explorer
+    from runtime.nav.path_field import path_distance
+    s = Settings()
+    g = _box_room_grid(s)
+    dist = path_distance(g.traversability(), g.world_to_cell(0.0, 0.0), g.resolution)
+    looked = np.full(g.shape, 2.0, np.float32)
+
+    def mark(x0, x1, y0, y1, value):
+        r0, c0 = g.world_to_cell(x0, y0)
+        r1, c1 = g.world_to_cell(x1, y1)
+        looked[r0:r1, c0:c1] = value
+
+    mark(-0.95, -0.2, -0.9, 0.9, 0.0)    # 1.3 m^2 right behind the robot
+    mark(1.2, 2.9, -0.9, 1.9, 0.0)       # a 1.7 x 2.8 m unseen area 1.2 m ahead
+    ex = Explorer("semantic")
+    gain = ex.gain_map(g, looked)
+    assert LEFTOVER_GAIN <= gain[g.world_to_cell(-0.5, 0.0)] < MIN_GAIN
+    first = ex.choose(g, looked, dist, (0.0, 0.0))
+    assert first is not None and first.gain >= MIN_GAIN and first.xy[0] > 0.0
+    mark(1.2, 2.9, -0.9, 1.9, 2.0)       # the large area was looked at
+    second = ex.choose(g, looked, dist, (0.0, 0.0))
+    assert second is not None and LEFTOVER_GAIN <= second.gain < MIN_GAIN
+    assert second.xy[0] < 0.0

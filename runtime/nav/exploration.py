@@ -8,8 +8,11 @@ semantic (default): every reachable free cell (on a 3-cell lattice) is a candida
     the robot must drive (path_field, not Euclidean) and prior the co-occurrence of what
     the scene graph saw near the candidate with the goal (P(goal | label) x confidence,
     within PRIOR_RADIUS). Turning in place is a candidate too: the unlooked floor the
-    camera would cover at each other heading, per rotation. Candidates that failed (no
-    path, no progress) are blacklisted with a radius.
+    camera would cover at each other heading, per rotation. A candidate whose
+    prior-weighted gain is under MIN_GAIN is a leftover (a patch the room's earlier views
+    missed): leftovers compete only once no larger view is left, so a room is not swept
+    patch by patch before the next one is entered. Candidates that failed (no path, no
+    progress) are blacklisted with a radius.
 nearest: the LiDAR frontier cell (free next to unknown) nearest by path, no semantics.
 random-walk: no goal: a collision-avoiding random walk (the primitive is chosen here).
 """
@@ -30,7 +33,8 @@ FRONTIER_DEPTH = 1.0   # m^2 of new floor expected per metre of frontier
 COST_OFFSET = 6.0      # primitives: turning towards a far goal and settling cost this
 W_PRIOR = 3.0
 PRIOR_RADIUS = 2.0     # m
-MIN_GAIN = 1.0         # m^2: less than this is not worth driving to
+MIN_GAIN = 3.0         # m^2 (prior-weighted): less is a leftover, visited last
+LEFTOVER_GAIN = 1.0    # m^2: less than this is not worth driving to at all
 MIN_TURN_GAIN = 0.5    # m^2 a turn in place must uncover
 LATTICE = 3            # candidate every 3rd cell
 
@@ -112,7 +116,7 @@ class Explorer:
         mask = free & np.isfinite(dist) & (dist > 0.3)
         lat = np.zeros((h, w), bool)
         lat[::LATTICE, ::LATTICE] = True
-        mask &= lat & (gain >= MIN_GAIN)
+        mask &= lat & (gain >= LEFTOVER_GAIN)
         rows, cols = np.nonzero(mask)
         ok = self._allowed(grid, rows, cols)
         rows, cols = rows[ok], cols[ok]
@@ -124,6 +128,12 @@ class Explorer:
             xs = grid.origin[0] + (cols + 0.5) * res
             ys = grid.origin[1] + (rows + 0.5) * res
             pr = prior_at(xs, ys) if prior_at is not None else np.zeros(rows.size)
+            # small leftover patches away from likely places wait until nothing larger
+            # is left: sweeping them room by room costs more than the next room
+            main = g * (1.0 + W_PRIOR * pr) >= MIN_GAIN
+            if main.any():
+                rows, cols, g, d, xs, ys, pr = (a[main] for a in (rows, cols, g, d, xs, ys,
+                                                                  pr))
             util = g * (1.0 + W_PRIOR * pr) / (d / step + COST_OFFSET)
             order = np.argsort(-util)
             k = int(order[0])
@@ -153,7 +163,7 @@ class Explorer:
         if not grid.in_bounds(goal.cell) or not math.isfinite(dist[r, c]):
             return 0.0
         gain = float(self.gain_map(grid, looked)[r, c])
-        if gain < MIN_GAIN:
+        if gain < LEFTOVER_GAIN:
             return 0.0
         return gain * (1.0 + W_PRIOR * prior) / (float(dist[r, c]) / step + COST_OFFSET)
 
