@@ -331,3 +331,20 @@ def test_small_leftover_floor_waits_until_larger_unseen_areas_are_visited():
     second = ex.choose(g, looked, dist, (0.0, 0.0))
     assert second is not None and LEFTOVER_GAIN <= second.gain < MIN_GAIN
     assert second.xy[0] < 0.0
+
+
+def test_a_turn_to_a_leftover_waits_while_a_larger_view_exists():
+    from runtime.nav.exploration import MIN_GAIN, Explorer
+    from runtime.nav.path_field import path_distance
+    s = Settings()
+    g = _box_room_grid(s)
+    dist = path_distance(g.traversability(), g.world_to_cell(0.0, 0.0), g.resolution)
+    looked = np.full(g.shape, 2.0, np.float32)
+    r0, c0 = g.world_to_cell(1.2, -0.9)
+    r1, c1 = g.world_to_cell(2.9, 1.9)
+    looked[r0:r1, c0:c1] = 0.0          # a large unseen area ahead
+    ex = Explorer("semantic")
+    turns = [(math.pi / 2, 0.6 * MIN_GAIN, 1)]   # one rotation, a leftover's worth
+    assert ex.choose(g, looked, dist, (0.0, 0.0), turns=turns).kind == "view"
+    looked[r0:r1, c0:c1] = 2.0          # nothing large left: the turn is taken
+    assert ex.choose(g, looked, dist, (0.0, 0.0), turns=turns).kind == "turn"

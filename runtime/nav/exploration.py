@@ -11,7 +11,8 @@ semantic (default): every reachable free cell (on a 3-cell lattice) is a candida
     camera would cover at each other heading, per rotation. A candidate whose
     prior-weighted gain is under MIN_GAIN is a leftover (a patch the room's earlier views
     missed): leftovers compete only once no larger view is left, so a room is not swept
-    patch by patch before the next one is entered. Candidates that failed (no path, no
+    patch by patch before the next one is entered; a turn that uncovers less than MIN_GAIN
+    waits the same way. Candidates that failed (no path, no
     progress) are blacklisted with a radius.
 nearest: the LiDAR frontier cell (free next to unknown) nearest by path, no semantics.
 random-walk: no goal: a collision-avoiding random walk (the primitive is chosen here).
@@ -121,6 +122,7 @@ class Explorer:
         ok = self._allowed(grid, rows, cols)
         rows, cols = rows[ok], cols[ok]
         best: Optional[ExploreGoal] = None
+        has_main = False
         alts: List[Dict[str, Any]] = []
         if rows.size:
             g = gain[rows, cols]
@@ -131,7 +133,8 @@ class Explorer:
             # small leftover patches away from likely places wait until nothing larger
             # is left: sweeping them room by room costs more than the next room
             main = g * (1.0 + W_PRIOR * pr) >= MIN_GAIN
-            if main.any():
+            has_main = bool(main.any())
+            if has_main:
                 rows, cols, g, d, xs, ys, pr = (a[main] for a in (rows, cols, g, d, xs, ys,
                                                                   pr))
             util = g * (1.0 + W_PRIOR * pr) / (d / step + COST_OFFSET)
@@ -145,8 +148,8 @@ class Explorer:
                                float(util[k]), float(g[k]), float(d[k]), float(pr[k]),
                                "view", alts)
         for angle, tg, n in turns:
-            if tg < MIN_TURN_GAIN:
-                continue
+            if tg < MIN_TURN_GAIN or (has_main and tg < MIN_GAIN):
+                continue   # a turn to a leftover waits like a drive to one
             tu = tg / (float(n) + 1.0)   # the rotation(s), then one frame's worth
             alts.append({"turn_deg": round(math.degrees(angle)), "utility": round(tu, 3),
                          "gain_m2": round(tg, 2)})
