@@ -503,6 +503,8 @@ class App:
         from runtime.mapping.grid import SemanticGrid
         from runtime.memory.layer import SymbolicLayer
         from runtime.persist import GRAPH_FILE
+        if snap.grid is not None:
+            snap.grid.rebase(self.clock.now())    # the saving process's clock
         grid = snap.grid if snap.grid is not None else SemanticGrid(
             self.settings.mapping, footprint_radius=self.settings.robot.radius)
         mem = dataclasses.replace(self.settings.memory, path="")

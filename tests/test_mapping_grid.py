@@ -152,6 +152,27 @@ def test_unrefreshed_obstacle_fades_to_unknown_while_refreshed_walls_stay():
     assert g.state()[g.world_to_cell(-1.98, 0.01)] == OCCUPIED
 
 
+def test_rebase_moves_a_saved_grid_onto_a_restarted_clock(tmp_path):
+    """A grid saved at t = 3000 s of the old process and loaded by one whose clock restarted
+    at 0: without the rebase its cells look 50 min newer than the new clock and do not fade
+    until it catches up; after it they fade from the moment of the restart."""
+    c = cfg(decay_half_life_s=10.0)
+    g = SemanticGrid(c, labels=["tv"])
+    g.integrate_scan(cast(box(-1.5, -1.5, 1.5, 1.5), 0.0, 0.0, 0.0, stamp=3000.0),
+                     Pose(0, 0, 0), stamp=3000.0)
+    g.save(str(tmp_path / "grid.npz"))
+    stale = SemanticGrid.load(str(tmp_path / "grid.npz"), c)
+    before = stale.logodds.copy()
+    stale.decay(10.0)
+    assert np.array_equal(stale.logodds, before)      # the bug: nothing faded
+    g2 = SemanticGrid.load(str(tmp_path / "grid.npz"), c)
+    assert g2.rebase(0.0) == -3000.0 and g2.last_stamp == 0.0
+    g2.decay(10.0)
+    assert np.allclose(g2.logodds, before * 0.5, atol=1e-6)
+    with pytest.raises(ValueError, match="finite"):
+        g2.rebase(float("nan"))
+
+
 def test_decay_disabled_with_zero_half_life():
     g = SemanticGrid(cfg(decay_half_life_s=0.0))
     g.integrate_scan(one_beam(0.0, 1.0), Pose(0, 0, 0))

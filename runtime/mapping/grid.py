@@ -405,6 +405,23 @@ class SemanticGrid:
             self.semantic_version += 1
         self.last_stamp = max(self.last_stamp, stamp)
 
+    def rebase(self, now: float) -> float:
+        """Shift every decay stamp so the grid's latest is `now`: a grid saved by another
+        process carries that process's clock (a monotonic clock restarts), and without this
+        its cells would look newer than the new clock and not fade until it caught up. The
+        time between the processes counts as none (as SceneGraph.rebase). Returns the shift."""
+        now = float(now)
+        if not math.isfinite(now):
+            raise ValueError("rebase stamp must be finite, got %r" % now)
+        shift = now - self.last_stamp
+        self._tref += shift
+        self._sem_tref = [t + shift for t in self._sem_tref]
+        marks = self.__dict__.get("_blocked_marks")
+        if marks:
+            self._blocked_marks = [(x, y, r, t + shift) for x, y, r, t in marks]
+        self.last_stamp = now
+        return shift
+
     # --- queries -----------------------------------------------------------------------
 
     def probability(self) -> np.ndarray:
