@@ -569,10 +569,8 @@ def test_a_chair_among_other_legs_is_placed_from_its_own_posts():
     cs, sn = math.cos(yaw), math.sin(yaw)
     legs = [(cx + cs * sx * h - sn * sy * h, cy + sn * sx * h + cs * sy * h)
             for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-
-    def post(x, y, r=0.025):
-        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
-    segs = [sg for x, y in legs + [(c.x + 1.6, 0.12), (c.x + 1.7, -0.12)] for sg in post(x, y)]
+    segs = [sg for x, y in legs + [(c.x + 1.6, 0.12), (c.x + 1.7, -0.12)]
+            for sg in thin_post(x, y, 0.025)]
     corners = [(cx + cs * sx * side / 2 - sn * sy * side / 2,
                 cy + sn * sx * side / 2 + cs * sy * side / 2)
                for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
@@ -603,6 +601,11 @@ def placed_on_counter(s, det, face_d, edge):
     assert abs(obs.position[0] - (c.x + face_d + half("bottle"))) < 0.15
 
 
+def thin_post(x, y, r=0.02):
+    """Two faces of a thin square post (a table leg) the LiDAR sees from -x."""
+    return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
+
+
 def test_a_bottle_on_a_table_the_beams_pass_under_stands_on_the_legs_beside_it():
     """Issue 14's small things on coffee tables and desks: the beams pass under the table
     top, so nothing in the bottle's narrow box span carried it (the wall behind was
@@ -614,10 +617,8 @@ def test_a_bottle_on_a_table_the_beams_pass_under_stands_on_the_legs_beside_it()
     edge, face_d, top = 2.5, 2.7, 0.42
     det = bottle_on_table(s, face_d=face_d, edge=edge, top=top)
 
-    def post(x, y, r=0.02):
-        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
     legs = [sg for x in (edge + 0.04, edge + 0.46) for y in (-0.45, 0.45)
-            for sg in post(c.x + x, y)]
+            for sg in thin_post(c.x + x, y)]
     obs = localise(det, scan_of(s, legs + [WALL], n=720), Pose(), s)
     assert obs is not None and obs.range_source == "support"
     centre = c.x + face_d + half("bottle")
@@ -636,9 +637,7 @@ def test_a_bottle_at_the_front_of_a_desk_against_a_wall_stands_on_its_legs():
     edge, face_d, top, wall = 2.0, 2.05, 0.75, 2.65
     det = bottle_on_table(s, face_d=face_d, edge=edge, top=top)
 
-    def post(x, y, r=0.02):
-        return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
-    legs = [sg for y in (-0.5, 0.5) for sg in post(c.x + edge + 0.04, y)]
+    legs = [sg for y in (-0.5, 0.5) for sg in thin_post(c.x + edge + 0.04, y)]
     back = ((c.x + wall, -3.0), (c.x + wall, 3.0))
     obs = localise(det, scan_of(s, legs + [back], n=720), Pose(), s)
     assert obs is not None and obs.range_source == "support"
