@@ -512,16 +512,18 @@ def couch_error(s, det, foot, cx, cy, extra=()):
     return math.hypot(obs.position[0] - cx, obs.position[1] - cy), obs.sigma
 
 
+def couch_seen_at(dx, dy, yaw_deg):
+    """Planar error and sigma of a couch whose centre is (dx, dy) ahead of the camera."""
+    s = settings()
+    cx, cy = s.robot.camera.x + dx, dy
+    foot, box = couch_footprint(s, cx, cy, math.radians(yaw_deg))
+    return couch_error(s, Detection("couch", 0.9, box, 57), foot, cx, cy)
+
 def test_a_couch_seen_corner_on_is_centred_from_both_faces():
     """Issue 14's couch: corner-on, the near face's lower-quartile depth plus the mean half
     depth put the centre 0.2 m off here (0.2-0.6 m in the bench); the L of its two visible
     faces places it."""
-    s = settings()
-    c = s.robot.camera
-    cx, cy = c.x + 2.8, 0.1
-    foot, box = couch_footprint(s, cx, cy, math.radians(40.0))
-    det = Detection("couch", 0.9, box, 57)
-    err, sigma = couch_error(s, det, foot, cx, cy)
+    err, sigma = couch_seen_at(2.8, 0.1, 40.0)
     assert err < 0.12 and err < sigma
 
 
@@ -606,6 +608,13 @@ def thin_post(x, y, r=0.02):
     return [((x - r, y - r), (x - r, y + r)), ((x - r, y - r), (x + r, y - r))]
 
 
+def assert_bottle_on_support(obs, face_x):
+    """Ranged on what it stands on, within 0.15 m of its centre and 2 sigma of it."""
+    assert obs is not None and obs.range_source == "support"
+    err = abs(obs.position[0] - (face_x + half("bottle")))
+    assert err < 0.15 and err < 2.0 * obs.sigma
+
+
 def test_a_bottle_on_a_table_the_beams_pass_under_stands_on_the_legs_beside_it():
     """Issue 14's small things on coffee tables and desks: the beams pass under the table
     top, so nothing in the bottle's narrow box span carried it (the wall behind was
@@ -619,11 +628,8 @@ def test_a_bottle_on_a_table_the_beams_pass_under_stands_on_the_legs_beside_it()
 
     legs = [sg for x in (edge + 0.04, edge + 0.46) for y in (-0.45, 0.45)
             for sg in thin_post(c.x + x, y)]
-    obs = localise(det, scan_of(s, legs + [WALL], n=720), Pose(), s)
-    assert obs is not None and obs.range_source == "support"
-    centre = c.x + face_d + half("bottle")
-    assert abs(obs.position[0] - centre) < 0.15
-    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+    assert_bottle_on_support(localise(det, scan_of(s, legs + [WALL], n=720), Pose(), s),
+                             c.x + face_d)
 
 
 def test_a_bottle_at_the_front_of_a_desk_against_a_wall_stands_on_its_legs():
@@ -639,11 +645,8 @@ def test_a_bottle_at_the_front_of_a_desk_against_a_wall_stands_on_its_legs():
 
     legs = [sg for y in (-0.5, 0.5) for sg in thin_post(c.x + edge + 0.04, y)]
     back = ((c.x + wall, -3.0), (c.x + wall, 3.0))
-    obs = localise(det, scan_of(s, legs + [back], n=720), Pose(), s)
-    assert obs is not None and obs.range_source == "support"
-    centre = c.x + face_d + half("bottle")
-    assert abs(obs.position[0] - centre) < 0.15
-    assert abs(obs.position[0] - centre) < 2.0 * obs.sigma
+    assert_bottle_on_support(localise(det, scan_of(s, legs + [back], n=720), Pose(), s),
+                             c.x + face_d)
 
 
 def test_a_support_range_that_conflicts_with_the_box_gives_no_estimate():
@@ -877,12 +880,7 @@ def test_a_couch_seen_end_on_is_ranged_on_its_end():
     at least 0.6 of the couch's narrowest front (1.7 m) wide, so the end was taken for
     something in front and the box's height ranged it. A couch or a bed on the floor
     is seen end-on too: its depth is the narrowest it shows."""
-    s = settings()
-    c = s.robot.camera
-    cx, cy = c.x + 2.6, 0.05
-    foot, box = couch_footprint(s, cx, cy, math.radians(2.0))
-    det = Detection("couch", 0.9, box, 57)
-    err, sigma = couch_error(s, det, foot, cx, cy)
+    err, sigma = couch_seen_at(2.6, 0.05, 2.0)
     assert err < 0.3 and err < 2.0 * sigma
 
 
