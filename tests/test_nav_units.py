@@ -339,7 +339,7 @@ def test_small_leftover_floor_waits_until_larger_unseen_areas_are_visited():
     """A patch of unlooked floor next to the robot (less than MIN_GAIN) waits while a view
     of a larger unseen area exists; once that is looked at, the leftover is still chosen
     (deferred, not dropped)."""
-    from runtime.nav.exploration import LEFTOVER_GAIN, MIN_GAIN, Explorer
+    from runtime.nav.exploration import GAIN_RADIUS, LEFTOVER_GAIN, MIN_GAIN, Explorer
     from runtime.nav.path_field import path_distance
     s = Settings()
     g = _box_room_grid(s)
@@ -361,7 +361,11 @@ def test_small_leftover_floor_waits_until_larger_unseen_areas_are_visited():
     mark(1.2, 2.9, -0.9, 1.9, 2.0)       # the large area was looked at
     second = ex.choose(g, looked, dist, (0.0, 0.0))
     assert second is not None and LEFTOVER_GAIN <= second.gain < MIN_GAIN
-    assert second.xy[0] < 0.0
+    # a view of the patch: equal-utility views either side of it tie, and numpy's
+    # argsort breaks ties differently across releases (1.24 on the Jetson, 2.x here)
+    px = min(max(second.xy[0], -0.95), -0.2)
+    py = min(max(second.xy[1], -0.9), 0.9)
+    assert math.hypot(second.xy[0] - px, second.xy[1] - py) <= GAIN_RADIUS
 
 
 def test_a_turn_to_a_leftover_waits_while_a_larger_view_exists():
