@@ -503,15 +503,16 @@ class App:
         from runtime.mapping.grid import SemanticGrid
         from runtime.memory.layer import SymbolicLayer
         from runtime.persist import GRAPH_FILE
+        now = self.clock.now()   # saved stamps are on the saving process's clock
         if snap.grid is not None:
-            snap.grid.rebase(self.clock.now())    # the saving process's clock
+            snap.grid.rebase(now)
         grid = snap.grid if snap.grid is not None else SemanticGrid(
             self.settings.mapping, footprint_radius=self.settings.robot.radius)
         mem = dataclasses.replace(self.settings.memory, path="")
         layer = SymbolicLayer.from_settings(dataclasses.replace(self.settings, memory=mem),
                                             grid=grid, vocabulary=self.vocab)
         if snap.graph is not None:
-            snap.graph.rebase(self.clock.now())   # the saving process's clock
+            snap.graph.rebase(now)
             layer = SymbolicLayer(self.settings, self.vocab, layer.kg, snap.graph, None, grid)
         from runtime.memory.store import SceneGraphStore
         layer.store = SceneGraphStore(self.store.path(GRAPH_FILE))

@@ -12,8 +12,8 @@ semantic (default): every reachable free cell (on a 3-cell lattice) is a candida
     prior-weighted gain is under MIN_GAIN is a leftover (a patch the room's earlier views
     missed): leftovers compete only once no larger view is left, so a room is not swept
     patch by patch before the next one is entered; a turn that uncovers less than MIN_GAIN
-    waits the same way. Candidates that failed (no path, no
-    progress) are blacklisted with a radius.
+    waits the same way. Candidates that failed (no path, no progress) are blacklisted
+    with a radius.
 nearest: the LiDAR frontier cell (free next to unknown) nearest by path, no semantics.
 random-walk: no goal: a collision-avoiding random walk (the primitive is chosen here).
 """
@@ -132,12 +132,13 @@ class Explorer:
             pr = prior_at(xs, ys) if prior_at is not None else np.zeros(rows.size)
             # small leftover patches away from likely places wait until nothing larger
             # is left: sweeping them room by room costs more than the next room
-            main = g * (1.0 + W_PRIOR * pr) >= MIN_GAIN
+            wg = g * (1.0 + W_PRIOR * pr)   # prior-weighted gain
+            main = wg >= MIN_GAIN
             has_main = bool(main.any())
             if has_main:
-                rows, cols, g, d, xs, ys, pr = (a[main] for a in (rows, cols, g, d, xs, ys,
-                                                                  pr))
-            util = g * (1.0 + W_PRIOR * pr) / (d / step + COST_OFFSET)
+                rows, cols, g, wg, d, xs, ys, pr = (a[main] for a in (rows, cols, g, wg, d,
+                                                                      xs, ys, pr))
+            util = wg / (d / step + COST_OFFSET)
             order = np.argsort(-util)
             k = int(order[0])
             alts = [{"xy": [round(float(xs[j]), 2), round(float(ys[j]), 2)],

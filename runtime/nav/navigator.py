@@ -222,7 +222,7 @@ class Navigator:
         lo, hi = self.view_ring(h)
         slack = 0.5 * self.nav.forward_step
         d = math.hypot(h.x - pose.x, h.y - pose.y)
-        fresh = h.hits > 0 and h.last_seen >= ctx.last_frame_stamp - 1e-9
+        fresh = _seen_in_last_frame(h, ctx)
         seen = h.seen_from
         at_seen = seen is not None and math.hypot(seen[0] - pose.x, seen[1] - pose.y) <= \
             SEEN_FROM_M
@@ -310,7 +310,7 @@ class Navigator:
                 return Decision(FACE, "near the goal (%.2f m): turn to face it (%.0f deg)"
                                 % (v.distance, math.degrees(off)), face_xy=h.xy,
                                 target=self.memory.goal)
-            fresh = h.hits > 0 and h.last_seen >= ctx.last_frame_stamp - 1e-9
+            fresh = _seen_in_last_frame(h, ctx)
             visible = ctx.can_see(h)
             if v.declare and (fresh or not visible.visible):
                 self.state = DECLARE
@@ -440,6 +440,11 @@ class Navigator:
                 self.approach_failures[h.id] = n
                 if n >= 3:
                     self.memory.forget(h.id)
+
+
+def _seen_in_last_frame(h: Hypothesis, ctx: Any) -> bool:
+    """The last frame hit the goal (a recalled goal, never hit, has its old stamp only)."""
+    return h.hits > 0 and h.last_seen >= ctx.last_frame_stamp - 1e-9
 
 
 def _is_frontier(state: np.ndarray, cell: Tuple[int, int]) -> bool:
