@@ -304,6 +304,32 @@ def test_two_weak_sightings_do_not_ground_a_goal_but_a_clear_one_does():
     assert stop_rule.grounded(m2.best())
 
 
+def test_a_look_alike_read_as_something_else_is_not_grounded_as_the_goal():
+    from runtime.nav import stop_rule
+    cam = Settings().robot.camera
+    m = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
+    # a suitcase boxed as a backpack in one frame, as a suitcase in the next two
+    m.observe([_obs("backpack", 2.0, 0.0, 0.22)], 1.0)
+    m.observe([_obs("suitcase", 2.1, 0.05, 0.33)], 2.0)
+    h = m.best()
+    assert h.rivals == 1 and m.rivaled == [h.id] and h.confidence < 0.5
+    m.observe([_obs("suitcase", 2.0, 0.0, 0.33)], 3.0)
+    assert m.best() is None and m.dropped == [h] and m.rivaled == [h.id]
+    # the label showing up there again revives it with its readings: a second look-alike
+    # box does not ground it as a fresh hypothesis's two sightings would
+    m.observe([_obs("backpack", 2.05, 0.0, 0.22)], 4.0)
+    assert m.best() is h and h.hits == 2 and h.rivals == 2 and not stop_rule.grounded(h)
+    # not rivals: a support under the goal (a bed's centre is lower and it is far larger),
+    # another object beside it, and a look-alike in the same frame as the goal
+    m2 = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
+    m2.observe([_obs("backpack", 2.0, 0.0, 0.22)], 1.0)
+    m2.observe([_obs("bed", 2.1, 0.0, 0.25), _obs("suitcase", 2.7, 0.0, 0.33)], 2.0)
+    m2.observe([_obs("backpack", 2.0, 0.0, 0.22), _obs("handbag", 2.05, 0.0, 0.13)], 3.0)
+    h2 = m2.best()
+    assert h2.rivals == 0 and h2.hits == 2 and stop_rule.grounded(h2)
+    assert not m2.lookalike("bed") and m2.lookalike("suitcase") and not m2.lookalike("backpack")
+
+
 def test_a_recalled_goal_needs_fresh_sightings_and_clear_misses_drop_it():
     from runtime.nav import stop_rule
     from runtime.nav.target_memory import RECALL_MAX

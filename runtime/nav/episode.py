@@ -357,8 +357,9 @@ class NavEpisode:
         hit = self.memory.observe(obs, frame.stamp, (cam.x, cam.y))
         missed = self.memory.missed(cam, scan, lidar_pose, hit, frame.stamp,
                                     self.occluders())
-        if hit or missed:
-            self._event("goal_memory", hit=hit, missed=missed,
+        rivaled = self.memory.rivaled
+        if hit or missed or rivaled:
+            self._event("goal_memory", hit=hit, missed=missed, rivaled=rivaled,
                         hypotheses=[h.to_dict() for h in self.memory.hypotheses])
         # the 3-D view (vertical field of view, occlusion by LiDAR and grid): a node the
         # camera could not really see loses no confidence

@@ -12,6 +12,12 @@ the first LiDAR return along its bearing, and not behind furniture the scene gra
 (a table top hides what stands on it or behind it from a camera 12 cm above the floor).
 Anything else is "could not see it", which changes nothing. Misses are counted once per
 view (camera place and heading): frames from the same spot share their occlusions.
+
+A look-alike is evidence too: a frame that boxes another label of a similar size at the
+goal's spot, and not the goal there, reads that object as something else (a detector that
+once calls a suitcase a backpack calls it a suitcase in most other frames). Each such
+rival reading counts against the hypothesis as a sighting counts for it; a hypothesis
+dropped on rival readings keeps them if the goal label shows up there again.
 """
 from __future__ import annotations
 
@@ -22,7 +28,7 @@ from typing import Any, Iterable, List, Optional, Sequence, Tuple
 import numpy as np
 
 from runtime.nav.coverage import free_range_at
-from runtime.perception.object_sizes import typical_height
+from runtime.perception.object_sizes import prior, typical_height
 from runtime.types import ObjectObservation, Pose, Scan
 
 # Furniture whose top or body hides objects from a low camera (COCO names).
@@ -39,6 +45,13 @@ SAME_VIEW_M = 0.25        # a miss from within this of an earlier miss's camera 
 SAME_VIEW_RAD = 0.35      # ... and heading is the same view: counted once
 RECALL_MAX = 0.5          # a goal remembered from an earlier episode: it may have moved
 RECALL_MIN = 0.1          # scene-graph nodes less sure than this are not recalled
+RIVAL_SIZE_RATIO = 2.5    # a label within this ratio of the goal's largest dimension could
+                          # be the same object (a couch read as a chair; a bed under a
+                          # backpack could not)
+RIVAL_GATE_M = (0.25, 0.45)  # planar gate (min, max) around the goal's spot for a rival,
+RIVAL_GATE_EXTENT = 0.4   # the max at least this share of the goal's largest dimension (a
+                          # chair read as a couch is placed a couch's depth behind its face)
+RIVAL_DZ_M = 0.3          # ... and at about the same height (a support's centre is lower)
 
 
 def miss_logodds(h: "Hypothesis") -> float:
@@ -53,6 +66,12 @@ def miss_logodds(h: "Hypothesis") -> float:
         return -math.log(max(1e-3, 1.0 - 0.85 * min(score, 0.99)))
     w = MISS_LOGODDS * weight(best) / weight(SCORE_REF)
     return max(MISS_MIN, min(MISS_MAX, w))
+
+
+def _extent(label: str) -> float:
+    """A label's largest typical dimension (m): height or the footprint's longest side."""
+    p = prior(label)
+    return max(p.height, p.length or p.width)
 
 
 def _sigmoid(x: float) -> float:
@@ -78,6 +97,7 @@ class Hypothesis:
     # same place shows the same occlusion or partial view, so it is not new evidence
     miss_views: List[Tuple[float, float, float]] = field(default_factory=list)
     seen_from: Optional[Tuple[float, float]] = None   # camera (x, y) of the last sighting
+    rivals: int = 0       # frames that boxed a look-alike label here and not the goal
 
     @property
     def xy(self) -> Tuple[float, float]:
@@ -85,7 +105,8 @@ class Hypothesis:
 
     def to_dict(self) -> dict:
         return {"id": self.id, "x": self.x, "y": self.y, "z": self.z, "sigma": self.sigma,
-                "confidence": self.confidence, "hits": self.hits, "misses": self.misses}
+                "confidence": self.confidence, "hits": self.hits, "misses": self.misses,
+                "rivals": self.rivals}
 
 
 @dataclass
@@ -107,7 +128,9 @@ class TargetMemory:
         self.drop_below = float(drop_below)
         self.hypotheses: List[Hypothesis] = []
         self.goal_height = typical_height(goal)[0]
+        self.goal_extent = _extent(goal)
         self.dropped: List[Hypothesis] = []
+        self.rivaled: List[int] = []     # hypotheses the last frame read as a look-alike
         self._next = 1
 
     def elevated(self, h: Hypothesis) -> bool:
@@ -142,17 +165,19 @@ class TargetMemory:
                 camera_xy: Optional[Tuple[float, float]] = None) -> List[int]:
         """Fuse the goal's sightings; returns the ids of the hypotheses they hit.
         camera_xy: where the camera stood (a view known to show the goal)."""
+        observations = list(observations)
         hit: List[int] = []
         for o in observations:
             if o.label != self.goal:
                 continue
             x, y, z = (float(v) for v in o.position)
             sig = max(float(o.sigma), 0.05)
-            best, bd = None, math.inf
-            for h in self.hypotheses:
-                d = math.hypot(h.x - x, h.y - y)
-                if d <= max(self.merge_radius, 2.0 * math.hypot(h.sigma, sig)) and d < bd:
-                    best, bd = h, d
+            best = self._nearest(self.hypotheses, x, y, sig)
+            if best is None:
+                best = self._nearest([h for h in self.dropped if h.rivals > 0], x, y, sig)
+                if best is not None:   # read as a look-alike before: its readings stand
+                    self.dropped.remove(best)
+                    self.hypotheses.append(best)
             if best is None:
                 lo = PRIOR_LOGODDS + HIT_LOGODDS * float(o.score)
                 best = Hypothesis(self._next, x, y, z, sig, _sigmoid(lo), 1, 0,
@@ -177,7 +202,53 @@ class TargetMemory:
                 best.seen_from = (float(camera_xy[0]), float(camera_xy[1]))
             if best.id not in hit:
                 hit.append(best.id)
+        self.rivaled = self._rival_readings(observations, hit)
         return hit
+
+    def _nearest(self, hyps: Sequence[Hypothesis], x: float, y: float, sig: float
+                 ) -> Optional[Hypothesis]:
+        best, bd = None, math.inf
+        for h in hyps:
+            d = math.hypot(h.x - x, h.y - y)
+            if d <= max(self.merge_radius, 2.0 * math.hypot(h.sigma, sig)) and d < bd:
+                best, bd = h, d
+        return best
+
+    def lookalike(self, label: str) -> bool:
+        """Could a box of `label` be the goal under another name (a similar size)?"""
+        if label == self.goal:
+            return False
+        a, b = _extent(label), self.goal_extent
+        return max(a, b) <= RIVAL_SIZE_RATIO * min(a, b)
+
+    def _rival_readings(self, observations: Sequence[ObjectObservation],
+                        hit: Sequence[int]) -> List[int]:
+        """Lower each hypothesis not hit in this frame at whose spot the frame boxed a
+        look-alike label: once per frame, by what a sighting at its score adds. Returns
+        their ids."""
+        out: List[int] = []
+        lo, hi = RIVAL_GATE_M
+        hi = max(hi, RIVAL_GATE_EXTENT * self.goal_extent)
+        rivals = [o for o in observations if self.lookalike(o.label)]
+        for h in list(self.hypotheses) if rivals else ():
+            if h.id in hit:
+                continue
+            score = 0.0
+            for o in rivals:
+                x, y, z = (float(v) for v in o.position)
+                gate = max(lo, min(hi, 2.0 * math.hypot(h.sigma, float(o.sigma))))
+                if math.hypot(h.x - x, h.y - y) <= gate and abs(h.z - z) <= RIVAL_DZ_M:
+                    score = max(score, float(o.score))
+            if score <= 0.0:
+                continue
+            h.rivals += 1
+            out.append(h.id)
+            h.logodds -= HIT_LOGODDS * score
+            h.confidence = _sigmoid(h.logodds)
+            if h.confidence < self.drop_below and h.rivals > h.hits:
+                self.hypotheses.remove(h)
+                self.dropped.append(h)
+        return out
 
     def visibility(self, h: Hypothesis, camera: Pose, scan: Optional[Scan],
                    lidar_pose: Optional[Pose],
