@@ -286,6 +286,42 @@ def test_a_sighting_that_cannot_be_confirmed_is_parked_not_chased_in_a_loop():
     assert nav.active_hypothesis() is h and h.id not in nav.parked
 
 
+def test_a_large_goal_no_free_cell_comes_near_is_closed_in_on_and_declared_beside():
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import Explorer
+    s = Settings()
+    g = _box_room_grid(s)       # free floor ends about 0.12 m inside the wall at x = 3
+    cam = s.robot.camera
+
+    def bed_nav(sigma):
+        mem = TargetMemory("bed", math.radians(62), math.radians(48), cam.z, 4.0)
+        for k in range(2):      # a bed beyond the wall: its centre 0.87 m from free floor
+            mem.observe([_obs("bed", 3.72, 0.5, 0.25, score=0.9, sigma=sigma)], 1.0 + k)
+        nav = nv.Navigator(s, Explorer("semantic"),
+                           RelayPolicy("scored", "bed", _symbolic_with([], s), s), mem,
+                           math.radians(62))
+        return mem, nav
+    mem, nav = bed_nav(0.14)
+    h = mem.best()
+    # from across the room no free cell lies within the loose radius: close in first
+    d = nav.decide(_Ctx(g, mem, Pose(-0.5, 0.5, 0.0), stamp=2.0))
+    assert d.state == nv.APPROACH and "close in" in d.reason
+    assert math.hypot(d.goal_xy[0] - h.x, d.goal_xy[1] - h.y) <= nv.CLOSE_IN_M + 1e-6
+    # from close by, a well-placed large goal is approached to its side and declared there
+    d = nav.decide(_Ctx(g, mem, Pose(2.3, 0.5, 0.0), stamp=2.0))
+    assert d.state == nv.APPROACH
+    gx, gy = d.goal_xy
+    assert math.hypot(gx - h.x, gy - h.y) <= 0.9
+    d = nav.decide(_Ctx(g, mem, Pose(gx, gy, 0.0), stamp=2.0))
+    assert d.state == nv.DECLARE, d.reason
+    # a poorly placed one is not declared beside: its approach fails and it is forgotten
+    mem, nav = bed_nav(0.5)
+    states = [nav.decide(_Ctx(g, mem, Pose(2.3, 0.5, 0.0), stamp=2.0)).state
+              for _ in range(3)]
+    assert nv.DECLARE not in states and mem.best() is None
+    assert any(e["kind"] == "forget" for e in nav.events)
+
+
 def test_two_weak_sightings_do_not_ground_a_goal_but_a_clear_one_does():
     from runtime.nav import stop_rule
     cam = Settings().robot.camera

@@ -52,6 +52,7 @@ SEEN_FROM_M = 0.3        # this near the camera spot of the last sighting: at th
 PARK_STEPS = 60          # primitives on one hypothesis without a new hit: park it
 RECALL_PARK_STEPS = 150  # ... one only recalled (a goal remembered across the apartment)
 VIEW_BAND = 1.0          # m: the view ring of an ungrounded goal is [lo, lo + VIEW_BAND]
+CLOSE_IN_M = 1.5         # a goal with no reachable cell near it yet: get this close first
 
 
 @dataclass
@@ -117,6 +118,15 @@ class Navigator:
         self.verify_frames = 0
         self.events.append({"kind": "park", "hypothesis": h.id, "xy": [h.x, h.y],
                             "hits": h.hits, "reason": why})
+
+    def _approach_failed(self, h: Hypothesis, why: str) -> None:
+        """Count a failed approach to h; the third drops it from memory (traced)."""
+        n = self.approach_failures.get(h.id, 0) + 1
+        self.approach_failures[h.id] = n
+        if n >= 3:
+            self.memory.forget(h.id)
+            self.events.append({"kind": "forget", "hypothesis": h.id, "xy": [h.x, h.y],
+                                "hits": h.hits, "reason": why})
 
     def active_hypothesis(self) -> Optional[Hypothesis]:
         """The best goal hypothesis that is not parked (a new hit unparks)."""
@@ -299,6 +309,12 @@ class Navigator:
         if cell is None:  # a large object: its centre is farther from any free cell
             r = stop_rule.loose_radius(sr, h, ctx.pose_sigma)
             cell = ctx.cell_near(h.xy, r)
+        close = math.hypot(h.x - pose.x, h.y - pose.y) <= \
+            CLOSE_IN_M + 0.5 * self.nav.forward_step
+        if cell is None and close and h.sigma + ctx.pose_sigma <= stop_rule.REACH_MAX_SIGMA:
+            # from close by its surroundings are mapped: a well-placed large object
+            r = stop_rule.reach_radius(sr, self.nav.forward_step)
+            cell = ctx.cell_near(h.xy, r)
         # the lattice of forward steps ends within half a step of the chosen cell
         arrive = r + 0.5 * self.nav.forward_step
         v = stop_rule.verdict(h, pose, ctx.pose_sigma, sr, arrive)
@@ -339,11 +355,16 @@ class Navigator:
                                                                            VERIFY_FRAMES))
             return None
         # approach: the reachable cell within the radius nearest by path
+        if cell is None and not close:
+            # seen from afar, its surroundings not mapped yet: close in and judge again
+            near = ctx.cell_near(h.xy, CLOSE_IN_M)
+            if near is not None:
+                return self._approach(ctx, h, near, "goal seen (%d hits, conf %.2f) %.2f m "
+                                      "away, no reachable cell within %.2f m of it yet: "
+                                      "close in to <= %.2f m" % (h.hits, h.confidence,
+                                                                 v.distance, r, CLOSE_IN_M))
         if cell is None:
-            n = self.approach_failures.get(h.id, 0) + 1
-            self.approach_failures[h.id] = n
-            if n >= 3:
-                self.memory.forget(h.id)
+            self._approach_failed(h, "no reachable cell within %.2f m of it" % r)
             return None
         return self._approach(ctx, h, cell, "goal seen (%d hits, conf %.2f, sigma %.2f m) "
                               "%.2f m away: approach to <= %.2f m"
@@ -436,10 +457,7 @@ class Navigator:
         elif decision.state == APPROACH:
             h = self.active_hypothesis()
             if h is not None:
-                n = self.approach_failures.get(h.id, 0) + 1
-                self.approach_failures[h.id] = n
-                if n >= 3:
-                    self.memory.forget(h.id)
+                self._approach_failed(h, "no plan to it")
 
 
 def _seen_in_last_frame(h: Hypothesis, ctx: Any) -> bool:

@@ -5,7 +5,9 @@ one frame can carry a look-alike label, with its evidence, misses in clear view 
 against it, still clearly positive), and the robot stands within the success radius
 of its estimated centre with room to spare for both uncertainties: the estimate's sigma
 and the robot's own pose sigma, each counted twice, plus a fixed margin for a large object
-seen by its face (its centre lies behind the face the LiDAR ranged).
+seen by its face (its centre lies behind the face the LiDAR ranged). Where no free cell
+comes that near (a bed in mid-room), looser radii follow: one sigma each, then, from close
+by and for a goal placed to within REACH_MAX_SIGMA, the fixed margin only.
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ MIN_CONFIDENCE = 0.6
 CLEAR_SCORE = 0.5
 FACE_MARGIN = 0.15
 LOOSE_MARGIN = 0.05
+REACH_MAX_SIGMA = 0.25
 
 
 def approach_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> float:
@@ -34,6 +37,14 @@ def loose_radius(success_radius: float, h: Hypothesis, pose_sigma: float) -> flo
     couch: its centre is farther than that from any free cell): one sigma each."""
     return max(approach_radius(success_radius, h, pose_sigma),
                success_radius - LOOSE_MARGIN - h.sigma - pose_sigma)
+
+
+def reach_radius(success_radius: float, step: float) -> float:
+    """The last radius, for a goal placed to within REACH_MAX_SIGMA (both sigmas) when
+    nothing reachable lies within loose_radius: a bed in mid-room, whose side's free cells
+    lie its half width plus the inflation (about 0.85 m) from its centre. The fixed margin
+    only, and the forward lattice's half step, which the navigator adds back for arrival."""
+    return success_radius - LOOSE_MARGIN - 0.5 * step
 
 
 def grounded(h: Optional[Hypothesis]) -> bool:

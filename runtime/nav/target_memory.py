@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Iterable, List, Optional, Sequence, Tuple
+from typing import Any, Iterable, List, Optional, Sequence, Set, Tuple
 
 import numpy as np
 
@@ -131,6 +131,7 @@ class TargetMemory:
         self.goal_extent = _extent(goal)
         self.dropped: List[Hypothesis] = []
         self.rivaled: List[int] = []     # hypotheses the last frame read as a look-alike
+        self._read_as_other: Set[int] = set()   # dropped on look-alike readings
         self._next = 1
 
     def elevated(self, h: Hypothesis) -> bool:
@@ -174,9 +175,11 @@ class TargetMemory:
             sig = max(float(o.sigma), 0.05)
             best = self._nearest(self.hypotheses, x, y, sig)
             if best is None:
-                best = self._nearest([h for h in self.dropped if h.rivals > 0], x, y, sig)
+                best = self._nearest([h for h in self.dropped if h.id in self._read_as_other],
+                                     x, y, sig)
                 if best is not None:   # read as a look-alike before: its readings stand
                     self.dropped.remove(best)
+                    self._read_as_other.discard(best.id)
                     self.hypotheses.append(best)
             if best is None:
                 lo = PRIOR_LOGODDS + HIT_LOGODDS * float(o.score)
@@ -248,6 +251,7 @@ class TargetMemory:
             if h.confidence < self.drop_below and h.rivals > h.hits:
                 self.hypotheses.remove(h)
                 self.dropped.append(h)
+                self._read_as_other.add(h.id)
         return out
 
     def visibility(self, h: Hypothesis, camera: Pose, scan: Optional[Scan],
