@@ -221,3 +221,24 @@ def test_a_second_episode_recalls_the_goal_the_kept_scene_graph_holds():
         assert states[0] == "look_around" and first_other == "approach"
         assert not trace.of_kind("park")
     assert r4.declared_success
+
+
+def test_squeeze_turns_only_when_a_turn_brings_the_heading_nearer():
+    # the lattice follower found no route (the robot stands in an inflated cell): the
+    # squeeze turned whenever the path was over 30 deg off, so at 45 deg off a 90 deg
+    # step overshot to 45 deg off the other side and the next squeeze turned back
+    s = Settings()
+    robot = SimRobot(s, scene=_backpack_room(), seed=3, start_pose=Pose(0.6, 1.5, 0.0))
+    ep = NavEpisode(robot, s, "backpack")
+    g = ep.grid
+    g.ensure_contains(-2.0, -2.0, 2.0, 2.0)
+    pose = Pose(0.0, 0.0, 0.0)
+    for off_deg, want in ((44.0, "forward"), (-40.0, "forward"), (20.0, "forward"),
+                          (60.0, "rotate"), (-120.0, "rotate")):
+        a = math.radians(off_deg)
+        path = [g.world_to_cell(0.05 * k * math.cos(a), 0.05 * k * math.sin(a))
+                for k in range(6)]
+        (prim,) = ep._squeeze(pose, path)
+        assert prim.kind.value == want, (off_deg, prim)
+        if want == "rotate":
+            assert math.copysign(1.0, prim.amount) == math.copysign(1.0, a)

@@ -449,7 +449,10 @@ class NavEpisode:
         or creep along it by a shorter forward step."""
         tx, ty = self.grid.cell_to_world(*path[min(len(path) - 1, 4)])
         off = wrap_angle(math.atan2(ty - pose.y, tx - pose.x) - pose.theta)
-        if abs(off) > math.radians(30.0):
+        # a turn only when it brings the heading nearer: within half a rotation step it
+        # would overshoot, and the next squeeze would turn back (a +-90 deg see-saw)
+        half = 0.5 * math.radians(self.settings.nav.look_step_deg)
+        if abs(off) > max(math.radians(30.0), half + math.radians(1.0)):
             return [self._rotation(off, fine=True)]
         d = min(self.settings.nav.forward_step, math.hypot(tx - pose.x, ty - pose.y))
         return [Primitive.forward(max(d, 0.02))]
