@@ -104,3 +104,24 @@ def test_compare_two_variants_of_one_run(eval_dirs, capsys):
     assert "frontier - full" in out and "4 shared episodes" in out and "diff  +0.0" in out
     assert main(["eval", "compare", b, "--variant", "full,nope"]) == 1
     assert "no variant 'nope'" in capsys.readouterr().err
+
+
+def test_only_replays_one_episode_of_a_run_exactly(tmp_path, capsys):
+    a, b = str(tmp_path / "a"), str(tmp_path / "b")
+    run = ["eval", "--split", "1001", "--episodes", "3", "--max-steps", "12",
+           "--noise", "realistic"]
+    assert main(run + ["--out", a]) == 0
+    recs = load_records(a)
+    pick = recs[1].episode_id
+    assert main(run + ["--only", pick, "--out", b, "--trace"]) == 0
+    (again,) = load_records(b)
+    timing = ("wall_s", "cpu_s", "wall_components", "time_s", "trace")
+    want = {k: v for k, v in vars(recs[1]).items() if k not in timing}
+    got = {k: v for k, v in vars(again).items() if k not in timing}
+    assert got == want and 0 < again.primitives <= 12
+    assert os.listdir(os.path.join(b, "traces"))
+    capsys.readouterr()
+    assert main(run + ["--only", "s1001-nothing-00", "--out", str(tmp_path / "c")]) == 1
+    err = capsys.readouterr().err
+    assert "--only: no episode 's1001-nothing-00'" in err and "ids look like s1001-" in err
+    assert not os.path.exists(str(tmp_path / "c"))

@@ -42,6 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="comma list of variant names, or 'all' (see `grip eval variants`)")
     p.add_argument("--noise", default="realistic", help="clean, realistic or harsh")
     p.add_argument("--targets", default="", help="comma list: only these target labels")
+    p.add_argument("--only", default="", help="comma list of episode ids (s1006-bed-03, as in "
+                   "episodes.jsonl): run just these of the episodes the other options draw, "
+                   "exactly as in the full run (with --trace, to replay one)")
     p.add_argument("--seed", type=number_arg(int, lo=0, hi=2**31 - 1), default=0, help="episode sampling seed (0)")
     p.add_argument("--workers", type=number_arg(int, lo=1, hi=256), default=1, help="parallel episodes (1: in process)")
     p.add_argument("--backend", default="local", choices=("local", "ray"),
@@ -159,6 +162,17 @@ def _run(args: argparse.Namespace) -> int:
         specs = generate_episodes(seeds, 150 if args.episodes is None else args.episodes,
                                   settings, base_seed=args.seed,
                                   targets=targets or None)
+    only = [t.strip() for t in args.only.split(",") if t.strip()]
+    if only:
+        ids = {sp.episode_id for sp in specs}
+        unknown = [t for t in only if t not in ids]
+        if unknown:
+            return _fail("--only: no episode %s among the %d these options draw (ids look "
+                         "like %s; the same --split, --episodes, --seed and --targets as the "
+                         "run that recorded them draw the same ids)"
+                         % (", ".join(repr(t) for t in unknown), len(specs),
+                            sorted(ids)[0] if ids else "s1000-cup-00"))
+        specs = [sp for sp in specs if sp.episode_id in set(only)]
     from drivers.sim.splits import split_of
     if split == "test" or any(split_of(s) == "test" for s in seeds):
         sys.stderr.write("grip eval: note: test-split scenes: report these numbers once and "
@@ -177,7 +191,7 @@ def _run(args: argparse.Namespace) -> int:
            "variants": [v.name for v in variants], "noise": args.noise,
            "base_seed": args.seed, "backend": args.backend, "workers": args.workers,
            "paper_table": bool(args.paper_table), "version": __version__,
-           "max_steps": settings.nav.max_steps, "targets": targets}
+           "max_steps": settings.nav.max_steps, "targets": targets, "only": only}
     write_json(os.path.join(args.out, RUN), run)
     # Episode-major order: a run cut short still holds the same episodes for every variant.
     jobs = [(sp, v) for sp in specs for v in variants if (sp.episode_id, v.name) not in done]
