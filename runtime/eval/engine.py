@@ -203,4 +203,4 @@ def _run_ray(jobs, settings, noise, workers, trace_dir, factory, done, address
             ray.shutdown()
 
 
-__all__ = ["run_jobs", "Progress", "ray_available", "core_log_level", "BACKENDS"]
+__all__ = ["run_jobs", "Progress", "ray_available", "core_log_level", "CORE_LOGGERS", "BACKENDS"]
