@@ -126,7 +126,7 @@ def _print_summary(summary: dict) -> None:
 def _run(args: argparse.Namespace) -> int:
     from runtime import __version__
     from runtime.config import ConfigError, load_settings
-    from runtime.eval.engine import CORE_LOGGERS, Progress, core_log_level, run_jobs
+    from runtime.eval.engine import Progress, core_log_level_during, run_jobs
     from runtime.eval.episodes import (PAPER_TABLE_TRIALS, generate_episodes, parse_seeds,
                                        paper_table_episodes, seed_text)
     from runtime.eval.report import EPISODES, RUN, append_record, load_records, render, \
@@ -172,7 +172,8 @@ def _run(args: argparse.Namespace) -> int:
                          "run that recorded them draw the same ids)"
                          % (", ".join(repr(t) for t in unknown), len(specs),
                             sorted(ids)[0] if ids else "s1000-cup-00"))
-        specs = [sp for sp in specs if sp.episode_id in set(only)]
+        wanted = set(only)
+        specs = [sp for sp in specs if sp.episode_id in wanted]
     from drivers.sim.splits import split_of
     if split == "test" or any(split_of(s) == "test" for s in seeds):
         sys.stderr.write("grip eval: note: test-split scenes: report these numbers once and "
@@ -201,18 +202,11 @@ def _run(args: argparse.Namespace) -> int:
                          args.backend, args.workers, "" if args.workers == 1 else "s",
                          args.out))
     trace_dir = os.path.join(args.out, "traces") if args.trace else None
-    # the core's per-step warnings are quiet during the run, and only during it (an
-    # in-process caller keeps its own log levels)
-    saved = [(name, logging.getLogger(name).level) for name in CORE_LOGGERS]
-    if getattr(args, "log_level", None) is None:
-        core_log_level(logging.ERROR)
-    try:
+    quiet = logging.ERROR if getattr(args, "log_level", None) is None else None
+    with core_log_level_during(quiet):
         run_jobs(jobs, settings, args.noise, workers=args.workers, backend=args.backend,
                  trace_dir=trace_dir, progress=Progress(len(jobs)), address=args.address,
                  on_record=lambda r: append_record(ep_path, r))
-    finally:
-        for name, level in saved:
-            logging.getLogger(name).setLevel(level)
     summary = render(args.out)
     _print_summary(summary)
     sys.stdout.write("wrote %s\n" % os.path.join(args.out, "report.md"))

@@ -8,12 +8,13 @@ goes to stderr.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import logging
 import multiprocessing
 import os
 import sys
 import time
-from typing import Callable, List, Optional, Sequence, TextIO, Tuple
+from typing import Callable, Iterator, List, Optional, Sequence, TextIO, Tuple
 
 from runtime.config import Settings
 from runtime.eval.episodes import EpisodeSpec
@@ -75,6 +76,20 @@ CORE_LOGGERS = ("runtime.nav", "runtime.planning", "runtime.mapping", "runtime.p
 def core_log_level(level: int) -> None:
     for name in CORE_LOGGERS:
         logging.getLogger(name).setLevel(level)
+
+
+@contextlib.contextmanager
+def core_log_level_during(level: Optional[int]) -> Iterator[None]:
+    """core_log_level(level) for the with block only (None: leave them); an in-process
+    caller keeps its own levels afterwards."""
+    saved = [(name, logging.getLogger(name).level) for name in CORE_LOGGERS]
+    if level is not None:
+        core_log_level(level)
+    try:
+        yield
+    finally:
+        for name, old in saved:
+            logging.getLogger(name).setLevel(old)
 
 
 def _init_worker(level: int, core_level: int) -> None:
@@ -203,4 +218,5 @@ def _run_ray(jobs, settings, noise, workers, trace_dir, factory, done, address
             ray.shutdown()
 
 
-__all__ = ["run_jobs", "Progress", "ray_available", "core_log_level", "CORE_LOGGERS", "BACKENDS"]
+__all__ = ["run_jobs", "Progress", "ray_available", "core_log_level", "core_log_level_during",
+           "BACKENDS"]

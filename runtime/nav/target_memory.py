@@ -249,8 +249,7 @@ class TargetMemory:
             h.logodds -= HIT_LOGODDS * score
             h.confidence = _sigmoid(h.logodds)
             if h.confidence < self.drop_below and h.rivals > h.hits:
-                self.hypotheses.remove(h)
-                self.dropped.append(h)
+                self._drop(h)
                 self._read_as_other.add(h.id)
         return out
 
@@ -307,8 +306,7 @@ class TargetMemory:
             h.misses += 1
             out.append(h.id)
             if h.confidence < self.drop_below and h.misses >= 3:
-                self.hypotheses.remove(h)
-                self.dropped.append(h)
+                self._drop(h)
         return out
 
     @staticmethod
@@ -322,8 +320,11 @@ class TargetMemory:
             return None
         return max(self.hypotheses, key=self.rank)
 
+    def _drop(self, h: Hypothesis) -> None:
+        self.hypotheses.remove(h)
+        self.dropped.append(h)
+
     def forget(self, hid: int) -> None:
         for h in list(self.hypotheses):
             if h.id == hid:
-                self.hypotheses.remove(h)
-                self.dropped.append(h)
+                self._drop(h)
