@@ -314,6 +314,10 @@ class NavConfig:
                              choices=("semantic", "nearest", "random-walk"))
     use_kg: bool = _f(True, "use the co-occurrence knowledge graph (relays and the "
                       "frontier prior); off is the no-KG ablation")
+    room_prior: bool = _f(False, "weigh unexplored floor by how likely the goal is in its "
+                          "room given the labels seen there (runtime/nav/room_prior.py; "
+                          "needs use_kg and the semantic explorer; off: measured no better "
+                          "on val)")
     dynamic_replan: bool = _f(True, "re-plan relay chains as the scene graph changes (off: "
                               "the chain chosen at start is followed, GRIP-L)")
     look_step_deg: float = _f(90.0, "rotation step of look-around and turn-to-face (the "

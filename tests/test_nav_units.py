@@ -222,6 +222,7 @@ class _Ctx:
         self.dist = path_distance(grid.traversability(), grid.world_to_cell(pose.x, pose.y),
                                   grid.resolution)
         self.looked = np.zeros(grid.shape)
+        self.room_weight = None      # nav.room_prior off, as by default
         self.last_frame_stamp = stamp
         self.occluders = list(occluders)
 

@@ -73,11 +73,12 @@ class CameraCoverage:
         return int(ok.sum())
 
     def unlooked_by_heading(self, viewer: Pose, headings: Sequence[float],
-                            scan: Optional[Scan], lidar_pose: Optional[Pose] = None
-                            ) -> List[float]:
+                            scan: Optional[Scan], lidar_pose: Optional[Pose] = None,
+                            weight: Optional[np.ndarray] = None) -> List[float]:
         """m^2 of free floor nobody looked at that a frame would cover from a camera at
         viewer's position turned to each of `headings` (world angles): the distances, bearings and LiDAR free ranges of the window are
-        computed once and only the field-of-view mask differs per heading (the camera's
+        computed once and only the field-of-view mask differs per heading; `weight`
+        (per grid cell) weighs the floor as the explorer does (the camera's
         few cm of offset between headings is ignored: this ranks turns, it records
         nothing)."""
         w = self._wedge(Pose(viewer.x, viewer.y, 0.0), scan, lidar_pose, full_circle=True)
@@ -90,10 +91,14 @@ class CameraCoverage:
         rows, cols = np.nonzero(base)
         b = bearing[rows, cols]
         a2 = self.grid.resolution ** 2
+        # the room prior's weight per cell (room_prior.py), as in the explorer's gain
+        wgt = None if weight is None else weight[r0:r0 + hh, c0:c0 + ww][rows, cols]
         out = []
         for th in headings:
             rel = (b - th + math.pi) % (2 * math.pi) - math.pi
-            out.append(float(np.count_nonzero(np.abs(rel) <= 0.5 * self.hfov)) * a2)
+            inside = np.abs(rel) <= 0.5 * self.hfov
+            n = np.count_nonzero(inside) if wgt is None else wgt[inside].sum()
+            out.append(float(n) * a2)
         return out
 
     def _wedge(self, camera_pose: Pose, scan: Optional[Scan], lidar_pose: Optional[Pose],

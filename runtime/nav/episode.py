@@ -34,6 +34,7 @@ from runtime.nav.path_field import path_distance
 from runtime.nav.pose_tracker import PoseTracker
 from runtime.nav.recovery import Recovery
 from runtime.nav.relay_policy import RelayPolicy, goal_likelihood
+from runtime.nav.room_prior import RoomPrior
 from runtime.nav.result import (END_CANCELLED, END_DECLARED, END_ERROR, END_GAVE_UP,
                                 END_STEP_BUDGET, END_TIME_BUDGET, EpisodeResult)
 from runtime.nav.target_memory import OCCLUDERS, TargetMemory
@@ -120,7 +121,15 @@ class _Context:
         self.dist = path_distance(ep.plan_grid.traversability(), start, ep.grid.resolution)
         self.looked = ep.coverage.array()
         self._gain: Optional[np.ndarray] = None
+        self._room: Any = False   # not computed yet
         ep._wall["planning"] += time.perf_counter() - t0
+
+    @property
+    def room_weight(self) -> Optional[np.ndarray]:
+        """The room prior per cell (room_prior.py), computed on first use this step."""
+        if self._room is False:
+            self._room = self.ep.room_weight()
+        return self._room
 
     def view_gain(self, xy: Tuple[float, float], radius: float) -> float:
         g = self.grid
@@ -175,7 +184,8 @@ class _Context:
                     ep.settings.nav.max_rotation_deg) else 2))
         cam = self.pose.compose(ep.camera_offset)
         gains = ep.coverage.unlooked_by_heading(
-            cam, [cam.theta + a for a, _ in turns], ep.last_scan, ep.tracker.lidar_pose())
+            cam, [cam.theta + a for a, _ in turns], ep.last_scan, ep.tracker.lidar_pose(),
+            self.room_weight)
         return [(a, g, n) for (a, n), g in zip(turns, gains)]
 
     def visit(self, label: str, outcome: str, xy: Tuple[float, float]) -> None:
@@ -236,6 +246,9 @@ class NavEpisode:
              g.confidence(n, stamp=max(g.stamp, robot.clock.now())), n.last_seen)
             for n in g.find(self.goal))
         self.explorer = Explorer(nav.explore_policy, self.rng)
+        self.room_prior = (RoomPrior(self.symbolic.kg, self.goal)
+                           if nav.use_kg and nav.room_prior and self.symbolic.kg is not None
+                           and nav.explore_policy == "semantic" else None)
         self.relays = RelayPolicy(nav.relay_policy, self.goal, self.symbolic, settings,
                                   self.rng)
         self.navigator = nv.Navigator(settings, self.explorer, self.relays, self.memory, hfov)
@@ -298,6 +311,18 @@ class NavEpisode:
     def occluders(self) -> List[Tuple[float, float]]:
         return [(float(n.position[0]), float(n.position[1]))
                 for n in self.symbolic.graph.nodes.values() if n.label in OCCLUDERS]
+
+    def room_weight(self) -> Optional[np.ndarray]:
+        """Exploration weight per cell from the labels seen in its room (None: none)."""
+        if self.room_prior is None:
+            return None
+        t = time.perf_counter()
+        g = self.symbolic.graph
+        out = self.room_prior.weight(self.grid, (
+            (n.label, (float(n.position[0]), float(n.position[1])), g.confidence(n))
+            for n in g.nodes.values()))
+        self._wall["symbolic"] += time.perf_counter() - t
+        return out
 
     def prior_at(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         """Co-occurrence prior near world points: max P(goal | label) x confidence over

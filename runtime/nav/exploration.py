@@ -76,18 +76,21 @@ class Explorer:
             ok &= (xs - bx) ** 2 + (ys - by) ** 2 > br * br
         return ok
 
-    def gain_map(self, grid: Any, looked: np.ndarray) -> np.ndarray:
-        key = (id(grid), grid.version, id(looked), float(looked.sum()))
+    def gain_map(self, grid: Any, looked: np.ndarray,
+                 weight: Optional[np.ndarray] = None) -> np.ndarray:
+        key = (id(grid), grid.version, id(looked), float(looked.sum()), id(weight))
         if self._gain is not None and self._gain[0] == key:
             return self._gain[1]
-        out = self._gain_map(grid, looked)
+        out = self._gain_map(grid, looked, weight)
         self._gain = (key, out)
         return out
 
-    def _gain_map(self, grid: Any, looked: np.ndarray) -> np.ndarray:
-        """m^2 of information around every cell: unlooked free floor, plus FRONTIER_DEPTH
-        m^2 per metre of LiDAR frontier (free next to unknown: what lies beyond it; the
-        unknown behind a wall is no gain)."""
+    def _gain_map(self, grid: Any, looked: np.ndarray,
+                  weight: Optional[np.ndarray] = None) -> np.ndarray:
+        """m^2 of information around every cell: unlooked free floor (times the room
+        prior's weight, room_prior.py), plus FRONTIER_DEPTH m^2 per metre of LiDAR
+        frontier (free next to unknown: what lies beyond it; the unknown behind a wall is
+        no gain)."""
         res = grid.resolution
         r = max(1, int(round(GAIN_RADIUS / res)))
         free = grid.free()
@@ -98,20 +101,24 @@ class Explorer:
         near_unknown[:, 1:] |= unknown[:, :-1]
         near_unknown[:, :-1] |= unknown[:, 1:]
         frontier = free & near_unknown
-        return (box_sum(free * (1.0 - np.minimum(looked, 1.0)), r) * res * res
+        floor = free * (1.0 - np.minimum(looked, 1.0))
+        if weight is not None:
+            floor = floor * weight
+        return (box_sum(floor, r) * res * res
                 + FRONTIER_DEPTH * box_sum(frontier, r) * res)
 
     def choose(self, grid: Any, looked: np.ndarray, dist: np.ndarray, robot_xy,
                prior_at: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,
-               step: float = 0.10, turns: Sequence[Tuple[float, float, int]] = ()
-               ) -> Optional[ExploreGoal]:
-        """turns: (angle, unlooked m^2 the camera would see there, rotations needed)."""
+               step: float = 0.10, turns: Sequence[Tuple[float, float, int]] = (),
+               weight: Optional[np.ndarray] = None) -> Optional[ExploreGoal]:
+        """turns: (angle, unlooked m^2 the camera would see there, rotations needed);
+        weight: the room prior per cell (None: 1 everywhere)."""
         if self.policy == "nearest":
             return self._nearest(grid, dist)
         if self.policy != "semantic":
             return None
         res = grid.resolution
-        gain = self.gain_map(grid, looked)
+        gain = self.gain_map(grid, looked, weight)
         free = grid.free()
         h, w = grid.shape
         mask = free & np.isfinite(dist) & (dist > 0.3)
@@ -161,12 +168,13 @@ class Explorer:
         return best
 
     def utility_of(self, grid: Any, looked: np.ndarray, dist: np.ndarray, goal: ExploreGoal,
-                   prior: float = 0.0, step: float = 0.10) -> float:
+                   prior: float = 0.0, step: float = 0.10,
+                   weight: Optional[np.ndarray] = None) -> float:
         """The current utility of a goal chosen earlier (for hysteresis)."""
         r, c = goal.cell
         if not grid.in_bounds(goal.cell) or not math.isfinite(dist[r, c]):
             return 0.0
-        gain = float(self.gain_map(grid, looked)[r, c])
+        gain = float(self.gain_map(grid, looked, weight)[r, c])
         if gain < LEFTOVER_GAIN:
             return 0.0
         return gain * (1.0 + W_PRIOR * prior) / (float(dist[r, c]) / step + COST_OFFSET)

@@ -199,7 +199,8 @@ class Navigator:
         if choice is not None and self.relays.policy == "scored":
             # a scored relay competes with the best exploration goal in the same units
             rival = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
-                                         ctx.prior_at, self.nav.forward_step, ctx.turns())
+                                         ctx.prior_at, self.nav.forward_step, ctx.turns(),
+                                         ctx.room_weight)
             if rival is not None and rival.utility > choice.score:
                 choice = None
         if choice is not None:
@@ -396,12 +397,13 @@ class Navigator:
                     keep = cur if still else None
                 else:
                     u = self.explorer.utility_of(ctx.grid, ctx.looked, ctx.dist, cur,
-                                                 cur.prior)
+                                                 cur.prior, weight=ctx.room_weight)
                     if u >= KEEP_FRACTION * self.explore_value0:
                         keep = cur
                         cur_u = u
         new = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
-                                   ctx.prior_at, self.nav.forward_step, ctx.turns())
+                                   ctx.prior_at, self.nav.forward_step, ctx.turns(),
+                                   ctx.room_weight)
         if keep is not None and new is not None and self.explorer.policy == "semantic":
             if new.utility > SWITCH_FACTOR * cur_u and new.cell != keep.cell:
                 keep = None
@@ -414,7 +416,8 @@ class Navigator:
             self.retries += 1
             self.explorer.blacklist = []
             new = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
-                                       ctx.prior_at, self.nav.forward_step, ctx.turns())
+                                       ctx.prior_at, self.nav.forward_step, ctx.turns(),
+                                       ctx.room_weight)
         if new is None and self.parked and not self.unparked_all:
             self.unparked_all = True   # once: a sighting that fails again ends it
             # nothing left to explore: the sightings set aside are all that is left
