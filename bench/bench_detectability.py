@@ -1,6 +1,6 @@
 """How many evaluation episodes can the simulated camera solve at all?
 
-    python bench/bench_detectability.py [--split val] [--episodes 60] [--spacing 0.25]
+    python bench/bench_detectability.py [--split val] [--episodes 60] [--seed 0] [--spacing 0.25]
                                         [--json FILE] [--records RUN_DIR ...]
 
 For every episode `grip eval` would draw (same split, count and sampling seed), the
@@ -67,6 +67,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--split", default="val")
     ap.add_argument("--episodes", type=int, default=60)
+    ap.add_argument("--seed", type=int, default=0,
+                    help="episode sampling seed, as grip eval --seed")
     ap.add_argument("--spacing", type=float, default=0.25)
     ap.add_argument("--json", default="")
     ap.add_argument("--records", nargs="*", default=[],
@@ -75,7 +77,7 @@ def main(argv=None) -> int:
     s = apply_noise_preset(Settings(), "realistic")
     seeds = split_seeds(a.split)
     cache = SceneCache(s)
-    eps = generate_episodes(seeds, a.episodes, s, cache=cache)
+    eps = generate_episodes(seeds, a.episodes, s, base_seed=a.seed, cache=cache)
     t0 = time.perf_counter()
     views: Dict[int, Dict[str, Tuple[float, float]]] = {}
     for seed in sorted({e.seed for e in eps}):

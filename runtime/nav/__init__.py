@@ -17,8 +17,8 @@ Contract between the loop and its callers (the evaluation harness, `grip sim epi
 
 The map frame is the robot's pose at start; the loop never sees ground truth. Success is the
 robot's declaration; the evaluation judges it afterwards. Variants are settings, never forks:
-nav.relay_policy, nav.explore_policy, nav.dynamic_replan, introspection.enabled (see
-runtime/config.py NavConfig).
+nav.relay_policy, nav.explore_policy, nav.room_prior, nav.dynamic_replan,
+introspection.enabled (see runtime/config.py NavConfig).
 """
 
 from runtime.nav.episode import NavEpisode, warm_up  # noqa: E402
