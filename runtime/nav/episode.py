@@ -122,6 +122,7 @@ class _Context:
         self.looked = ep.coverage.array()
         self._gain: Optional[np.ndarray] = None
         self._room: Any = False   # not computed yet
+        self._turns: Optional[List[Tuple[float, float, int]]] = None
         ep._wall["planning"] += time.perf_counter() - t0
 
     @property
@@ -171,7 +172,13 @@ class _Context:
         return self.ep.prior_at(xs, ys)
 
     def turns(self) -> List[Tuple[float, float, int]]:
-        """(angle, unlooked m^2 a frame there would cover, rotations) per other heading."""
+        """(angle, unlooked m^2 a frame there would cover, rotations) per other heading
+        (once per decision: nothing a decision does changes them)."""
+        if self._turns is None:
+            self._turns = self._turns_now()
+        return self._turns
+
+    def _turns_now(self) -> List[Tuple[float, float, int]]:
         ep = self.ep
         if ep.last_scan is None:
             return []

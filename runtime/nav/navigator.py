@@ -72,6 +72,7 @@ class Navigator:
                  hfov: float) -> None:
         self.settings = settings
         self.nav = settings.nav
+        self._view: Any = None   # (ctx, blacklist), the explorer's choice for them
         self.explorer = explorer
         self.relays = relays
         self.memory = memory
@@ -154,6 +155,17 @@ class Navigator:
 
     # --- the decision -------------------------------------------------------------
 
+    def _best_view(self, ctx: Any) -> Any:
+        """The explorer's choice for this decision: computed once per context and
+        blacklist (a relay's rival and the exploration step ask the same question)."""
+        key = (ctx, tuple(self.explorer.blacklist))
+        if self._view is None or self._view[0][0] is not ctx or self._view[0][1] != key[1]:
+            pose = ctx.pose
+            self._view = (key, self.explorer.choose(
+                ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y), ctx.prior_at,
+                self.nav.forward_step, ctx.turns(), ctx.room_weight))
+        return self._view[1]
+
     def decide(self, ctx: Any) -> Decision:
         pose = ctx.pose
         h = self.active_hypothesis()
@@ -198,9 +210,7 @@ class Navigator:
         choice = self.relays.choose(ctx.grid, (pose.x, pose.y), ctx.dist, ctx.view_gain)
         if choice is not None and self.relays.policy == "scored":
             # a scored relay competes with the best exploration goal in the same units
-            rival = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
-                                         ctx.prior_at, self.nav.forward_step, ctx.turns(),
-                                         ctx.room_weight)
+            rival = self._best_view(ctx)
             if rival is not None and rival.utility > choice.score:
                 choice = None
         if choice is not None:
@@ -401,9 +411,7 @@ class Navigator:
                     if u >= KEEP_FRACTION * self.explore_value0:
                         keep = cur
                         cur_u = u
-        new = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
-                                   ctx.prior_at, self.nav.forward_step, ctx.turns(),
-                                   ctx.room_weight)
+        new = self._best_view(ctx)
         if keep is not None and new is not None and self.explorer.policy == "semantic":
             if new.utility > SWITCH_FACTOR * cur_u and new.cell != keep.cell:
                 keep = None
@@ -415,9 +423,7 @@ class Navigator:
             # everything left was blacklisted: the map has changed since, try them again
             self.retries += 1
             self.explorer.blacklist = []
-            new = self.explorer.choose(ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y),
-                                       ctx.prior_at, self.nav.forward_step, ctx.turns(),
-                                       ctx.room_weight)
+            new = self._best_view(ctx)
         if new is None and self.parked and not self.unparked_all:
             self.unparked_all = True   # once: a sighting that fails again ends it
             # nothing left to explore: the sightings set aside are all that is left
