@@ -61,7 +61,7 @@ class Explorer:
         self.policy = policy
         self.rng = rng or random.Random(0)
         self.blacklist: List[Tuple[float, float, float]] = []   # (x, y, radius)
-        self._gain: Optional[Tuple[Any, np.ndarray]] = None     # per map state
+        self._gain: Optional[Tuple[Any, Any, np.ndarray]] = None   # per map state
 
     def forbid(self, xy: Tuple[float, float], radius: float = 0.5) -> None:
         self.blacklist.append((float(xy[0]), float(xy[1]), float(radius)))
@@ -78,11 +78,13 @@ class Explorer:
 
     def gain_map(self, grid: Any, looked: np.ndarray,
                  weight: Optional[np.ndarray] = None) -> np.ndarray:
-        key = (id(grid), grid.version, id(looked), float(looked.sum()), id(weight))
-        if self._gain is not None and self._gain[0] == key:
-            return self._gain[1]
+        # the weight is compared by identity and kept with the cache, so a later array
+        # cannot reuse the id of a freed one and hit a stale entry
+        key = (id(grid), grid.version, id(looked), float(looked.sum()))
+        if self._gain is not None and self._gain[0] == key and self._gain[1] is weight:
+            return self._gain[2]
         out = self._gain_map(grid, looked, weight)
-        self._gain = (key, out)
+        self._gain = (key, weight, out)
         return out
 
     def _gain_map(self, grid: Any, looked: np.ndarray,
