@@ -72,7 +72,7 @@ class Navigator:
                  hfov: float) -> None:
         self.settings = settings
         self.nav = settings.nav
-        self._view: Any = None   # (ctx, blacklist), the explorer's choice for them
+        self._view: Any = None   # (ctx, blacklist, the explorer's choice for them)
         self.explorer = explorer
         self.relays = relays
         self.memory = memory
@@ -158,13 +158,13 @@ class Navigator:
     def _best_view(self, ctx: Any) -> Any:
         """The explorer's choice for this decision: computed once per context and
         blacklist (a relay's rival and the exploration step ask the same question)."""
-        key = (ctx, tuple(self.explorer.blacklist))
-        if self._view is None or self._view[0][0] is not ctx or self._view[0][1] != key[1]:
+        banned = tuple(self.explorer.blacklist)
+        if self._view is None or self._view[0] is not ctx or self._view[1] != banned:
             pose = ctx.pose
-            self._view = (key, self.explorer.choose(
+            self._view = (ctx, banned, self.explorer.choose(
                 ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y), ctx.prior_at,
                 self.nav.forward_step, ctx.turns(), ctx.room_weight))
-        return self._view[1]
+        return self._view[2]
 
     def decide(self, ctx: Any) -> Decision:
         pose = ctx.pose
