@@ -318,6 +318,11 @@ class NavConfig:
                           "room given the labels seen there (runtime/nav/room_prior.py; "
                           "needs use_kg and the semantic explorer; off: measured no better "
                           "on val)")
+    room_search: bool = _f(False, "cut the map into rooms at its doorways; in a room "
+                           "whose seen labels argue against the goal (KG room lift) and "
+                           "that the camera has mostly looked through, views wait like "
+                           "leftovers (runtime/nav/rooms.py; needs use_kg and the "
+                           "semantic explorer)")
     dynamic_replan: bool = _f(True, "re-plan relay chains as the scene graph changes (off: "
                               "the chain chosen at start is followed, GRIP-L)")
     look_step_deg: float = _f(90.0, "rotation step of look-around and turn-to-face (the "

@@ -223,6 +223,7 @@ class _Ctx:
                                   grid.resolution)
         self.looked = np.zeros(grid.shape)
         self.room_weight = None      # nav.room_prior off, as by default
+        self.room_done = None        # nav.room_search off, as by default
         self.last_frame_stamp = stamp
         self.occluders = list(occluders)
 

@@ -35,6 +35,7 @@ from runtime.nav.pose_tracker import PoseTracker
 from runtime.nav.recovery import Recovery
 from runtime.nav.relay_policy import RelayPolicy, goal_likelihood
 from runtime.nav.room_prior import RoomPrior
+from runtime.nav.rooms import looked_through, segment, wrong_rooms
 from runtime.nav.result import (END_CANCELLED, END_DECLARED, END_ERROR, END_GAVE_UP,
                                 END_STEP_BUDGET, END_TIME_BUDGET, EpisodeResult)
 from runtime.nav.target_memory import OCCLUDERS, TargetMemory
@@ -122,8 +123,24 @@ class _Context:
         self.looked = ep.coverage.array()
         self._gain: Optional[np.ndarray] = None
         self._room: Any = False   # not computed yet
+        self._done: Any = False
         self._turns: Optional[List[Tuple[float, float, int]]] = None
         ep._wall["planning"] += time.perf_counter() - t0
+
+    @property
+    def room_done(self) -> Optional[np.ndarray]:
+        """Per cell: its room was looked through (rooms.py); None when nav.room_search is
+        off. Computed on first use this step."""
+        if self._done is False:
+            self._done = None
+            if self.ep.settings.nav.room_search:
+                t0 = time.perf_counter()
+                g = self.grid
+                rooms = segment(g.free(), g.resolution)
+                self._done = looked_through(rooms, self.looked, g.resolution,
+                                            self.ep.wrong_rooms(rooms))[0]
+                self.ep._wall["planning"] += time.perf_counter() - t0
+        return self._done
 
     @property
     def room_weight(self) -> Optional[np.ndarray]:
@@ -253,6 +270,10 @@ class NavEpisode:
              g.confidence(n, stamp=max(g.stamp, robot.clock.now())), n.last_seen)
             for n in g.find(self.goal))
         self.explorer = Explorer(nav.explore_policy, self.rng)
+        # the KG's room lifts, for nav.room_search's wrong rooms (rooms.py)
+        self.room_odds = (RoomPrior(self.symbolic.kg, self.goal)
+                          if nav.use_kg and nav.room_search and self.symbolic.kg is not None
+                          else None)
         self.room_prior = (RoomPrior(self.symbolic.kg, self.goal)
                            if nav.use_kg and nav.room_prior and self.symbolic.kg is not None
                            and nav.explore_policy == "semantic" else None)
@@ -318,6 +339,17 @@ class NavEpisode:
     def occluders(self) -> List[Tuple[float, float]]:
         return [(float(n.position[0]), float(n.position[1]))
                 for n in self.symbolic.graph.nodes.values() if n.label in OCCLUDERS]
+
+    def wrong_rooms(self, rooms: np.ndarray) -> Optional[np.ndarray]:
+        """Per room id of `rooms`: what was seen in it argues against the goal
+        (rooms.py). Without a knowledge graph no room is wrong."""
+        if self.room_odds is None:
+            return np.zeros(int(rooms.max()) + 1, bool)
+        g = self.symbolic.graph
+        return wrong_rooms(rooms, self.grid, (
+            (n.label, (float(n.position[0]), float(n.position[1])), g.confidence(n))
+            for n in g.nodes.values() if n.label != self.goal and n.label in
+            self.symbolic.kg), self.room_odds.log_lift)
 
     def room_weight(self) -> Optional[np.ndarray]:
         """Exploration weight per cell from the labels seen in its room (None: none)."""

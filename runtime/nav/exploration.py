@@ -12,7 +12,10 @@ semantic (default): every reachable free cell (on a 3-cell lattice) is a candida
     prior-weighted gain is under MIN_GAIN is a leftover (a patch the room's earlier views
     missed): leftovers compete only once no larger view is left, so a room is not swept
     patch by patch before the next one is entered; a turn that uncovers less than MIN_GAIN
-    waits the same way. Candidates that failed (no path, no progress) are blacklisted
+    waits the same way. With nav.room_search, every view in a room the camera has
+    looked through (rooms.py) waits the same way unless it reaches DOOR_FRONTIER of
+    open frontier (onto a wide unknown: the next room, not a LiDAR shadow), and so do
+    turns in such a room. Candidates that failed (no path, no progress) are blacklisted
     with a radius.
 nearest: the LiDAR frontier cell (free next to unknown) nearest by path, no semantics.
 random-walk: no goal: a collision-avoiding random walk (the primitive is chosen here).
@@ -24,6 +27,7 @@ import random
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
+import cv2
 import numpy as np
 
 from runtime.nav.coverage import box_sum
@@ -38,6 +42,8 @@ MIN_GAIN = 3.0         # m^2 (prior-weighted): less is a leftover, visited last
 LEFTOVER_GAIN = 1.0    # m^2: less than this is not worth driving to at all
 MIN_TURN_GAIN = 0.5    # m^2 a turn in place must uncover
 LATTICE = 3            # candidate every 3rd cell
+DOOR_FRONTIER = 0.6    # m^2 (0.6 m of open frontier): a view out of a looked-through room
+OPEN_UNKNOWN_M = 0.3   # m: unknown this deep is a region beyond, not a LiDAR shadow
 
 
 @dataclass
@@ -61,7 +67,7 @@ class Explorer:
         self.policy = policy
         self.rng = rng or random.Random(0)
         self.blacklist: List[Tuple[float, float, float]] = []   # (x, y, radius)
-        self._gain: Optional[Tuple[Any, Any, np.ndarray]] = None   # per map state
+        self._gain: Optional[Tuple[Any, Any, list]] = None   # per map state
 
     def forbid(self, xy: Tuple[float, float], radius: float = 0.5) -> None:
         self.blacklist.append((float(xy[0]), float(xy[1]), float(radius)))
@@ -78,21 +84,43 @@ class Explorer:
 
     def gain_map(self, grid: Any, looked: np.ndarray,
                  weight: Optional[np.ndarray] = None) -> np.ndarray:
-        # the weight is compared by identity and kept with the cache, so a later array
-        # cannot reuse the id of a freed one and hit a stale entry
+        return self._maps(grid, looked, weight)[0]
+
+    def frontier_map(self, grid: Any, looked: np.ndarray,
+                     weight: Optional[np.ndarray] = None) -> np.ndarray:
+        """m^2 of gain_map's LiDAR frontier that opens onto a wide unknown region (at
+        least 2 OPEN_UNKNOWN_M across: the next room, not a LiDAR shadow behind a chair
+        leg or a table's end); computed on first use per map state."""
+        maps = self._maps(grid, looked, weight)
+        if maps[2] is None:
+            res = grid.resolution
+            k = max(1, int(round(OPEN_UNKNOWN_M / res)))
+            u8 = np.ascontiguousarray(grid.unknown(), np.uint8)
+            deep = (cv2.distanceTransform(u8, cv2.DIST_L2, 3) >= k).astype(np.uint8)
+            disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 3, 2 * k + 3))
+            opening = maps[1] & (cv2.dilate(deep, disc) > 0)
+            r = max(1, int(round(GAIN_RADIUS / res)))
+            maps[2] = FRONTIER_DEPTH * box_sum(opening, r) * res
+        return maps[2]
+
+    def _maps(self, grid: Any, looked: np.ndarray, weight: Optional[np.ndarray]) -> list:
+        """[gain, frontier cells, open frontier gain or None] for this map state; the
+        weight is compared by identity and kept with the cache, so a later array cannot
+        reuse the id of a freed one and hit a stale entry."""
         key = (id(grid), grid.version, id(looked), float(looked.sum()))
         if self._gain is not None and self._gain[0] == key and self._gain[1] is weight:
             return self._gain[2]
-        out = self._gain_map(grid, looked, weight)
+        gain, frontier = self._gain_map(grid, looked, weight)
+        out = [gain, frontier, None]
         self._gain = (key, weight, out)
         return out
 
     def _gain_map(self, grid: Any, looked: np.ndarray,
-                  weight: Optional[np.ndarray] = None) -> np.ndarray:
-        """m^2 of information around every cell: unlooked free floor (times the room
-        prior's weight, room_prior.py), plus FRONTIER_DEPTH m^2 per metre of LiDAR
-        frontier (free next to unknown: what lies beyond it; the unknown behind a wall is
-        no gain)."""
+                  weight: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
+        """(gain, frontier cells): m^2 of information around every cell, unlooked free
+        floor (times the room prior's weight, room_prior.py) plus FRONTIER_DEPTH m^2 per
+        metre of LiDAR frontier (free next to unknown: what lies beyond it; the unknown
+        behind a wall is no gain)."""
         res = grid.resolution
         r = max(1, int(round(GAIN_RADIUS / res)))
         free = grid.free()
@@ -107,14 +135,16 @@ class Explorer:
         if weight is not None:
             floor = floor * weight
         return (box_sum(floor, r) * res * res
-                + FRONTIER_DEPTH * box_sum(frontier, r) * res)
+                + FRONTIER_DEPTH * box_sum(frontier, r) * res), frontier
 
     def choose(self, grid: Any, looked: np.ndarray, dist: np.ndarray, robot_xy,
                prior_at: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,
                step: float = 0.10, turns: Sequence[Tuple[float, float, int]] = (),
-               weight: Optional[np.ndarray] = None) -> Optional[ExploreGoal]:
+               weight: Optional[np.ndarray] = None,
+               done: Optional[np.ndarray] = None) -> Optional[ExploreGoal]:
         """turns: (angle, unlooked m^2 the camera would see there, rotations needed);
-        weight: the room prior per cell (None: 1 everywhere)."""
+        weight: the room prior per cell (None: 1 everywhere); done: per cell, its room
+        was looked through (rooms.py; None: no room is)."""
         if self.policy == "nearest":
             return self._nearest(grid, dist)
         if self.policy != "semantic":
@@ -143,6 +173,11 @@ class Explorer:
             # is left: sweeping them room by room costs more than the next room
             wg = g * (1.0 + W_PRIOR * pr)   # prior-weighted gain
             main = wg >= MIN_GAIN
+            if done is not None:
+                # a looked-through room's patches wait too, unless the view reaches
+                # out of it into unknown space (a doorway to the next room)
+                fg = self.frontier_map(grid, looked, weight)[rows, cols]
+                main &= ~done[rows, cols] | (fg >= DOOR_FRONTIER)
             has_main = bool(main.any())
             if has_main:
                 rows, cols, g, wg, d, xs, ys, pr = (a[main] for a in (rows, cols, g, wg, d,
@@ -157,8 +192,12 @@ class Explorer:
             best = ExploreGoal((int(rows[k]), int(cols[k])), (float(xs[k]), float(ys[k])),
                                float(util[k]), float(g[k]), float(d[k]), float(pr[k]),
                                "view", alts)
+        here_done = False
+        if done is not None and has_main:
+            rc = grid.world_to_cell(*robot_xy)
+            here_done = grid.in_bounds(rc) and bool(done[rc])
         for angle, tg, n in turns:
-            if tg < MIN_TURN_GAIN or (has_main and tg < MIN_GAIN):
+            if tg < MIN_TURN_GAIN or (has_main and (tg < MIN_GAIN or here_done)):
                 continue   # a turn to a leftover waits like a drive to one
             tu = tg / (float(n) + 1.0)   # the rotation(s), then one frame's worth
             alts.append({"turn_deg": round(math.degrees(angle)), "utility": round(tu, 3),
