@@ -169,7 +169,7 @@ def test_sim_command_runs_firmware_until_interrupted():
     finally:
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=10)
-    assert rc == 0
+    assert rc == 0, proc.stderr.read().decode(errors="replace")[-2000:]
     # No firmware left behind: Ctrl-C stopped the firmware process too.
     with pytest.raises(ProcessLookupError):
         os.kill(fw_pid, 0)

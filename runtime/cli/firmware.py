@@ -94,15 +94,16 @@ def _sim(args: argparse.Namespace) -> int:
 
     def _term(signum, frame):   # systemd / kill: stop the firmware cleanly too
         raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, _term)
-    sys.stdout.write("%s\n" % path)
-    sys.stdout.flush()
-    sys.stderr.write("firmware running (pid %d, %s, time scale %g%s); Ctrl-C to stop. "
-                     "Log: %s\n" % (sim.pid, sim.boot_line, args.time_scale,
-                                    ", plant " + args.plant if args.plant else "",
-                                    sim.log_path))
-    sys.stderr.flush()   # Python < 3.9 block-buffers stderr into a pipe: say it now
+    # a Ctrl-C from the moment the path is out is a clean stop, so all of it is in the try
     try:
+        signal.signal(signal.SIGTERM, _term)
+        sys.stdout.write("%s\n" % path)
+        sys.stdout.flush()
+        sys.stderr.write("firmware running (pid %d, %s, time scale %g%s); Ctrl-C to stop. "
+                         "Log: %s\n" % (sim.pid, sim.boot_line, args.time_scale,
+                                        ", plant " + args.plant if args.plant else "",
+                                        sim.log_path))
+        sys.stderr.flush()   # Python < 3.9 block-buffers stderr into a pipe: say it now
         while sim.alive:
             time.sleep(0.2)
         sys.stderr.write("grip firmware sim: the firmware exited (code %s):\n%s\n"
@@ -111,7 +112,12 @@ def _sim(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         return 0
     finally:
-        sim.close()
+        # a second Ctrl-C must not cut the firmware's stop short (motors, temp dir)
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            sim.close()
+        finally:
+            signal.signal(signal.SIGINT, old)
 
 
 def _discard(sim) -> None:
