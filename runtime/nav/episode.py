@@ -340,26 +340,28 @@ class NavEpisode:
         return [(float(n.position[0]), float(n.position[1]))
                 for n in self.symbolic.graph.nodes.values() if n.label in OCCLUDERS]
 
-    def wrong_rooms(self, rooms: np.ndarray) -> Optional[np.ndarray]:
+    def _seen_nodes(self):
+        """(label, (x, y), confidence) of every scene-graph node, for the room lifts."""
+        g = self.symbolic.graph
+        return ((n.label, (float(n.position[0]), float(n.position[1])), g.confidence(n))
+                for n in g.nodes.values())
+
+    def wrong_rooms(self, rooms: np.ndarray) -> np.ndarray:
         """Per room id of `rooms`: what was seen in it argues against the goal
         (rooms.py). Without a knowledge graph no room is wrong."""
         if self.room_odds is None:
             return np.zeros(int(rooms.max()) + 1, bool)
-        g = self.symbolic.graph
+        kg = self.symbolic.kg
         return wrong_rooms(rooms, self.grid, (
-            (n.label, (float(n.position[0]), float(n.position[1])), g.confidence(n))
-            for n in g.nodes.values() if n.label != self.goal and n.label in
-            self.symbolic.kg), self.room_odds.log_lift)
+            n for n in self._seen_nodes() if n[0] != self.goal and n[0] in kg),
+            self.room_odds.log_lift)
 
     def room_weight(self) -> Optional[np.ndarray]:
         """Exploration weight per cell from the labels seen in its room (None: none)."""
         if self.room_prior is None:
             return None
         t = time.perf_counter()
-        g = self.symbolic.graph
-        out = self.room_prior.weight(self.grid, (
-            (n.label, (float(n.position[0]), float(n.position[1])), g.confidence(n))
-            for n in g.nodes.values()))
+        out = self.room_prior.weight(self.grid, self._seen_nodes())
         self._wall["symbolic"] += time.perf_counter() - t
         return out
 
