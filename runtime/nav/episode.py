@@ -33,6 +33,7 @@ from runtime.nav.exploration import Explorer
 from runtime.nav.path_field import path_distance
 from runtime.nav.pose_tracker import PoseTracker
 from runtime.nav.recovery import Recovery
+from runtime.nav.relaxed_grid import RelaxedGrid
 from runtime.nav.relay_policy import RelayPolicy, goal_likelihood
 from runtime.nav.room_prior import RoomPrior
 from runtime.nav.rooms import looked_through, segment, wrong_rooms
@@ -67,47 +68,6 @@ def warm_up() -> None:
 
 
 CENTRE_WEIGHT = 1.0      # m of path worth one m closer to the goal's centre
-ESCAPE_RADIUS = 0.25     # m around the robot where inflation may be crossed to get out
-ESCAPE_COST = 8.0        # cost multiplier of such a cell
-
-
-class RelaxedGrid:
-    """The SemanticGrid as the planners see it from the robot's pose: a bump or a turn
-    can leave the robot inside the inflated band of an obstacle, where every neighbour is
-    impassable and no plan starts; cells within ESCAPE_RADIUS of the robot that are only
-    inflated (not occupied) become passable at ESCAPE_COST so it can drive out."""
-
-    def __init__(self, grid: SemanticGrid) -> None:
-        self.grid = grid
-        self.robot_xy = (0.0, 0.0)
-        self._cache: Optional[Tuple[Any, np.ndarray]] = None
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.grid, name)
-
-    def traversability(self) -> np.ndarray:
-        g = self.grid
-        cost = g.traversability()
-        r, c = g.world_to_cell(*self.robot_xy)
-        if not g.in_bounds((r, c)) or math.isfinite(cost[r, c]):
-            return cost
-        key = (g.version, g.geometry_version, r, c)
-        if self._cache is not None and self._cache[0] == key:
-            return self._cache[1]
-        out = cost.copy()
-        k = int(math.ceil(ESCAPE_RADIUS / g.resolution))
-        h, w = out.shape
-        r0, r1, c0, c1 = max(0, r - k), min(h, r + k + 1), max(0, c - k), min(w, c + k + 1)
-        rr, cc = np.mgrid[r0:r1, c0:c1]
-        near = (rr - r) ** 2 + (cc - c) ** 2 <= k * k
-        sub = out[r0:r1, c0:c1]
-        occ = g.occupied()[r0:r1, c0:c1]
-        sub[near & ~occ & ~np.isfinite(sub)] = ESCAPE_COST
-        out.flags.writeable = False
-        self._cache = (key, out)
-        return out
-
-
 class _Context:
     """What the navigator reads for one decision (built once per step)."""
 
