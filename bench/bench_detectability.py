@@ -1,7 +1,7 @@
 """How many evaluation episodes can the simulated camera solve at all?
 
     python bench/bench_detectability.py [--split val] [--episodes 60] [--seed 0] [--spacing 0.25]
-                                        [--json FILE] [--records RUN_DIR ...]
+                                        [--config FILE] [--json FILE] [--records RUN_DIR ...]
 
 For every episode `grip eval` would draw (same split, count and sampling seed), the
 noise-free detection model (drivers/sim/detection_model.py `candidates`) is asked from
@@ -10,7 +10,8 @@ target label would give a box at all, and with what quality (the per-frame detec
 probability is (1 - cam_miss_rate) x quality under the realistic preset). An episode whose
 target no reachable pose can see is unsolvable for any policy on this camera; the share of
 detectable episodes is an upper bound on the success rate, and the best quality tells how
-many frames a policy needs there. Reported per target label and overall; with --records
+many frames a policy needs there. --config takes a grip config file (robot.camera: how
+a camera mounted otherwise would do; the episodes do not depend on it). Reported per target label and overall; with --records
 (`grip eval --out` directories of the same split and episode count), each variant's SR and
 SPL over all episodes and over the detectable ones.
 """
@@ -32,7 +33,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from drivers.sim.noise import apply_noise_preset  # noqa: E402
 from drivers.sim.splits import split_seeds  # noqa: E402
 from drivers.sim.world import SimWorld  # noqa: E402
-from runtime.config import Settings  # noqa: E402
+from runtime.config import Settings, load_settings  # noqa: E402
 from runtime.eval.episodes import SceneCache, generate_episodes  # noqa: E402
 from runtime.types import Pose  # noqa: E402
 
@@ -70,11 +71,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0,
                     help="episode sampling seed, as grip eval --seed")
     ap.add_argument("--spacing", type=float, default=0.25)
+    ap.add_argument("--config", default=None, help="grip config file (default: built-in "
+                    "settings, not $GRIP_CONFIG)")
     ap.add_argument("--json", default="")
     ap.add_argument("--records", nargs="*", default=[],
                     help="grip eval output directories to split by detectability")
     a = ap.parse_args(argv)
-    s = apply_noise_preset(Settings(), "realistic")
+    s = apply_noise_preset(load_settings(a.config) if a.config else Settings(), "realistic")
     seeds = split_seeds(a.split)
     cache = SceneCache(s)
     eps = generate_episodes(seeds, a.episodes, s, base_seed=a.seed, cache=cache)
