@@ -346,6 +346,33 @@ def test_save_and_load_round_trip(tmp_path):
         SemanticGrid.load(str(p), cfg(resolution=0.1))
 
 
+def test_bump_marks_are_saved_with_the_grid(tmp_path):
+    """A restarted service resumes the map; the obstacle only a bump found must still be
+    re-asserted after every scan, or the first scans over it erase it."""
+    g = SemanticGrid(cfg())
+    g.integrate_scan(cast(box(-1.5, -1.5, 1.5, 1.5), 0, 0, 0), Pose(0, 0, 0), stamp=50.0)
+    g.mark_blocked(0.5, 0.0, 0.05, 40.0)
+    p = tmp_path / "grid.npz"
+    g.save(str(p))
+    h = SemanticGrid.load(str(p), g.cfg)
+    assert h.blocked_marks == g.blocked_marks == [(0.5, 0.0, 0.05, 40.0)]
+    cell = h.world_to_cell(0.5, 0.0)
+    for k in range(5):   # beams pass over the low obstacle and call it free
+        h.integrate_scan(cast(box(-1.5, -1.5, 1.5, 1.5), 0, 0, 0), Pose(0, 0, 0), stamp=51.0)
+        assert h.reassert_marks(51.0, 300.0) == 1
+    assert h.occupied()[cell]
+    assert h.rebase(0.0) == -51.0 and h.blocked_marks == [(0.5, 0.0, 0.05, -11.0)]
+    # a file without marks (written before they were saved) loads with none
+    with np.load(str(p)) as z:
+        old = {k: z[k] for k in z.files if k != "blocked"}
+    np.savez(str(tmp_path / "old.npz"), **old)
+    assert SemanticGrid.load(str(tmp_path / "old.npz"), g.cfg).blocked_marks == []
+    # a garbled one is refused, naming what is wrong
+    np.savez(str(tmp_path / "bad.npz"), blocked=np.array([[0.5, 0.0, -1.0, 40.0]]), **old)
+    with pytest.raises(ValueError, match="blocked marks"):
+        SemanticGrid.load(str(tmp_path / "bad.npz"), g.cfg)
+
+
 def test_float_quality_is_not_truncated_to_no_return():
     g = SemanticGrid(MappingConfig(size=4.0))
     s = Scan(0.0, np.array([0.0, 0.5]), np.array([1.0, 1.0]), np.array([0.5, 30.0]))

@@ -641,14 +641,18 @@ class SemanticGrid:
     # --- persistence -------------------------------------------------------------------
 
     def save(self, path: str) -> None:
-        """Write the grid atomically (temp file, fsync, rename) as .npz."""
+        """Write the grid atomically (temp file, fsync, rename) as .npz, with the bump /
+        stall marks held (a restarted service would otherwise let the next scans erase
+        obstacles only a bump had found, and bump into them again)."""
+        blocked = np.asarray(self.blocked_marks, np.float64).reshape(-1, 4)
         with atomic_open(path, "wb") as fh:
             np.savez_compressed(fh, logodds=self.logodds, tref=self._tref,
                                 semantic=self._semantic,
                                 sem_tref=np.asarray(self._sem_tref, np.float64),
                                 labels=np.asarray(self.labels, dtype=str),
                                 origin=np.asarray(self._origin),
-                                resolution=self.resolution, last_stamp=self.last_stamp)
+                                resolution=self.resolution, last_stamp=self.last_stamp,
+                                blocked=blocked)
 
     @classmethod
     def load(cls, path: str, settings: MappingConfig) -> "SemanticGrid":
@@ -672,6 +676,14 @@ class SemanticGrid:
         g._sem_tref = [float(v) for v in data["sem_tref"]]
         g._labels = {str(l): i for i, l in enumerate(data["labels"])}
         g.last_stamp = float(data.get("last_stamp", 0.0))
+        blocked = np.asarray(data.get("blocked", np.zeros((0, 4))), np.float64)
+        if blocked.ndim != 2 or blocked.shape[1] != 4 or not np.all(np.isfinite(blocked)) \
+                or np.any(blocked[:, 2] <= 0):
+            raise ValueError("grid file %s: blocked marks must be rows of finite (x, y, "
+                             "radius > 0, stamp), got an array of shape %s"
+                             % (path, blocked.shape))
+        if blocked.shape[0]:   # files written before the marks were saved have none
+            g.__dict__["_blocked_marks"] = [tuple(float(v) for v in row) for row in blocked]
         return g
 
     # --- obstacles the LiDAR cannot see (bumps, stalls; used by runtime/nav) ------------
