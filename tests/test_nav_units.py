@@ -224,7 +224,6 @@ class _Ctx:
         self.looked = np.zeros(grid.shape)
         self.room_weight = None      # nav.room_prior off, as by default
         self.room_done = None        # nav.room_search off, as by default
-        self.room_here = None        # nav.room_order off, as by default
         self.last_frame_stamp = stamp
         self.occluders = list(occluders)
 
