@@ -323,10 +323,6 @@ class NavConfig:
                            "that the camera has mostly looked through, views wait like "
                            "leftovers (runtime/nav/rooms.py; needs use_kg and the "
                            "semantic explorer)")
-    room_order: bool = _f(False, "cut the map into rooms at its doorways; while the "
-                          "robot's room has views larger than a leftover, views outside "
-                          "it count half (runtime/nav/rooms.py, exploration.py; semantic "
-                          "explorer)")
     dynamic_replan: bool = _f(True, "re-plan relay chains as the scene graph changes (off: "
                               "the chain chosen at start is followed, GRIP-L)")
     look_step_deg: float = _f(90.0, "rotation step of look-around and turn-to-face (the "

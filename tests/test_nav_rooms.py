@@ -194,34 +194,3 @@ def test_a_room_is_wrong_for_the_goal_only_when_what_was_seen_there_argues_again
     looked = np.full(g.shape, 2.0, np.float32)
     assert R.looked_through(rooms, looked, g.resolution, np.array([False]))[0].sum() == 0
     assert R.looked_through(rooms, looked, g.resolution, np.array([True]))[0].any()
-
-
-def test_room_order_finishes_the_robots_room_before_the_next():
-    """nav.room_order: views outside the robot's room count AWAY_FACTOR as long as its
-    room still has a view larger than a leftover; then the rest compete as before."""
-    from tests.test_nav_units import _box_room_grid
-    from runtime.nav.exploration import Explorer
-    from runtime.nav.path_field import path_distance
-    s = Settings()
-    g = _box_room_grid(s)                 # a 4 x 3 m room, x -1..3, y -1..2
-    robot = (1.0, 0.5)
-    dist = path_distance(g.traversability(), g.world_to_cell(*robot), g.resolution)
-
-    def box(x0, x1, y0, y1):
-        r0, c0 = g.world_to_cell(x0, y0)
-        r1, c1 = g.world_to_cell(x1, y1)
-        return slice(r0, r1), slice(c0, c1)
-
-    looked = np.full(g.shape, 2.0, np.float32)
-    looked[box(-0.9, 0.3, -0.9, 1.9)] = 0.0     # unlooked on the left
-    looked[box(1.7, 2.9, -0.9, 1.9)] = 0.0      # and on the right, a little nearer
-    left = np.zeros(g.shape, bool)
-    left[box(-1.0, 1.0, -1.0, 2.0)] = True      # pretend the left half is one room
-    ex = Explorer("semantic")
-    plain = ex.choose(g, looked, dist, robot)
-    assert plain is not None and plain.xy[0] > 1.0
-    assert ex.choose(g, looked, dist, robot, here=~left).xy[0] > 1.0
-    in_left = ex.choose(g, looked, dist, robot, here=left)
-    assert in_left is not None and in_left.xy[0] < 1.0
-    looked[box(-0.9, 0.3, -0.9, 1.9)] = 2.0     # the left room is done: no order left
-    assert ex.choose(g, looked, dist, robot, here=left).xy[0] > 1.0

@@ -36,7 +36,7 @@ from runtime.nav.recovery import Recovery
 from runtime.nav.relaxed_grid import RelaxedGrid
 from runtime.nav.relay_policy import RelayPolicy, goal_likelihood
 from runtime.nav.room_prior import RoomPrior
-from runtime.nav.rooms import looked_through, room_of, segment, wrong_rooms
+from runtime.nav.rooms import looked_through, segment, wrong_rooms
 from runtime.nav.result import (END_CANCELLED, END_DECLARED, END_ERROR, END_GAVE_UP,
                                 END_STEP_BUDGET, END_TIME_BUDGET, EpisodeResult)
 from runtime.nav.target_memory import OCCLUDERS, TargetMemory
@@ -84,18 +84,8 @@ class _Context:
         self._gain: Optional[np.ndarray] = None
         self._room: Any = False   # not computed yet
         self._done: Any = False
-        self._here: Any = False
-        self._segments: Optional[np.ndarray] = None
         self._turns: Optional[List[Tuple[float, float, int]]] = None
         ep._wall["planning"] += time.perf_counter() - t0
-
-    def _rooms(self) -> np.ndarray:
-        """The map cut into rooms (rooms.py), once per step."""
-        if self._segments is None:
-            t0 = time.perf_counter()
-            self._segments = segment(self.grid.free(), self.grid.resolution)
-            self.ep._wall["planning"] += time.perf_counter() - t0
-        return self._segments
 
     @property
     def room_done(self) -> Optional[np.ndarray]:
@@ -104,27 +94,13 @@ class _Context:
         if self._done is False:
             self._done = None
             if self.ep.settings.nav.room_search:
-                rooms = self._rooms()
                 t0 = time.perf_counter()
-                self._done = looked_through(rooms, self.looked, self.grid.resolution,
+                g = self.grid
+                rooms = segment(g.free(), g.resolution)
+                self._done = looked_through(rooms, self.looked, g.resolution,
                                             self.ep.wrong_rooms(rooms))[0]
                 self.ep._wall["planning"] += time.perf_counter() - t0
         return self._done
-
-    @property
-    def room_here(self) -> Optional[np.ndarray]:
-        """Per cell: it is in the robot's room (rooms.py); None when nav.room_order is off
-        or the robot stands in no room (a doorway)."""
-        if self._here is False:
-            self._here = None
-            if self.ep.settings.nav.room_order:
-                rooms = self._rooms()
-                g = self.grid
-                r = room_of(rooms, g.world_to_cell(self.pose.x, self.pose.y),
-                            max(1, int(round(0.3 / g.resolution))))
-                if r >= 0:
-                    self._here = rooms == r
-        return self._here
 
     @property
     def room_weight(self) -> Optional[np.ndarray]:

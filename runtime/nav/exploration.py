@@ -15,9 +15,8 @@ semantic (default): every reachable free cell (on a 3-cell lattice) is a candida
     waits the same way. With nav.room_search, every view in a room the camera has
     looked through (rooms.py) waits the same way unless it reaches DOOR_FRONTIER of
     open frontier (onto a wide unknown: the next room, not a LiDAR shadow), and so do
-    turns in such a room. With nav.room_order, views outside the robot's room count
-    AWAY_FACTOR while its room still has a view larger than a leftover. Candidates
-    that failed (no path, no progress) are blacklisted with a radius.
+    turns in such a room. Candidates that failed (no path, no progress) are blacklisted
+    with a radius.
 nearest: the LiDAR frontier cell (free next to unknown) nearest by path, no semantics.
 random-walk: no goal: a collision-avoiding random walk (the primitive is chosen here).
 """
@@ -45,7 +44,6 @@ MIN_TURN_GAIN = 0.5    # m^2 a turn in place must uncover
 LATTICE = 3            # candidate every 3rd cell
 DOOR_FRONTIER = 0.6    # m^2 (0.6 m of open frontier): a view out of a looked-through room
 OPEN_UNKNOWN_M = 0.3   # m: unknown this deep is a region beyond, not a LiDAR shadow
-AWAY_FACTOR = 0.5      # nav.room_order: a view outside the robot's room counts this much
 
 
 @dataclass
@@ -143,12 +141,10 @@ class Explorer:
                prior_at: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,
                step: float = 0.10, turns: Sequence[Tuple[float, float, int]] = (),
                weight: Optional[np.ndarray] = None,
-               done: Optional[np.ndarray] = None,
-               here: Optional[np.ndarray] = None) -> Optional[ExploreGoal]:
+               done: Optional[np.ndarray] = None) -> Optional[ExploreGoal]:
         """turns: (angle, unlooked m^2 the camera would see there, rotations needed);
         weight: the room prior per cell (None: 1 everywhere); done: per cell, its room
-        was looked through (rooms.py; None: no room is); here: per cell, it is in the
-        robot's room (nav.room_order; None: no order)."""
+        was looked through (rooms.py; None: no room is)."""
         if self.policy == "nearest":
             return self._nearest(grid, dist)
         if self.policy != "semantic":
@@ -187,11 +183,6 @@ class Explorer:
                 rows, cols, g, wg, d, xs, ys, pr = (a[main] for a in (rows, cols, g, wg, d,
                                                                       xs, ys, pr))
             util = wg / (d / step + COST_OFFSET)
-            if here is not None and has_main:
-                inside = here[rows, cols]
-                if inside.any():
-                    # the robot's room is finished before the next one is entered
-                    util = np.where(inside, util, AWAY_FACTOR * util)
             order = np.argsort(-util)
             k = int(order[0])
             alts = [{"xy": [round(float(xs[j]), 2), round(float(ys[j]), 2)],

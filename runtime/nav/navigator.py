@@ -163,8 +163,7 @@ class Navigator:
             pose = ctx.pose
             self._view = (ctx, banned, self.explorer.choose(
                 ctx.grid, ctx.looked, ctx.dist, (pose.x, pose.y), ctx.prior_at,
-                self.nav.forward_step, ctx.turns(), ctx.room_weight, ctx.room_done,
-                ctx.room_here))
+                self.nav.forward_step, ctx.turns(), ctx.room_weight, ctx.room_done))
         return self._view[2]
 
     def decide(self, ctx: Any) -> Decision:
