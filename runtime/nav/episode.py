@@ -230,13 +230,13 @@ class NavEpisode:
              g.confidence(n, stamp=max(g.stamp, robot.clock.now())), n.last_seen)
             for n in g.find(self.goal))
         self.explorer = Explorer(nav.explore_policy, self.rng)
-        # the KG's room lifts, for nav.room_search's wrong rooms (rooms.py)
-        self.room_odds = (RoomPrior(self.symbolic.kg, self.goal)
-                          if nav.use_kg and nav.room_search and self.symbolic.kg is not None
-                          else None)
-        self.room_prior = (RoomPrior(self.symbolic.kg, self.goal)
-                           if nav.use_kg and nav.room_prior and self.symbolic.kg is not None
-                           and nav.explore_policy == "semantic" else None)
+        # the KG's room lifts (pure, cached per label): one object serves nav.room_search's
+        # wrong rooms (rooms.py) and the room prior's weights
+        lifts = (RoomPrior(self.symbolic.kg, self.goal)
+                 if nav.use_kg and self.symbolic.kg is not None else None)
+        self.room_odds = lifts if nav.room_search else None
+        self.room_prior = (lifts if nav.room_prior and nav.explore_policy == "semantic"
+                           else None)
         self.relays = RelayPolicy(nav.relay_policy, self.goal, self.symbolic, settings,
                                   self.rng)
         self.navigator = nv.Navigator(settings, self.explorer, self.relays, self.memory, hfov)
