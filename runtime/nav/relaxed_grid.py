@@ -37,6 +37,9 @@ class RelaxedGrid:
     def __getattr__(self, name: str) -> Any:
         return getattr(self.grid, name)
 
+    def _radius_cells(self) -> int:
+        return int(math.ceil(ESCAPE_RADIUS / self.grid.resolution))
+
     def _escape(self, cost: np.ndarray) -> Tuple[Tuple[int, int], Window]:
         """The robot's cell and the window its escape cells lie in (None when the robot's
         cell is passable or off the grid: nothing is relaxed)."""
@@ -44,7 +47,7 @@ class RelaxedGrid:
         r, c = g.world_to_cell(*self.robot_xy)
         if not g.in_bounds((r, c)) or math.isfinite(cost[r, c]):
             return (r, c), None
-        k = int(math.ceil(ESCAPE_RADIUS / g.resolution))
+        k = self._radius_cells()
         h, w = cost.shape
         return (r, c), (max(0, r - k), min(h, r + k + 1), max(0, c - k), min(w, c + k + 1))
 
@@ -58,7 +61,7 @@ class RelaxedGrid:
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
         out = cost.copy()
-        k = int(math.ceil(ESCAPE_RADIUS / g.resolution))
+        k = self._radius_cells()
         r0, r1, c0, c1 = win
         rr, cc = np.mgrid[r0:r1, c0:c1]
         near = (rr - r) ** 2 + (cc - c) ** 2 <= k * k
