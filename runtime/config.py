@@ -323,10 +323,6 @@ class NavConfig:
                            "that the camera has mostly looked through, views wait like "
                            "leftovers (runtime/nav/rooms.py; needs use_kg and the "
                            "semantic explorer)")
-    height_views: bool = _f(True, "for a goal that sits high (on a counter, a table, a "
-                            "wall), count a view only from distances at which the camera "
-                            "can frame it there (runtime/nav/view_height.py); off: every "
-                            "view counts by its range alone")
     dynamic_replan: bool = _f(True, "re-plan relay chains as the scene graph changes (off: "
                               "the chain chosen at start is followed, GRIP-L)")
     look_step_deg: float = _f(90.0, "rotation step of look-around and turn-to-face (the "

@@ -8,10 +8,8 @@ free cells nobody looked at yet, not only the LiDAR's unknown frontier.
 
 A view counts in full only up close: its weight falls linearly from 1 at FULL_VIEW_M to
 FAR_VIEW_WEIGHT at the look range (far objects make small boxes the detector often misses),
-and a cell counts as looked at once its weights add up to 1. For a goal that sits high
-(view_height.py) the weight is also scaled by the share of its usual heights the camera
-frames from that distance: a view too close to a counter to see its top adds nothing.
-The array is aligned with the SemanticGrid and follows it when the grid grows.
+and a cell counts as looked at once its weights add up to 1. The array is aligned with the
+SemanticGrid and follows it when the grid grows.
 """
 from __future__ import annotations
 
@@ -29,11 +27,8 @@ FAR_VIEW_WEIGHT = 0.35
 
 class CameraCoverage:
     def __init__(self, grid: Any, hfov: float, look_range: float, min_range: float = 0.2,
-                 lidar_yaw: float = math.pi,
-                 height_weights: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> None:
-        """height_weights: (distances, weights) from view_height.view_weights, or None."""
+                 lidar_yaw: float = math.pi) -> None:
         self.grid = grid
-        self.height_weights = height_weights
         self.hfov = float(hfov)
         self.look_range = float(look_range)
         self.min_range = float(min_range)
@@ -60,13 +55,6 @@ class CameraCoverage:
         self._follow()
         return self.looked
 
-    def height_weight(self, dist: np.ndarray) -> np.ndarray:
-        """Per planar distance, the share of the goal's usual heights framed from there."""
-        if self.height_weights is None:
-            return np.ones(np.shape(dist))
-        ds, ws = self.height_weights
-        return np.interp(dist, ds, ws, right=0.0)
-
     def unlooked(self) -> np.ndarray:
         """bool per cell: not yet looked at well enough."""
         return self.array() < 1.0
@@ -81,7 +69,6 @@ class CameraCoverage:
         sub = self.looked[r0:r0 + ok.shape[0], c0:c0 + ok.shape[1]]
         span = max(self.look_range - FULL_VIEW_M, 1e-6)
         wgt = 1.0 - (1.0 - FAR_VIEW_WEIGHT) * np.clip((dist - FULL_VIEW_M) / span, 0.0, 1.0)
-        wgt = wgt * self.height_weight(dist)
         sub[ok] = np.minimum(sub[ok] + wgt[ok], 1e4)
         return int(ok.sum())
 
@@ -97,19 +84,15 @@ class CameraCoverage:
         w = self._wedge(Pose(viewer.x, viewer.y, 0.0), scan, lidar_pose, full_circle=True)
         if w is None:
             return [0.0 for _ in headings]
-        r0, c0, ok, dist, bearing = w
+        r0, c0, ok, _, bearing = w
         hh, ww = ok.shape
         base = ok & (self.looked[r0:r0 + hh, c0:c0 + ww] < 1.0) & \
             self.grid.free()[r0:r0 + hh, c0:c0 + ww]
         rows, cols = np.nonzero(base)
         b = bearing[rows, cols]
         a2 = self.grid.resolution ** 2
-        # the room prior's weight per cell (room_prior.py), as in the explorer's gain,
-        # and the share of a high goal's heights framed from each cell's distance
+        # the room prior's weight per cell (room_prior.py), as in the explorer's gain
         wgt = None if weight is None else weight[r0:r0 + hh, c0:c0 + ww][rows, cols]
-        if self.height_weights is not None:
-            hw = self.height_weight(dist[rows, cols])
-            wgt = hw if wgt is None else wgt * hw
         out = []
         for th in headings:
             rel = (b - th + math.pi) % (2 * math.pi) - math.pi

@@ -40,7 +40,6 @@ from runtime.nav.rooms import looked_through, segment, wrong_rooms
 from runtime.nav.result import (END_CANCELLED, END_DECLARED, END_ERROR, END_GAVE_UP,
                                 END_STEP_BUDGET, END_TIME_BUDGET, EpisodeResult)
 from runtime.nav.target_memory import OCCLUDERS, TargetMemory
-from runtime.nav.view_height import ring_kernel, view_weights
 from runtime.perception.object_sizes import typical_height
 from runtime.planning.grid_planner import GridPlanner
 from runtime.planning.primitives import execute as ideal_poses, path_to_primitives
@@ -222,11 +221,8 @@ class NavEpisode:
         look = min(cam.max_range, cam.fy * height / MIN_BOX_PX)
         self.look_range = max(1.0, look)
         lidar = settings.hardware.lidar
-        heights = (view_weights(self.goal, settings, self.look_range)
-                   if nav.height_views else None)
         self.coverage = CameraCoverage(self.grid, hfov, self.look_range,
-                                       lidar_yaw=math.radians(lidar.mount_yaw_deg),
-                                       height_weights=heights)
+                                       lidar_yaw=math.radians(lidar.mount_yaw_deg))
         self.memory = TargetMemory(self.goal, hfov, vfov, cam.z, cam.max_range)
         g = self.symbolic.graph   # a map kept from earlier episodes: where the goal was
         self.recalled = self.memory.recall(
@@ -234,8 +230,6 @@ class NavEpisode:
              g.confidence(n, stamp=max(g.stamp, robot.clock.now())), n.last_seen)
             for n in g.find(self.goal))
         self.explorer = Explorer(nav.explore_policy, self.rng)
-        if heights is not None:
-            self.explorer.view_kernel = ring_kernel(heights, self.grid.resolution)
         # the KG's room lifts (pure, cached per label): one object serves nav.room_search's
         # wrong rooms (rooms.py) and the room prior's weights
         lifts = (RoomPrior(self.symbolic.kg, self.goal)

@@ -3,9 +3,8 @@
 semantic (default): every reachable free cell (on a 3-cell lattice) is a candidate
     viewpoint. Its utility is information per primitive,
         gain x (1 + W_PRIOR x prior) / (path / forward_step + COST_OFFSET)
-    with gain the floor within GAIN_RADIUS the camera has not looked at (for a goal
-    that sits high, the floor at the distances a view frames it from: view_height.py)
-    plus half the unknown area there (m^2, the information the next views can add), path the distance
+    with gain the floor within GAIN_RADIUS the camera has not looked at plus half the
+    unknown area there (m^2, the information the next views can add), path the distance
     the robot must drive (path_field, not Euclidean) and prior the co-occurrence of what
     the scene graph saw near the candidate with the goal (P(goal | label) x confidence,
     within PRIOR_RADIUS). Turning in place is a candidate too: the unlooked floor the
@@ -69,9 +68,6 @@ class Explorer:
         self.rng = rng or random.Random(0)
         self.blacklist: List[Tuple[float, float, float]] = []   # (x, y, radius)
         self._gain: Optional[Tuple[Any, Any, list]] = None   # per map state
-        # for a goal that sits high (view_height.ring_kernel): the unlooked floor a view
-        # can frame lies in a ring around it, not within GAIN_RADIUS
-        self.view_kernel: Optional[np.ndarray] = None
 
     def forbid(self, xy: Tuple[float, float], radius: float = 0.5) -> None:
         self.blacklist.append((float(xy[0]), float(xy[1]), float(radius)))
@@ -138,12 +134,8 @@ class Explorer:
         floor = free * (1.0 - np.minimum(looked, 1.0))
         if weight is not None:
             floor = floor * weight
-        if self.view_kernel is None:
-            seen = box_sum(floor, r)
-        else:
-            seen = cv2.filter2D(np.asarray(floor, np.float32), cv2.CV_32F, self.view_kernel,
-                                borderType=cv2.BORDER_CONSTANT).astype(np.float64)
-        return (seen * res * res + FRONTIER_DEPTH * box_sum(frontier, r) * res), frontier
+        return (box_sum(floor, r) * res * res
+                + FRONTIER_DEPTH * box_sum(frontier, r) * res), frontier
 
     def choose(self, grid: Any, looked: np.ndarray, dist: np.ndarray, robot_xy,
                prior_at: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,
