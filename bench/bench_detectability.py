@@ -2,6 +2,7 @@
 
     python bench/bench_detectability.py [--split val] [--episodes 60] [--seed 0] [--spacing 0.25]
                                         [--config FILE] [--json FILE] [--records RUN_DIR ...]
+                                        [--vantage]
 
 For every episode `grip eval` would draw (same split, count and sampling seed), the
 noise-free detection model (drivers/sim/detection_model.py `candidates`) is asked from
@@ -13,7 +14,11 @@ detectable episodes is an upper bound on the success rate, and the best quality 
 many frames a policy needs there. --config takes a grip config file (robot.camera: how
 a camera mounted otherwise would do; the episodes do not depend on it). Reported per target label and overall; with --records
 (`grip eval --out` directories of the same split and episode count), each variant's SR and
-SPL over all episodes and over the detectable ones.
+SPL over all episodes and over the detectable ones. --vantage adds, per variant, how many
+of its failures on detectable episodes passed a vantage point: a position on the recorded
+trajectory (every third) from which the camera, at one of the 8 headings, could box the
+target. A failure that passed none is an exploration miss (the robot never came where the
+goal can be seen); one that did missed it there (it faced elsewhere, or the detector did).
 """
 from __future__ import annotations
 
@@ -60,6 +65,22 @@ def best_views(world: SimWorld, gt, spacing: float) -> Dict[str, Tuple[float, fl
     return {k: (v[0], v[1]) for k, v in out.items()}
 
 
+def _sees(world: SimWorld, label: str, x: float, y: float) -> bool:
+    det = world.detector
+    for k in range(HEADINGS):
+        pose = Pose(x, y, -math.pi + k * 2 * math.pi / HEADINGS)
+        if any(det.objects[i].label == label for i, _b, _v, _q in det.candidates(pose)):
+            return True
+    return False
+
+
+def passed_vantage(world: SimWorld, rec: dict) -> int:
+    """Positions (every third of the record's trajectory) from which the camera, at some
+    heading, could box an instance of the record's target."""
+    return sum(_sees(world, rec["target"], float(x), float(y))
+               for x, y in rec["trajectory"][::3])
+
+
 def _pct(recs: List[dict], key: str) -> float:
     return 100.0 * sum(float(r[key]) for r in recs) / max(1, len(recs))
 
@@ -76,6 +97,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default="")
     ap.add_argument("--records", nargs="*", default=[],
                     help="grip eval output directories to split by detectability")
+    ap.add_argument("--vantage", action="store_true",
+                    help="with --records: did each failure on a detectable episode pass a "
+                    "place the target can be seen from?")
     a = ap.parse_args(argv)
     s = apply_noise_preset(load_settings(a.config) if a.config else Settings(), "realistic")
     seeds = split_seeds(a.split)
@@ -83,9 +107,10 @@ def main(argv=None) -> int:
     eps = generate_episodes(seeds, a.episodes, s, base_seed=a.seed, cache=cache)
     t0 = time.perf_counter()
     views: Dict[int, Dict[str, Tuple[float, float]]] = {}
+    worlds: Dict[int, SimWorld] = {}
     for seed in sorted({e.seed for e in eps}):
         gt = cache.ground_truth(seed)
-        world = SimWorld(gt.scene, rng_seed=seed, noise=False, settings=s)
+        world = worlds[seed] = SimWorld(gt.scene, rng_seed=seed, noise=False, settings=s)
         views[seed] = best_views(world, gt, a.spacing)
         print("  seed %d done (%.0f s)" % (seed, time.perf_counter() - t0), file=sys.stderr)
     miss = s.sim.cam_miss_rate
@@ -122,6 +147,14 @@ def main(argv=None) -> int:
             print("%s %s: all %d episodes SR %.1f SPL %.1f; detectable %d: SR %.1f SPL %.1f"
                   % (d, v, len(recs), _pct(recs, "success"), _pct(recs, "spl"), len(sub),
                      _pct(sub, "success"), _pct(sub, "spl")))
+            if a.vantage:
+                failed = [r for r in sub if not r["success"]]
+                passed = [r["episode_id"] for r in failed
+                          if passed_vantage(worlds[r["seed"]], r) > 0]
+                print("  %d failures on detectable episodes; %d passed a vantage point, "
+                      "%d never did: %s" % (len(failed), len(passed), len(failed) - len(passed),
+                                            ", ".join(sorted(r["episode_id"] for r in failed
+                                                             if r["episode_id"] not in passed))))
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"split": a.split, "episodes": n, "detectable": det_any, "rows": rows},
