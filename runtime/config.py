@@ -323,11 +323,6 @@ class NavConfig:
                            "that the camera has mostly looked through, views wait like "
                            "leftovers (runtime/nav/rooms.py; needs use_kg and the "
                            "semantic explorer)")
-    surface_looks: bool = _f(True, "for a goal that sits high (on a counter, a shelf, a "
-                             "wall), value turns that face mapped surfaces from a distance "
-                             "at which the camera can frame the goal on them "
-                             "(runtime/nav/view_height.py); off: turns value unseen floor "
-                             "only")
     dynamic_replan: bool = _f(True, "re-plan relay chains as the scene graph changes (off: "
                               "the chain chosen at start is followed, GRIP-L)")
     look_step_deg: float = _f(90.0, "rotation step of look-around and turn-to-face (the "

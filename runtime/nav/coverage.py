@@ -10,12 +10,6 @@ A view counts in full only up close: its weight falls linearly from 1 at FULL_VI
 FAR_VIEW_WEIGHT at the look range (far objects make small boxes the detector often misses),
 and a cell counts as looked at once its weights add up to 1. The array is aligned with the
 SemanticGrid and follows it when the grid grows.
-
-For a goal that sits high (view_height.py) a second layer counts the mapped surfaces
-(occupied cells: counter fronts, shelves, walls) looked at from where the camera frames the
-goal on them, each view weighted by the share of the goal's usual heights it frames from
-that distance. A turn that would face such surfaces not yet looked at is worth
-SURFACE_DEPTH m^2 per metre of them (the support top behind the front).
 """
 from __future__ import annotations
 
@@ -29,26 +23,18 @@ from runtime.types import Pose, Scan
 
 FULL_VIEW_M = 1.5
 FAR_VIEW_WEIGHT = 0.35
-SURFACE_DEPTH = 0.5    # m^2 of support top behind each metre of a surface's front
 
 
 class CameraCoverage:
     def __init__(self, grid: Any, hfov: float, look_range: float, min_range: float = 0.2,
-                 lidar_yaw: float = math.pi,
-                 surface_weights: Optional[Tuple[np.ndarray, np.ndarray]] = None,
-                 setback: float = 0.0) -> None:
-        """surface_weights: view_height.view_weights of the goal (None: no surface layer);
-        setback: how far behind a surface's front the goal stands (view_height.SETBACK)."""
+                 lidar_yaw: float = math.pi) -> None:
         self.grid = grid
-        self.surface_weights = surface_weights
-        self.setback = float(setback)
         self.hfov = float(hfov)
         self.look_range = float(look_range)
         self.min_range = float(min_range)
         self.lidar_yaw = float(lidar_yaw)
         self._origin = grid.origin
         self.looked = np.zeros(grid.shape, np.float32)
-        self.surface = np.zeros(grid.shape, np.float32)
 
     def _follow(self) -> None:
         """Re-align after the grid grew (its origin moved by whole cells)."""
@@ -58,13 +44,10 @@ class CameraCoverage:
         res = g.resolution
         dc = int(round((self._origin[0] - g.origin[0]) / res))
         dr = int(round((self._origin[1] - g.origin[1]) / res))
+        out = np.zeros(g.shape, np.float32)
         h, w = self.looked.shape
-        grown = []
-        for a in (self.looked, self.surface):
-            out = np.zeros(g.shape, np.float32)
-            out[dr:dr + h, dc:dc + w] = a
-            grown.append(out)
-        self.looked, self.surface = grown
+        out[dr:dr + h, dc:dc + w] = self.looked
+        self.looked = out
         self._origin = g.origin
 
     def array(self) -> np.ndarray:
@@ -87,19 +70,7 @@ class CameraCoverage:
         span = max(self.look_range - FULL_VIEW_M, 1e-6)
         wgt = 1.0 - (1.0 - FAR_VIEW_WEIGHT) * np.clip((dist - FULL_VIEW_M) / span, 0.0, 1.0)
         sub[ok] = np.minimum(sub[ok] + wgt[ok], 1e4)
-        if self.surface_weights is not None:
-            on = ok & self.grid.occupied()[r0:r0 + ok.shape[0], c0:c0 + ok.shape[1]]
-            ss = self.surface[r0:r0 + ok.shape[0], c0:c0 + ok.shape[1]]
-            ss[on] = np.minimum(ss[on] + self.surface_weight(dist[on]), 1e4)
         return int(ok.sum())
-
-    def surface_weight(self, dist: np.ndarray) -> np.ndarray:
-        """Per distance to a surface's front, the share of the goal's usual heights on it
-        a view frames from there (0 without a surface layer)."""
-        if self.surface_weights is None:
-            return np.zeros(np.shape(dist))
-        ds, ws = self.surface_weights
-        return np.interp(np.asarray(dist) + self.setback, ds, ws, right=0.0)
 
     def unlooked_by_heading(self, viewer: Pose, headings: Sequence[float],
                             scan: Optional[Scan], lidar_pose: Optional[Pose] = None,
@@ -110,45 +81,24 @@ class CameraCoverage:
         (per grid cell) weighs the floor as the explorer does (the camera's
         few cm of offset between headings is ignored: this ranks turns, it records
         nothing)."""
-        return [f for f, _ in self.unlooked_split_by_heading(viewer, headings, scan,
-                                                             lidar_pose, weight)]
-
-    def unlooked_split_by_heading(self, viewer: Pose, headings: Sequence[float],
-                                  scan: Optional[Scan], lidar_pose: Optional[Pose] = None,
-                                  weight: Optional[np.ndarray] = None
-                                  ) -> List[Tuple[float, float]]:
-        """Per heading, (unlooked floor m^2 as unlooked_by_heading, surface m^2): the
-        surface layer's unlooked fronts a frame there would look at from where it frames
-        the goal, at SURFACE_DEPTH m^2 per metre (0.0 without a surface layer)."""
         w = self._wedge(Pose(viewer.x, viewer.y, 0.0), scan, lidar_pose, full_circle=True)
         if w is None:
-            return [(0.0, 0.0) for _ in headings]
-        r0, c0, ok, dist, bearing = w
+            return [0.0 for _ in headings]
+        r0, c0, ok, _, bearing = w
         hh, ww = ok.shape
-        win = (slice(r0, r0 + hh), slice(c0, c0 + ww))
-        base = ok & (self.looked[win] < 1.0) & self.grid.free()[win]
+        base = ok & (self.looked[r0:r0 + hh, c0:c0 + ww] < 1.0) & \
+            self.grid.free()[r0:r0 + hh, c0:c0 + ww]
         rows, cols = np.nonzero(base)
         b = bearing[rows, cols]
-        res = self.grid.resolution
+        a2 = self.grid.resolution ** 2
         # the room prior's weight per cell (room_prior.py), as in the explorer's gain
-        wgt = None if weight is None else weight[win][rows, cols]
-        sb = np.zeros(0)
-        sw = np.zeros(0)
-        if self.surface_weights is not None:
-            srows, scols = np.nonzero(ok & self.grid.occupied()[win] & (self.surface[win] < 1.0))
-            sw = self.surface_weight(dist[srows, scols])
-            if weight is not None:
-                sw = sw * weight[win][srows, scols]
-            keep = sw > 0.0
-            sb, sw = bearing[srows, scols][keep], sw[keep]
+        wgt = None if weight is None else weight[r0:r0 + hh, c0:c0 + ww][rows, cols]
         out = []
         for th in headings:
             rel = (b - th + math.pi) % (2 * math.pi) - math.pi
             inside = np.abs(rel) <= 0.5 * self.hfov
             n = np.count_nonzero(inside) if wgt is None else wgt[inside].sum()
-            srel = (sb - th + math.pi) % (2 * math.pi) - math.pi
-            surf = float(sw[np.abs(srel) <= 0.5 * self.hfov].sum()) * res * SURFACE_DEPTH
-            out.append((float(n) * res * res, surf))
+            out.append(float(n) * a2)
         return out
 
     def _wedge(self, camera_pose: Pose, scan: Optional[Scan], lidar_pose: Optional[Pose],

@@ -40,7 +40,6 @@ from runtime.nav.rooms import looked_through, segment, wrong_rooms
 from runtime.nav.result import (END_CANCELLED, END_DECLARED, END_ERROR, END_GAVE_UP,
                                 END_STEP_BUDGET, END_TIME_BUDGET, EpisodeResult)
 from runtime.nav.target_memory import OCCLUDERS, TargetMemory
-from runtime.nav.view_height import SETBACK, view_weights
 from runtime.perception.object_sizes import typical_height
 from runtime.planning.grid_planner import GridPlanner
 from runtime.planning.primitives import execute as ideal_poses, path_to_primitives
@@ -168,10 +167,10 @@ class _Context:
                 turns.append((sgn * k * step, 1 if k * step <= math.radians(
                     ep.settings.nav.max_rotation_deg) else 2))
         cam = self.pose.compose(ep.camera_offset)
-        gains = ep.coverage.unlooked_split_by_heading(
+        gains = ep.coverage.unlooked_by_heading(
             cam, [cam.theta + a for a, _ in turns], ep.last_scan, ep.tracker.lidar_pose(),
             self.room_weight)
-        return [(a, g, n, sg) for (a, n), (g, sg) in zip(turns, gains)]
+        return [(a, g, n) for (a, n), g in zip(turns, gains)]
 
     def visit(self, label: str, outcome: str, xy: Tuple[float, float]) -> None:
         self.ep.visit(label, outcome, xy)
@@ -222,11 +221,8 @@ class NavEpisode:
         look = min(cam.max_range, cam.fy * height / MIN_BOX_PX)
         self.look_range = max(1.0, look)
         lidar = settings.hardware.lidar
-        surfaces = (view_weights(self.goal, settings, self.look_range)
-                    if nav.surface_looks else None)
         self.coverage = CameraCoverage(self.grid, hfov, self.look_range,
-                                       lidar_yaw=math.radians(lidar.mount_yaw_deg),
-                                       surface_weights=surfaces, setback=SETBACK)
+                                       lidar_yaw=math.radians(lidar.mount_yaw_deg))
         self.memory = TargetMemory(self.goal, hfov, vfov, cam.z, cam.max_range)
         g = self.symbolic.graph   # a map kept from earlier episodes: where the goal was
         self.recalled = self.memory.recall(

@@ -8,9 +8,7 @@ semantic (default): every reachable free cell (on a 3-cell lattice) is a candida
     the robot must drive (path_field, not Euclidean) and prior the co-occurrence of what
     the scene graph saw near the candidate with the goal (P(goal | label) x confidence,
     within PRIOR_RADIUS). Turning in place is a candidate too: the unlooked floor the
-    camera would cover at each other heading, per rotation, plus, for a goal that sits
-    high, the surfaces (counter fronts, shelves, walls) it would look at from where it can
-    frame the goal on them (coverage.py's surface layer). A candidate whose
+    camera would cover at each other heading, per rotation. A candidate whose
     prior-weighted gain is under MIN_GAIN is a leftover (a patch the room's earlier views
     missed): leftovers compete only once no larger view is left, so a room is not swept
     patch by patch before the next one is entered; a turn that uncovers less than MIN_GAIN
@@ -43,7 +41,6 @@ PRIOR_RADIUS = 2.0     # m
 MIN_GAIN = 3.0         # m^2 (prior-weighted): less is a leftover, visited last
 LEFTOVER_GAIN = 1.0    # m^2: less than this is not worth driving to at all
 MIN_TURN_GAIN = 0.5    # m^2 a turn in place must uncover
-MIN_SURFACE_GAIN = 0.25  # m^2 (0.5 m of front) of surface a turn must frame a high goal on
 LATTICE = 3            # candidate every 3rd cell
 DOOR_FRONTIER = 0.6    # m^2 (0.6 m of open frontier): a view out of a looked-through room
 OPEN_UNKNOWN_M = 0.3   # m: unknown this deep is a region beyond, not a LiDAR shadow
@@ -145,8 +142,7 @@ class Explorer:
                step: float = 0.10, turns: Sequence[Tuple[float, float, int]] = (),
                weight: Optional[np.ndarray] = None,
                done: Optional[np.ndarray] = None) -> Optional[ExploreGoal]:
-        """turns: (angle, unlooked m^2 the camera would see there, rotations needed[,
-        m^2 of surfaces it would frame a high goal on: coverage.py's surface layer]);
+        """turns: (angle, unlooked m^2 the camera would see there, rotations needed);
         weight: the room prior per cell (None: 1 everywhere); done: per cell, its room
         was looked through (rooms.py; None: no room is)."""
         if self.policy == "nearest":
@@ -200,19 +196,12 @@ class Explorer:
         if done is not None and has_main:
             rc = grid.world_to_cell(*robot_xy)
             here_done = grid.in_bounds(rc) and bool(done[rc])
-        for turn in turns:
-            angle, tg, n = turn[:3]
-            sg = float(turn[3]) if len(turn) > 3 else 0.0
+        for angle, tg, n in turns:
             if tg < MIN_TURN_GAIN or (has_main and (tg < MIN_GAIN or here_done)):
-                tg = 0.0   # a turn to a leftover waits like a drive to one
-            if sg < MIN_SURFACE_GAIN:
-                sg = 0.0
-            if tg + sg <= 0.0:
-                continue
-            tg += sg   # surfaces framed from here are no leftover: nearer, they never are
+                continue   # a turn to a leftover waits like a drive to one
             tu = tg / (float(n) + 1.0)   # the rotation(s), then one frame's worth
             alts.append({"turn_deg": round(math.degrees(angle)), "utility": round(tu, 3),
-                         "gain_m2": round(tg, 2), "surface_m2": round(sg, 2)})
+                         "gain_m2": round(tg, 2)})
             if best is None or tu > best.utility:
                 here = grid.world_to_cell(*robot_xy)
                 best = ExploreGoal(here, (float(robot_xy[0]), float(robot_xy[1])), tu, tg,
