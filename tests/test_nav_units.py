@@ -324,47 +324,6 @@ def test_a_large_goal_no_free_cell_comes_near_is_closed_in_on_and_declared_besid
     assert any(e["kind"] == "forget" for e in nav.events)
 
 
-def test_an_unsure_goal_the_robot_cannot_see_is_seen_again_before_declaring():
-    from runtime.nav import navigator as nv
-    from runtime.nav.exploration import Explorer
-    s = Settings()
-    g = _box_room_grid(s)
-    cam = s.robot.camera
-
-    def suitcase_nav(sigma):
-        mem = TargetMemory("suitcase", math.radians(62), math.radians(48), cam.z, 4.0)
-        for k in range(2):
-            mem.observe([_obs("suitcase", 1.6, 0.5, 0.33, score=0.9, sigma=sigma)], 1.0 + k)
-        nav = nv.Navigator(s, Explorer("semantic"),
-                           RelayPolicy("scored", "suitcase", _symbolic_with([], s), s), mem,
-                           math.radians(62))
-        nav.state = nv.APPROACH
-        return mem, nav
-    close = Pose(1.25, 0.5, 0.0)    # 0.35 m away, facing it: its top is out of view
-    # placed to within 0.1 m: declared from here, unseen, as before
-    mem, nav = suitcase_nav(0.05)
-    d = nav.decide(_Ctx(g, mem, close, stamp=5.0))
-    assert d.state == nv.DECLARE and "cannot be seen from here" in d.reason
-    # placed to within more: back to where the camera frames it first
-    mem, nav = suitcase_nav(0.3)
-    h = mem.best()
-    assert h.sigma > nv.RESEE_SIGMA
-    d = nav.decide(_Ctx(g, mem, close, stamp=5.0))
-    assert d.state == nv.APPROACH and "back to a view" in d.reason, d.reason
-    lo, hi = nav.view_ring(h)
-    gx, gy = d.goal_xy
-    assert lo - 0.05 <= math.hypot(gx - h.x, gy - h.y) <= hi + 0.05
-    # at the view, facing it: look; a fresh sighting ends the detour
-    at = Pose(gx, gy, math.atan2(h.y - gy, h.x - gx))
-    assert nav.decide(_Ctx(g, mem, at, stamp=6.0)).state == nv.FACE
-    mem.observe([_obs("suitcase", 1.6, 0.5, 0.33, score=0.9, sigma=0.3)], 7.0)
-    d = nav.decide(_Ctx(g, mem, at, stamp=7.0))
-    assert nav.resee[h.id] == 2 and d.state == nv.APPROACH and "back to" not in d.reason
-    # once seen again it is declared from close by, unseen, without a second detour
-    d = nav.decide(_Ctx(g, mem, close, stamp=8.0))
-    assert d.state == nv.DECLARE, d.reason
-
-
 def test_two_weak_sightings_do_not_ground_a_goal_but_a_clear_one_does():
     from runtime.nav import stop_rule
     cam = Settings().robot.camera

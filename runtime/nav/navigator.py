@@ -12,10 +12,7 @@ States (each decision names one and says why):
 
 Hysteresis: a relay or exploration goal is kept until it is reached, fails, loses most of
 its value, or a new candidate beats it by SWITCH_FACTOR; the approach is kept while the
-goal hypothesis lives. Before declaring a goal it cannot see from where it stands (too
-close, out of the field of view) whose estimate is looser than RESEE_SIGMA, the robot goes
-back to the view ring once to see it again. The navigator only decides; the episode
-executes and senses.
+goal hypothesis lives. The navigator only decides; the episode executes and senses.
 """
 from __future__ import annotations
 
@@ -50,9 +47,6 @@ RECHOOSE_EVERY = 4       # primitives between re-evaluations of an exploration g
 FACE_TOLERANCE = 0.30    # fraction of the horizontal fov off-axis that still counts faced
 VERIFY_FRAMES = 3        # frames at the goal before a miss counts against declaring
 SIGHTING_FRAMES = 6      # frames facing a single sighting before it is parked
-RESEE_SIGMA = 0.15       # m: an estimate less sure than this, which the robot cannot see
-                         # from where it would declare, is looked at again from the view
-                         # ring first (declared unseen above it: 43 right, 15 wrong)
 SURE_HITS, SURE_CONFIDENCE = 3, 0.9   # a goal this established may be declared unseen
 SEEN_FROM_M = 0.3        # this near the camera spot of the last sighting: at that view
 PARK_STEPS = 60          # primitives on one hypothesis without a new hit: park it
@@ -96,9 +90,6 @@ class Navigator:
         # hypotheses set aside until a new sighting: id -> hits when parked (a goal that
         # cannot be confirmed from where the robot can stand must not hold it forever)
         self.parked: Dict[int, int] = {}
-        # hypotheses looked at again before an unconfirmed declaration: id -> 1 while
-        # going back to the view ring and looking, 2 once done (once per hypothesis)
-        self.resee: Dict[int, int] = {}
         self.events: List[Dict[str, Any]] = []        # for the trace (the episode drains)
         self.unparked_all = False
         self._goal_mark: Tuple[int, int] = (-1, -1)   # (hypothesis id, hits) being pursued
@@ -319,48 +310,9 @@ class Navigator:
         return max(FACE_TOLERANCE * self.hfov,
                    0.5 * math.radians(self.nav.look_step_deg) + math.radians(1.0))
 
-    def _resee_decision(self, ctx: Any, h: Hypothesis) -> Optional[Decision]:
-        """Back to where the camera frames h, face it and look, before declaring a goal
-        placed only to within more than RESEE_SIGMA that the robot cannot see from where
-        it stands: a fresh sighting moves and tightens the estimate. None once done (then
-        the approach and the stop rule go on as before)."""
-        pose = ctx.pose
-        lo, hi = self.view_ring(h)
-        slack = 0.5 * self.nav.forward_step
-        d = math.hypot(h.x - pose.x, h.y - pose.y)
-        if _seen_in_last_frame(h, ctx):
-            self.resee[h.id] = 2
-            self.verify_frames = 0
-            return None
-        if lo - slack <= d <= hi + slack:
-            off = wrap_angle(math.atan2(h.y - pose.y, h.x - pose.x) - pose.theta)
-            if abs(off) > self._face_tolerance():
-                self.state = FACE
-                return Decision(FACE, "goal estimate sigma %.2f m: face it from %.2f m "
-                                "(%.0f deg) to see it again" % (h.sigma, d, math.degrees(off)),
-                                face_xy=h.xy, target=self.memory.goal)
-            again = self._look_again(h, SIGHTING_FRAMES, "seeing the goal again from %.2f m"
-                                     % d)
-            if again is not None:
-                return again
-            self.resee[h.id] = 2
-            return None
-        cell = ctx.cell_near(h.xy, hi, inner=lo)
-        if cell is None:
-            self.resee[h.id] = 2
-            return None
-        self.verify_frames = 0
-        return self._approach(ctx, h, cell, "goal estimate sigma %.2f m, cannot be seen from "
-                              "where it would be declared: back to a view %.1f-%.1f m from "
-                              "it" % (h.sigma, lo, hi))
-
     def _goal_decision(self, ctx: Any, h: Hypothesis) -> Optional[Decision]:
         if not stop_rule.grounded(h):
             return self._verify_decision(ctx, h)
-        if self.resee.get(h.id) == 1:
-            d = self._resee_decision(ctx, h)
-            if d is not None:
-                return d
         pose = ctx.pose
         sr = self.nav.success_radius
         r = stop_rule.approach_radius(sr, h, ctx.pose_sigma)
@@ -387,12 +339,6 @@ class Navigator:
                                 target=self.memory.goal)
             fresh = _seen_in_last_frame(h, ctx)
             visible = ctx.can_see(h)
-            if v.declare and not fresh and not visible.visible and \
-                    h.sigma > RESEE_SIGMA and h.id not in self.resee:
-                self.resee[h.id] = 1
-                d = self._resee_decision(ctx, h)
-                if d is not None:
-                    return d
             if v.declare and (fresh or not visible.visible):
                 self.state = DECLARE
                 self.verify_frames = 0
