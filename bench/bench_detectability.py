@@ -45,6 +45,11 @@ from runtime.types import Pose  # noqa: E402
 HEADINGS = 8
 
 
+def _poses_at(x: float, y: float) -> List[Pose]:
+    """The HEADINGS camera headings every lattice or trajectory position is tried at."""
+    return [Pose(x, y, -math.pi + k * 2 * math.pi / HEADINGS) for k in range(HEADINGS)]
+
+
 def best_views(world: SimWorld, gt, spacing: float) -> Dict[str, Tuple[float, float]]:
     """label -> (best quality from anywhere, best quality within 2 m of an instance)."""
     det = world.detector
@@ -54,8 +59,7 @@ def best_views(world: SimWorld, gt, spacing: float) -> Dict[str, Tuple[float, fl
     out: Dict[str, List[float]] = defaultdict(lambda: [0.0, 0.0])
     for r, c in zip(rows[keep].tolist(), cols[keep].tolist()):
         x, y = float(gt.xs[r, c]), float(gt.ys[r, c])
-        for k in range(HEADINGS):
-            pose = Pose(x, y, -math.pi + k * 2 * math.pi / HEADINGS)
+        for pose in _poses_at(x, y):
             for i, _box, _vis, q in det.candidates(pose):
                 o = det.objects[i]
                 b = out[o.label]
@@ -67,17 +71,14 @@ def best_views(world: SimWorld, gt, spacing: float) -> Dict[str, Tuple[float, fl
 
 def _sees(world: SimWorld, label: str, x: float, y: float) -> bool:
     det = world.detector
-    for k in range(HEADINGS):
-        pose = Pose(x, y, -math.pi + k * 2 * math.pi / HEADINGS)
-        if any(det.objects[i].label == label for i, _b, _v, _q in det.candidates(pose)):
-            return True
-    return False
+    return any(det.objects[i].label == label
+               for pose in _poses_at(x, y) for i, _b, _v, _q in det.candidates(pose))
 
 
-def passed_vantage(world: SimWorld, rec: dict) -> int:
-    """Positions (every third of the record's trajectory) from which the camera, at some
-    heading, could box an instance of the record's target."""
-    return sum(_sees(world, rec["target"], float(x), float(y))
+def passed_vantage(world: SimWorld, rec: dict) -> bool:
+    """Did a position (every third of the record's trajectory) let the camera, at some
+    heading, box an instance of the record's target?"""
+    return any(_sees(world, rec["target"], float(x), float(y))
                for x, y in rec["trajectory"][::3])
 
 
@@ -149,12 +150,11 @@ def main(argv=None) -> int:
                      _pct(sub, "success"), _pct(sub, "spl")))
             if a.vantage:
                 failed = [r for r in sub if not r["success"]]
-                passed = [r["episode_id"] for r in failed
-                          if passed_vantage(worlds[r["seed"]], r) > 0]
+                never = sorted(r["episode_id"] for r in failed
+                               if not passed_vantage(worlds[r["seed"]], r))
                 print("  %d failures on detectable episodes; %d passed a vantage point, "
-                      "%d never did: %s" % (len(failed), len(passed), len(failed) - len(passed),
-                                            ", ".join(sorted(r["episode_id"] for r in failed
-                                                             if r["episode_id"] not in passed))))
+                      "%d never did: %s" % (len(failed), len(failed) - len(never), len(never),
+                                            ", ".join(never)))
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"split": a.split, "episodes": n, "detectable": det_any, "rows": rows},
