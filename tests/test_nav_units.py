@@ -348,11 +348,11 @@ def test_a_look_alike_read_as_something_else_is_not_grounded_as_the_goal():
     m = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
     # a suitcase boxed as a backpack in one frame, as a suitcase in the next two
     m.observe([_obs("backpack", 2.0, 0.0, 0.22)], 1.0)
-    m.observe([_obs("suitcase", 2.1, 0.05, 0.33)], 2.0)
+    fused = m.observe([_obs("suitcase", 2.1, 0.05, 0.33)], 2.0)
     h = m.best()
-    assert h.rivals == 1 and m.rivaled == [h.id] and h.confidence < 0.5
-    m.observe([_obs("suitcase", 2.0, 0.0, 0.33)], 3.0)
-    assert m.best() is None and m.dropped == [h] and m.rivaled == [h.id]
+    assert h.rivals == 1 and fused == ([], [h.id]) and h.confidence < 0.5
+    fused = m.observe([_obs("suitcase", 2.0, 0.0, 0.33)], 3.0)
+    assert m.best() is None and m.dropped == [h] and fused.rivaled == [h.id]
     # the label showing up there again revives it with its readings: a second look-alike
     # box does not ground it as a fresh hypothesis's two sightings would
     m.observe([_obs("backpack", 2.05, 0.0, 0.22)], 4.0)

@@ -380,10 +380,9 @@ class NavEpisode:
         t = time.perf_counter()
         cam = pose.compose(self.camera_offset)
         obs = [o for o in seen.observations if o.label in self.symbolic.vocab]
-        hit = self.memory.observe(obs, frame.stamp, (cam.x, cam.y))
+        hit, rivaled = self.memory.observe(obs, frame.stamp, (cam.x, cam.y))
         missed = self.memory.missed(cam, scan, lidar_pose, hit, frame.stamp,
                                     self.occluders())
-        rivaled = self.memory.rivaled
         if hit or missed or rivaled:
             self._event("goal_memory", hit=hit, missed=missed, rivaled=rivaled,
                         hypotheses=[h.to_dict() for h in self.memory.hypotheses])

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Iterable, List, Optional, Sequence, Set, Tuple
+from typing import Any, Iterable, List, NamedTuple, Optional, Sequence, Set, Tuple
 
 import numpy as np
 
@@ -109,6 +109,11 @@ class Hypothesis:
                 "rivals": self.rivals}
 
 
+class Fused(NamedTuple):
+    hit: List[int]        # hypotheses the frame's goal boxes hit
+    rivaled: List[int]    # hypotheses at whose spot it boxed a look-alike instead
+
+
 @dataclass
 class VisibilityCheck:
     visible: bool
@@ -130,7 +135,6 @@ class TargetMemory:
         self.goal_height = typical_height(goal)[0]
         self.goal_extent = _extent(goal)
         self.dropped: List[Hypothesis] = []
-        self.rivaled: List[int] = []     # hypotheses the last frame read as a look-alike
         self._read_as_other: Set[int] = set()   # dropped on look-alike readings
         self._next = 1
 
@@ -163,8 +167,9 @@ class TargetMemory:
         return out
 
     def observe(self, observations: Iterable[ObjectObservation], stamp: float,
-                camera_xy: Optional[Tuple[float, float]] = None) -> List[int]:
-        """Fuse the goal's sightings; returns the ids of the hypotheses they hit.
+                camera_xy: Optional[Tuple[float, float]] = None) -> "Fused":
+        """Fuse the goal's sightings and the frame's look-alike readings; returns the ids
+        of the hypotheses they hit and of those read as a look-alike.
         camera_xy: where the camera stood (a view known to show the goal)."""
         observations = list(observations)
         hit: List[int] = []
@@ -205,8 +210,7 @@ class TargetMemory:
                 best.seen_from = (float(camera_xy[0]), float(camera_xy[1]))
             if best.id not in hit:
                 hit.append(best.id)
-        self.rivaled = self._rival_readings(observations, hit)
-        return hit
+        return Fused(hit, self._rival_readings(observations, hit))
 
     def _nearest(self, hyps: Sequence[Hypothesis], x: float, y: float, sig: float
                  ) -> Optional[Hypothesis]:
