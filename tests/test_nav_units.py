@@ -447,3 +447,27 @@ def test_a_turn_to_a_leftover_waits_while_a_larger_view_exists():
     assert ex.choose(g, looked, dist, (0.0, 0.0), turns=turns).kind == "view"
     looked[r0:r1, c0:c1] = 2.0          # nothing large left: the turn is taken
     assert ex.choose(g, looked, dist, (0.0, 0.0), turns=turns).kind == "turn"
+
+
+def test_a_camera_pitched_up_sees_a_high_goal_from_nearer():
+    # robot.camera.pitch_deg (positive looks down) moves the usable vertical view: a wall
+    # clock at 1.2 m, 2.5 m away, is above a level camera's view, inside one pitched up
+    # 10 deg, and the view ring from which to confirm it comes nearer
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import Explorer
+    s = Settings()
+    cam = s.robot.camera
+    views = {}
+    for pitch_deg in (0.0, -10.0):
+        m = TargetMemory("clock", math.radians(62), math.radians(48), cam.z, 4.0,
+                         pitch=math.radians(pitch_deg))
+        m.observe([_obs("clock", 2.5, 0.0, 1.2)], 1.0)
+        h = m.best()
+        seen = m.visibility(h, Pose(0.0, 0.0, 0.0), None, None)
+        nav = nv.Navigator(s, Explorer("semantic"),
+                           RelayPolicy("scored", "clock", _symbolic_with([], s), s),
+                           m, math.radians(62))
+        views[pitch_deg] = (seen, nav.view_ring(h)[0])
+    assert not views[0.0][0].visible and "vertical" in views[0.0][0].reason
+    assert views[-10.0][0].visible
+    assert views[-10.0][1] < 2.5 < views[0.0][1]

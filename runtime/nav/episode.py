@@ -223,7 +223,8 @@ class NavEpisode:
         lidar = settings.hardware.lidar
         self.coverage = CameraCoverage(self.grid, hfov, self.look_range,
                                        lidar_yaw=math.radians(lidar.mount_yaw_deg))
-        self.memory = TargetMemory(self.goal, hfov, vfov, cam.z, cam.max_range)
+        self.memory = TargetMemory(self.goal, hfov, vfov, cam.z, cam.max_range,
+                                   pitch=math.radians(cam.pitch_deg))
         g = self.symbolic.graph   # a map kept from earlier episodes: where the goal was
         self.recalled = self.memory.recall(
             (n.position, math.sqrt(max(n.variance, 0.0)),

@@ -228,8 +228,15 @@ class Navigator:
         usable vertical field of view, and far enough that the top of its support does not
         hide it (target_memory's visibility rules), up to VIEW_BAND farther."""
         m = self.memory
-        up = math.tan(0.4 * m.vfov)
-        lo = max(0.6, (h.z - m.camera_z) / max(up, 1e-6))
+        # elevation limits of the usable view (a camera pitched down by p sees up to
+        # 0.4 vfov - p above the horizon and down to 0.4 vfov + p below it)
+        up, down = 0.4 * m.vfov - m.pitch, 0.4 * m.vfov + m.pitch
+        dz = h.z - m.camera_z
+        lo = 0.6
+        if dz > 0.0:
+            lo = max(lo, dz / math.tan(up)) if up > 0.0 else m.look_range
+        elif dz < 0.0:
+            lo = max(lo, -dz / math.tan(down)) if down > 0.0 else m.look_range
         if m.elevated(h):   # (+ the camera's offset ahead of the robot's centre)
             lo = max(lo, ELEVATED_MIN_RANGE + 0.15)
         lo = min(lo, 0.8 * m.look_range)

@@ -123,11 +123,12 @@ class VisibilityCheck:
 class TargetMemory:
     def __init__(self, goal: str, hfov: float, vfov: float, camera_z: float,
                  look_range: float, merge_radius: float = 0.6,
-                 drop_below: float = 0.08) -> None:
+                 drop_below: float = 0.08, pitch: float = 0.0) -> None:
         self.goal = goal
         self.hfov = float(hfov)
         self.vfov = float(vfov)
         self.camera_z = float(camera_z)
+        self.pitch = float(pitch)   # rad, positive looks down (robot.camera.pitch_deg)
         self.look_range = float(look_range)
         self.merge_radius = float(merge_radius)
         self.drop_below = float(drop_below)
@@ -271,7 +272,7 @@ class TargetMemory:
         rel = (rel + math.pi) % (2 * math.pi) - math.pi
         if abs(rel) > 0.4 * self.hfov:  # the edges of the image truncate boxes
             return VisibilityCheck(False, "outside the horizontal field of view")
-        if abs(math.atan2(h.z - self.camera_z, d)) > 0.4 * self.vfov:
+        if abs(math.atan2(h.z - self.camera_z, d) + self.pitch) > 0.4 * self.vfov:
             return VisibilityCheck(False, "outside the vertical field of view")
         if self.elevated(h) and d < ELEVATED_MIN_RANGE:
             return VisibilityCheck(False, "on a support, hidden by its top from this close")
