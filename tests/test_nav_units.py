@@ -471,3 +471,24 @@ def test_a_camera_pitched_up_sees_a_high_goal_from_nearer():
     assert not views[0.0][0].visible and "vertical" in views[0.0][0].reason
     assert views[-10.0][0].visible
     assert views[-10.0][1] < 2.5 < views[0.0][1]
+
+
+def test_a_goal_grounded_before_the_map_has_free_floor_does_not_end_the_episode():
+    # the first frames ground a tv 3 m away while the map is one scan deep (no cell is
+    # free yet, so no approach cell and nothing to explore): the survey goes on, the
+    # episode does not give up at 0 primitives
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import Explorer
+    s = Settings()
+    g = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
+    cam = s.robot.camera
+    mem = TargetMemory("tv", math.radians(62), math.radians(48), cam.z, 4.0)
+    nav = nv.Navigator(s, Explorer("semantic"),
+                       RelayPolicy("scored", "tv", _symbolic_with([], s), s),
+                       mem, math.radians(62))
+    mem.observe([_obs("tv", 3.0, -1.0, 0.5, score=0.8)], 0.2)
+    assert nav.decide(_Ctx(g, mem, Pose(0.0, 0.0, -0.3), stamp=0.2)).state == nv.FACE
+    mem.observe([_obs("tv", 3.0, -1.0, 0.5, score=0.8)], 0.6)
+    d = nav.decide(_Ctx(g, mem, Pose(0.0, 0.0, -0.3), stamp=0.6))
+    assert d.state == nv.LOOK_AROUND and d.rotate
+    assert mem.best() is not None    # the sighting stays for when the map has grown

@@ -444,6 +444,14 @@ class Navigator:
                 d = self._goal_decision(ctx, h)
                 if d is not None:
                     return d
+        if new is None and self.look_left > 0:
+            # a survey cut short by a sighting that came to nothing (in the first frames
+            # the map is one scan deep: no cell is free yet, so nothing to approach or
+            # explore): finish it before the map is judged explored
+            self.state = LOOK_AROUND
+            self.look_left -= 1
+            return Decision(LOOK_AROUND, "survey (resumed): %d view(s) left" % self.look_left,
+                            rotate=math.radians(self.nav.look_step_deg))
         if new is None:
             self.state = GIVE_UP
             return Decision(GIVE_UP, "nothing left to explore: no reachable %s"
