@@ -95,6 +95,13 @@ class Navigator:
         self._goal_mark: Tuple[int, int] = (-1, -1)   # (hypothesis id, hits) being pursued
         self._goal_mark_steps = 0
 
+    def _survey_step(self, what: str) -> Decision:
+        """One more look step of the survey in progress."""
+        self.state = LOOK_AROUND
+        self.look_left -= 1
+        return Decision(LOOK_AROUND, "%s: %d view(s) left" % (what, self.look_left),
+                        rotate=math.radians(self.nav.look_step_deg))
+
     def _look_count(self) -> int:
         step = self.nav.look_step_deg
         return max(0, int(round(360.0 / step)) - 1)
@@ -182,9 +189,7 @@ class Navigator:
                 return d
         self.verify_frames = 0
         if self.state == LOOK_AROUND and self.look_left > 0:
-            self.look_left -= 1
-            return Decision(LOOK_AROUND, "survey: %d view(s) left" % self.look_left,
-                            rotate=math.radians(self.nav.look_step_deg))
+            return self._survey_step("survey")
         # a relay in progress (hysteresis: kept until reached or failed)
         if self.relay is not None:
             r = self.relay
@@ -228,9 +233,7 @@ class Navigator:
         usable vertical field of view, and far enough that the top of its support does not
         hide it (target_memory's visibility rules), up to VIEW_BAND farther."""
         m = self.memory
-        # elevation limits of the usable view (a camera pitched down by p sees up to
-        # 0.4 vfov - p above the horizon and down to 0.4 vfov + p below it)
-        up, down = 0.4 * m.vfov - m.pitch, 0.4 * m.vfov + m.pitch
+        up, down = m.elevation_limits()
         dz = h.z - m.camera_z
         lo = 0.6
         if dz > 0.0:
@@ -448,10 +451,7 @@ class Navigator:
             # a survey cut short by a sighting that came to nothing (in the first frames
             # the map is one scan deep: no cell is free yet, so nothing to approach or
             # explore): finish it before the map is judged explored
-            self.state = LOOK_AROUND
-            self.look_left -= 1
-            return Decision(LOOK_AROUND, "survey (resumed): %d view(s) left" % self.look_left,
-                            rotate=math.radians(self.nav.look_step_deg))
+            return self._survey_step("survey (resumed)")
         if new is None:
             self.state = GIVE_UP
             return Decision(GIVE_UP, "nothing left to explore: no reachable %s"

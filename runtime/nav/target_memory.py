@@ -139,6 +139,12 @@ class TargetMemory:
         self._read_as_other: Set[int] = set()   # dropped on look-alike readings
         self._next = 1
 
+    def elevation_limits(self) -> Tuple[float, float]:
+        """(up, down), rad: how far above and below the horizon the usable view reaches
+        (the image's top and bottom rows cut boxes off; a camera pitched down by p sees
+        0.4 vfov - p above the horizon and 0.4 vfov + p below it)."""
+        return 0.4 * self.vfov - self.pitch, 0.4 * self.vfov + self.pitch
+
     def elevated(self, h: Hypothesis) -> bool:
         """Does h stand on furniture (its bottom, from the label's typical height, is above
         the floor)? A toilet's or a chair's centre is high, its bottom is not."""
@@ -168,7 +174,7 @@ class TargetMemory:
         return out
 
     def observe(self, observations: Iterable[ObjectObservation], stamp: float,
-                camera_xy: Optional[Tuple[float, float]] = None) -> "Fused":
+                camera_xy: Optional[Tuple[float, float]] = None) -> Fused:
         """Fuse the goal's sightings and the frame's look-alike readings; returns the ids
         of the hypotheses they hit and of those read as a look-alike.
         camera_xy: where the camera stood (a view known to show the goal)."""
@@ -272,7 +278,8 @@ class TargetMemory:
         rel = (rel + math.pi) % (2 * math.pi) - math.pi
         if abs(rel) > 0.4 * self.hfov:  # the edges of the image truncate boxes
             return VisibilityCheck(False, "outside the horizontal field of view")
-        if abs(math.atan2(h.z - self.camera_z, d) + self.pitch) > 0.4 * self.vfov:
+        up, down = self.elevation_limits()
+        if not -down <= math.atan2(h.z - self.camera_z, d) <= up:
             return VisibilityCheck(False, "outside the vertical field of view")
         if self.elevated(h) and d < ELEVATED_MIN_RANGE:
             return VisibilityCheck(False, "on a support, hidden by its top from this close")
