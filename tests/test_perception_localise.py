@@ -925,3 +925,29 @@ def test_a_couch_boxed_only_in_part_is_fitted_with_its_face_past_the_box():
     det = Detection("couch", 0.9, box_of(s, front), 57)
     err, sigma = couch_error(s, det, foot, cx, cy)
     assert err < 0.15 and err < sigma
+
+
+def test_a_box_whose_range_would_put_its_bottom_under_the_floor_is_not_placed():
+    """A tv hypothesis in a held-out episode sat 0.75 m below the floor: a small low box
+    labelled tv, ranged by the tv's height prior to where the box's bottom ray runs under
+    the floor. Every visible point of an object is above the floor, so its near face is no
+    farther than where the bottom ray meets the floor: such a range is not reported, and
+    a box whose range keeps its bottom above the floor is."""
+    s = settings()
+    c = s.robot.camera
+    loc = Localiser(s)
+    # things 0.1 m and 0.2 m tall, 0.5 m and 0.8 m away, boxed as a tv: the tv's height
+    # prior ranged them to 2.8 m (centre 0.26 m under the floor) and 2.3 m
+    for dist, height in ((0.5, 0.1), (0.8, 0.2)):
+        low = face((c.x + dist, 0.0), 0.5, 0.0, height, math.pi)
+        det = Detection("tv", 0.7, box_of(s, low), 62)
+        assert prior("tv").height / (height / dist) > 2.0 * dist
+        assert loc.localise(det, None, Pose()) is None
+    # a backpack on the floor whose box fits its size is placed, above the floor
+    bag = on_axis_object(s, 1.2, width=0.32, z1=0.45)
+    obs = loc.localise(Detection("backpack", 0.7, box_of(s, bag), 24), None, Pose())
+    assert obs is not None and obs.position[2] > 0.0
+    # a real tv on a stand, its bottom below the camera, is placed as before
+    tv = face((c.x + 2.0, 0.0), 0.9, 0.05, 0.6, math.pi)
+    obs = loc.localise(Detection("tv", 0.9, box_of(s, tv), 62), None, Pose())
+    assert obs is not None and obs.position[0] == pytest.approx(2.05 + half("tv"), abs=0.25)

@@ -62,7 +62,9 @@ edge), the size prior's spread, the half depth's spread, the bearing's lateral e
 (sigma_bearing_deg, growing by sigma_bearing_edge_deg at the image edge), and for a sliver
 (a box narrower than the object's longest side with one side cut or hidden) where along
 the unseen part the centre may lie. An estimate less sure than perception.max_sigma is
-not reported.
+not reported, and neither is one that would put the box's bottom under the floor (its
+near face farther than where the bottom ray meets the floor: what was ranged lies behind
+the object, or the box is something smaller than its label).
 """
 from __future__ import annotations
 
@@ -95,6 +97,7 @@ _IN_FRONT_M = 0.4             # a return this far before a box's near face may h
 _BELOW_PX = 3.0               # a box whose top is this far below another's bottom: not its support
 _FLOOR_MATCH_M = 0.3          # ... when its floor line is within this of the support's range
 _PARTIAL_SD = 2.5             # a partial LiDAR group within this many camera sigmas: the object's
+_FLOOR_BOUND_SD = 3.0         # box-edge sigmas the floor bound allows
 _PAST_CUT = math.radians(15.0)  # a legged thing's posts are sought this far past a cut edge
 
 
@@ -181,6 +184,13 @@ class Localiser:
             log.debug("localise %s: %.2f m is beyond camera.max_range %.2f m",
                       detection.label, rng, cam.max_range)
             return None
+        floor_max = self._floor_bound(box, pr)
+        if rng > floor_max:
+            # what was ranged lies behind the object (a wall past it): placed there, the
+            # object would be partly under the floor
+            log.debug("localise %s: %.2f m puts the box bottom below the floor (at most "
+                      "%.2f m)", detection.label, rng, floor_max)
+            return None
 
         px = cam.x + rng * math.cos(bearing)
         py = cam.y + rng * math.sin(bearing)
@@ -240,6 +250,18 @@ class Localiser:
             out.append(_Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd),
                                  "box"))
         return out
+
+    def _floor_bound(self, box: "_Box", pr: Prior) -> float:
+        """The farthest the centre can be: every visible point of the object is above the
+        floor, so the one on the box's bottom ray is no farther than where that ray meets
+        the floor (a bottom cut by the image or hidden by something in front only lies
+        higher than the object's own, which tightens it), and the centre is at most half
+        the footprint's diagonal from it. Infinite for a bottom at or above the horizon;
+        the box edge's noise is allowed for."""
+        s = box.slope_bot + _FLOOR_BOUND_SD * box.dslope_bot
+        if s >= -1e-4:
+            return math.inf
+        return self.camera.z / -s + 0.5 * pr.width_max
 
     def _clear_in_front(self, scan: Optional[Scan], box: "_Box", bearing: float, pr: Prior,
                         cam_only: List[_Estimate]) -> bool:
