@@ -228,16 +228,8 @@ class _Ctx:
         self.occluders = list(occluders)
 
     def cell_near(self, xy, radius, inner=0.0):
-        g = self.grid
-        best = None
-        for r in range(g.shape[0]):
-            for c in range(g.shape[1]):
-                x, y = g.cell_to_world(r, c)
-                d = math.hypot(x - xy[0], y - xy[1])
-                if inner <= d <= radius and g.free()[r, c] and np.isfinite(self.dist[r, c]):
-                    if best is None or self.dist[r, c] < best[0]:
-                        best = (self.dist[r, c], (r, c))
-        return None if best is None else best[1]
+        from runtime.nav.path_field import cell_near
+        return cell_near(self.grid, self.dist, xy, radius, inner)
 
     def can_see(self, h):
         return self.memory.visibility(h, self.pose, None, None, self.occluders)
@@ -492,3 +484,4 @@ def test_a_goal_grounded_before_the_map_has_free_floor_does_not_end_the_episode(
     d = nav.decide(_Ctx(g, mem, Pose(0.0, 0.0, -0.3), stamp=0.6))
     assert d.state == nv.LOOK_AROUND and d.rotate
     assert mem.best() is not None    # the sighting stays for when the map has grown
+

@@ -30,7 +30,7 @@ from runtime.memory.evidence import view_for_frame
 from runtime.nav import navigator as nv
 from runtime.nav.coverage import CameraCoverage, hfov_of
 from runtime.nav.exploration import Explorer
-from runtime.nav.path_field import path_distance
+from runtime.nav.path_field import cell_near, path_distance
 from runtime.nav.pose_tracker import PoseTracker
 from runtime.nav.recovery import Recovery
 from runtime.nav.relaxed_grid import RelaxedGrid
@@ -67,7 +67,6 @@ def warm_up() -> None:
     _WARM = True
 
 
-CENTRE_WEIGHT = 1.0      # m of path worth one m closer to the goal's centre
 class _Context:
     """What the navigator reads for one decision (built once per step)."""
 
@@ -124,26 +123,7 @@ class _Context:
                   inner: float = 0.0) -> Optional[Tuple[int, int]]:
         """The reachable cell within radius of xy (and at least `inner` from it) that is
         nearest the robot by path."""
-        g = self.grid
-        r, c = g.world_to_cell(*xy)
-        k = int(math.ceil(radius / g.resolution))
-        h, w = g.shape
-        r0, r1, c0, c1 = max(0, r - k), min(h, r + k + 1), max(0, c - k), min(w, c + k + 1)
-        if r0 >= r1 or c0 >= c1:
-            return None
-        rr, cc = np.mgrid[r0:r1, c0:c1]
-        cx = g.origin[0] + (cc + 0.5) * g.resolution
-        cy = g.origin[1] + (rr + 0.5) * g.resolution
-        d2 = (cx - xy[0]) ** 2 + (cy - xy[1]) ** 2
-        inside = (d2 <= radius * radius) & (d2 >= inner * inner)
-        # path cost plus the distance left to the centre: a cell deeper inside the radius
-        # is worth a little more driving (the estimate and the pose are uncertain)
-        d = np.where(inside & g.free()[r0:r1, c0:c1],
-                     self.dist[r0:r1, c0:c1] + CENTRE_WEIGHT * np.sqrt(d2), np.inf)
-        if not np.isfinite(d).any():
-            return None
-        i = int(np.argmin(d))
-        return (int(rr.flat[i]), int(cc.flat[i]))
+        return cell_near(self.grid, self.dist, xy, radius, inner)
 
     def prior_at(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         return self.ep.prior_at(xs, ys)

@@ -8,13 +8,16 @@ finite distance means D* Lite finds a path of that cost.
 """
 from __future__ import annotations
 
-from typing import Tuple
+import math
+from typing import Any, Optional, Tuple
 
 import numpy as np
 from numba import njit
 
 from runtime.planning import heap
 from runtime.planning.graph_rules import STEP, offsets, padded
+
+CENTRE_WEIGHT = 1.0      # m of path worth one m closer to the goal's centre
 
 
 @njit(cache=True, _nrt=False)
@@ -58,3 +61,28 @@ def path_distance(cost: np.ndarray, start: Tuple[int, int], resolution: float) -
     _dijkstra(cp, offsets(wp), STEP, (start[0] + 1) * wp + start[1] + 1, dist, items, pos,
               k1, k2, size)
     return dist.reshape(h + 2, wp)[1:-1, 1:-1] * float(resolution)
+
+
+def cell_near(grid: Any, dist: np.ndarray, xy: Tuple[float, float], radius: float,
+              inner: float = 0.0) -> Optional[Tuple[int, int]]:
+    """The free, reachable cell of `grid` within radius of xy (and at least `inner` from
+    it) that is nearest the robot by path (`dist`, path_distance's field), or None."""
+    r, c = grid.world_to_cell(*xy)
+    k = int(math.ceil(radius / grid.resolution))
+    h, w = grid.shape
+    r0, r1, c0, c1 = max(0, r - k), min(h, r + k + 1), max(0, c - k), min(w, c + k + 1)
+    if r0 >= r1 or c0 >= c1:
+        return None
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    cx = grid.origin[0] + (cc + 0.5) * grid.resolution
+    cy = grid.origin[1] + (rr + 0.5) * grid.resolution
+    d2 = (cx - xy[0]) ** 2 + (cy - xy[1]) ** 2
+    inside = (d2 <= radius * radius) & (d2 >= inner * inner)
+    # path cost plus the distance left to the centre: a cell deeper inside the radius
+    # is worth a little more driving (the estimate and the pose are uncertain)
+    d = np.where(inside & grid.free()[r0:r1, c0:c1],
+                 dist[r0:r1, c0:c1] + CENTRE_WEIGHT * np.sqrt(d2), np.inf)
+    if not np.isfinite(d).any():
+        return None
+    i = int(np.argmin(d))
+    return (int(rr.flat[i]), int(cc.flat[i]))
