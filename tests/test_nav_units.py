@@ -485,3 +485,42 @@ def test_a_goal_grounded_before_the_map_has_free_floor_does_not_end_the_episode(
     assert d.state == nv.LOOK_AROUND and d.rotate
     assert mem.best() is not None    # the sighting stays for when the map has grown
 
+
+def test_a_survey_cut_short_by_a_sighting_that_comes_to_nothing_is_resumed_there():
+    # one sighting in the second view of the start survey: the robot turns to it and looks
+    # again; not seen again, it is parked, and the robot finishes the survey from where
+    # it stands (the views it skipped were never looked at) before it explores
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import Explorer
+    s = Settings()
+    g = _box_room_grid(s)
+    cam = s.robot.camera
+    mem = TargetMemory("backpack", math.radians(62), math.radians(48), cam.z, 4.0)
+    nav = nv.Navigator(s, Explorer("semantic"),
+                       RelayPolicy("scored", "backpack", _symbolic_with([], s), s),
+                       mem, math.radians(62))
+    at = Pose(0.0, 0.0, 0.0)
+    assert nav.decide(_Ctx(g, mem, at, stamp=0.2)).state == nv.LOOK_AROUND
+    left = nav.look_left
+    at = Pose(0.0, 0.0, math.pi / 2)
+    mem.observe([_obs("backpack", 1.0, -0.6, 0.2, score=0.7)], 0.6)   # 121 deg off-axis
+    d = nav.decide(_Ctx(g, mem, at, stamp=0.6))
+    assert d.state == nv.FACE and "turn to face" in d.reason
+    at = Pose(0.0, 0.0, math.atan2(-0.6, 1.0))
+    states = [nav.decide(_Ctx(g, mem, at, stamp=1.0 + k)) for k in range(nv.SIGHTING_FRAMES + 1)]
+    assert [d.state for d in states[:-1]] == [nv.FACE] * nv.SIGHTING_FRAMES
+    assert mem.best().id in nav.parked
+    assert states[-1].state == nv.LOOK_AROUND and "resumed" in states[-1].reason
+    assert nav.look_left == left - 1
+    # the rest of the survey, then exploration
+    rest = [nav.decide(_Ctx(g, mem, at, stamp=10.0 + k)).state for k in range(left)]
+    assert rest[:left - 1] == [nv.LOOK_AROUND] * (left - 1) and rest[-1] != nv.LOOK_AROUND
+    # a survey is not resumed once the robot has driven off (the views would be others)
+    nav = nv.Navigator(s, Explorer("semantic"),
+                       RelayPolicy("scored", "backpack", _symbolic_with([], s), s),
+                       TargetMemory("backpack", math.radians(62), math.radians(48),
+                                    cam.z, 4.0), math.radians(62))
+    nav.decide(_Ctx(g, nav.memory, Pose(0.0, 0.0, 0.0), stamp=0.2))
+    nav.state = nv.APPROACH
+    assert nav.decide(_Ctx(g, nav.memory, Pose(1.0, 0.5, 0.0), stamp=0.4)).state \
+        != nv.LOOK_AROUND

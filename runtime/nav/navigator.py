@@ -26,7 +26,7 @@ from runtime.nav import stop_rule
 from runtime.nav.exploration import ExploreGoal
 from runtime.nav.relay_policy import RelayChoice
 from runtime.nav.target_memory import ELEVATED_MIN_RANGE, Hypothesis
-from runtime.types import wrap_angle
+from runtime.types import Pose, wrap_angle
 
 LOOK_AROUND = "look_around"
 APPROACH = "approach"
@@ -49,6 +49,7 @@ VERIFY_FRAMES = 3        # frames at the goal before a miss counts against decla
 SIGHTING_FRAMES = 6      # frames facing a single sighting before it is parked
 SURE_HITS, SURE_CONFIDENCE = 3, 0.9   # a goal this established may be declared unseen
 SEEN_FROM_M = 0.3        # this near the camera spot of the last sighting: at that view
+SURVEY_SPOT_M = 0.3      # this near where a survey was cut short: resume it there
 PARK_STEPS = 60          # primitives on one hypothesis without a new hit: park it
 RECALL_PARK_STEPS = 150  # ... one only recalled (a goal remembered across the apartment)
 VIEW_BAND = 1.0          # m: the view ring of an ungrounded goal is [lo, lo + VIEW_BAND]
@@ -79,6 +80,7 @@ class Navigator:
         self.hfov = hfov
         self.state = LOOK_AROUND
         self.look_left = self._look_count()
+        self.survey_xy: Optional[Tuple[float, float]] = None   # where the survey stands
         self.explore_goal: Optional[ExploreGoal] = None
         self.explore_value0 = 0.0
         self.relay: Optional[RelayChoice] = None
@@ -95,8 +97,10 @@ class Navigator:
         self._goal_mark: Tuple[int, int] = (-1, -1)   # (hypothesis id, hits) being pursued
         self._goal_mark_steps = 0
 
-    def _survey_step(self, what: str) -> Decision:
+    def _survey_step(self, what: str, pose: Pose) -> Decision:
         """One more look step of the survey in progress."""
+        if self.survey_xy is None:
+            self.survey_xy = (pose.x, pose.y)
         self.state = LOOK_AROUND
         self.look_left -= 1
         return Decision(LOOK_AROUND, "%s: %d view(s) left" % (what, self.look_left),
@@ -109,6 +113,12 @@ class Navigator:
     def start_look_around(self) -> None:
         self.state = LOOK_AROUND
         self.look_left = self._look_count()
+        self.survey_xy = None
+
+    def _at_survey_spot(self, pose: Pose) -> bool:
+        """Still where a survey cut short stood (it turned to face a sighting there)."""
+        return self.survey_xy is not None and math.hypot(
+            self.survey_xy[0] - pose.x, self.survey_xy[1] - pose.y) <= SURVEY_SPOT_M
 
     def start_recover(self) -> None:
         self.state = RECOVER
@@ -189,7 +199,10 @@ class Navigator:
                 return d
         self.verify_frames = 0
         if self.state == LOOK_AROUND and self.look_left > 0:
-            return self._survey_step("survey")
+            return self._survey_step("survey", pose)
+        if self.look_left > 0 and self._at_survey_spot(pose):
+            # a sighting cut the survey short and came to nothing from where it stood
+            return self._survey_step("survey (resumed)", pose)
         # a relay in progress (hysteresis: kept until reached or failed)
         if self.relay is not None:
             r = self.relay
@@ -201,6 +214,7 @@ class Navigator:
                 ctx.visit(r.label, "reached", r.xy)
                 self.relay = None
                 self.start_look_around()
+                self.survey_xy = (pose.x, pose.y)
                 self.look_left = max(0, self.look_left - 1)
                 return Decision(LOOK_AROUND, "reached relay %s: look around" % r.label,
                                 rotate=math.radians(self.nav.look_step_deg), target=r.label)
@@ -451,7 +465,7 @@ class Navigator:
             # a survey cut short by a sighting that came to nothing (in the first frames
             # the map is one scan deep: no cell is free yet, so nothing to approach or
             # explore): finish it before the map is judged explored
-            return self._survey_step("survey (resumed)")
+            return self._survey_step("survey (resumed)", pose)
         if new is None:
             self.state = GIVE_UP
             return Decision(GIVE_UP, "nothing left to explore: no reachable %s"
