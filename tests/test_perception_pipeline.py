@@ -53,7 +53,9 @@ def test_image_frame_is_detected_and_localised():
 async def test_simulated_detections_skip_the_detector_and_run_off_loop():
     s = settings()
     pipe = PerceptionPipeline(s)  # no detector: the sim camera brings detections
-    det = Detection("tv", 0.8, (198.0, 172.0, 442.0, 308.0), 62)   # 0.9 x 0.5 m at 2 m
+    # 0.9 x 0.5 m at 2 m, standing on the floor (a box that reached lower would put the
+    # tv under it: the localiser does not place such a box)
+    det = Detection("tv", 0.8, (198.0, 137.0, 442.0, 272.0), 62)
     frame = Frame(1.0, None, seq=2, detections=(det,))
     seen = []
     real = pipe._localiser
@@ -92,7 +94,7 @@ def test_simulated_detections_pass_the_same_confidence_threshold():
     pipe = PerceptionPipeline(s)
     weak = Detection("cup", 0.30, (100.0, 250.0, 140.0, 290.0), 41)
     edge = Detection("bowl", 0.35, (200.0, 250.0, 240.0, 290.0), 45)
-    strong = Detection("tv", 0.80, (280.0, 180.0, 360.0, 300.0), 62)
+    strong = Detection("tv", 0.80, (280.0, 130.0, 360.0, 250.0), 62)
     out = pipe.process(Frame(1.0, None, seq=6, detections=(weak, edge, strong)), None, Pose())
     # the detector's decode keeps scores strictly above the threshold: so does the sim path
     assert out.detections == (strong,)
