@@ -951,3 +951,24 @@ def test_a_box_whose_range_would_put_its_bottom_under_the_floor_is_not_placed():
     tv = face((c.x + 2.0, 0.0), 0.9, 0.05, 0.6, math.pi)
     obs = loc.localise(Detection("tv", 0.9, box_of(s, tv), 62), None, Pose())
     assert obs is not None and obs.position[0] == pytest.approx(2.05 + half("tv"), abs=0.25)
+
+
+def test_a_wall_clock_seen_obliquely_from_below_hangs_on_the_wall_behind_its_box():
+    """Pitched up 20 deg, the camera sees wall clocks: 41 % of their estimates were more
+    than 1 m off, placed on a chair or stool in front. The wall under the box is what a
+    wall-hung thing is on; seen obliquely from below its box spans more than the clock's
+    0.30 m at the wall's range (the near end of the top edge sits higher), so the height
+    prior's top ray missed the wall and the nearer surface carried it instead."""
+    s = settings(pitch_deg=-20.0)
+    c = s.robot.camera
+    wall_x = c.x + 3.0
+    facing = math.pi - math.radians(55.0)          # seen 55 deg off square
+    centre = (wall_x - 0.025 * math.cos(facing), 0.6)
+    clock = face(centre, 0.30, 1.55, 1.85, facing)
+    det = Detection("clock", 0.8, box_of(s, clock), 74)
+    stool = ((c.x + 0.8, 0.55), (c.x + 0.8, 0.75))   # low, in front, under the box
+    wall = ((wall_x, -3.0), (wall_x, 3.0))
+    obs = localise(det, scan_of(s, [stool, wall]), Pose(), s)
+    assert obs is not None
+    err = math.hypot(obs.position[0] - centre[0], obs.position[1] - centre[1])
+    assert err < 0.3, (obs.position, centre, obs.range_source)

@@ -97,6 +97,7 @@ _IN_FRONT_M = 0.4             # a return this far before a box's near face may h
 _BELOW_PX = 3.0               # a box whose top is this far below another's bottom: not its support
 _FLOOR_MATCH_M = 0.3          # ... when its floor line is within this of the support's range
 _PARTIAL_SD = 2.5             # a partial LiDAR group within this many camera sigmas: the object's
+_OBLIQUE_SPAN = 1.5           # a box seen obliquely from below spans up to this much more
 _FLOOR_BOUND_SD = 3.0         # box-edge sigmas the floor bound allows
 _PAST_CUT = math.radians(15.0)  # a legged thing's posts are sought this far past a cut edge
 
@@ -407,6 +408,8 @@ class Localiser:
             # and whose range the camera-only ranges (upper bounds) do not rule out
             for face in sorted(supports, reverse=True):
                 found = self._support_estimate(face, box, pr)
+                if found is None and pr.mount == "wall":
+                    found = self._on_wall_estimate(face, box, pr)
                 if found is not None and found.rng - pr.half_depth <= bound:
                     return self._wall_or_legs(found, face, rel, dist, box, pr, bound,
                                               cam_only)
@@ -657,6 +660,27 @@ class Localiser:
             return found
         cam_est = _fuse_camera(cam_only)
         return legs if abs(legs.rng - cam_est.rng) < abs(found.rng - cam_est.rng) else found
+
+    def _on_wall_estimate(self, surface: float, box: "_Box", pr: Prior
+                          ) -> Optional[_Estimate]:
+        """A wall-hung thing (a clock) on the surface the LiDAR hits under its box: it
+        hangs there, whatever its size, when the box spans a height it can have at that
+        range. (Standing on it, the height prior's top ray would have to meet it: a clock
+        at the large end of its sizes, 0.08 m taller than the typical one, missed that by
+        0.28 m of range, and the nearer furniture under the box was taken instead.)"""
+        span = box.slope_top - box.slope_bot
+        if span <= 0.0 or box.top_cut or box.bottom_cut:
+            return None
+        tall = span * surface
+        tol = surface * box.dspan
+        # Seen obliquely from below, the near end of its top edge sits higher in the image
+        # and the far end of its bottom edge lower: the box spans up to half as much again
+        # (0.39-0.53 m for a 0.30 m clock 1.8 m up, from a camera pitched up 20 deg).
+        if not pr.height * (1.0 - 2.0 * pr.height_rel_sd) - tol <= tall <= \
+                _OBLIQUE_SPAN * pr.height * (1.0 + 2.0 * pr.height_rel_sd) + tol:
+            return None
+        # its back on the wall: the centre half its thickness in front of the surface
+        return _Estimate(surface - 0.5 * pr.width_min, 0.5 * pr.width_min, "support")
 
     def _support_on_posts(self, rel: np.ndarray, dist: np.ndarray, box: "_Box", pr: Prior,
                           bound: float, between: Tuple[float, float] = (0.0, math.inf)
