@@ -1,7 +1,7 @@
 """Localisation and scene-graph evidence against the simulator's ground truth.
 
     python bench/bench_localisation.py [--split val] [--poses 40] [--presets clean,realistic]
-                                       [--approaches 6] [--json FILE]
+                                       [--approaches 6] [--config FILE] [--json FILE]
 
 The true robot pose is given, so only perception and memory are judged:
 
@@ -46,7 +46,7 @@ from drivers.sim.generator import generate_scene  # noqa: E402
 from drivers.sim.noise import apply_noise_preset  # noqa: E402
 from drivers.sim.splits import split_seeds  # noqa: E402
 from drivers.sim.world import SimWorld  # noqa: E402
-from runtime.config import Settings  # noqa: E402
+from runtime.config import Settings, load_settings  # noqa: E402
 from runtime.memory.dovsg import SceneGraph, SceneGraphParams  # noqa: E402
 from runtime.memory.evidence import view_for_frame  # noqa: E402
 from runtime.perception.localise import Localiser  # noqa: E402
@@ -105,11 +105,16 @@ def stats(errs: List[float]) -> Dict[str, float]:
             "over_1m": round(float(np.mean(a > 1.0)), 4)}
 
 
-def localisation(seeds, presets, n_poses, log, n_worst: int = 0) -> Dict[str, dict]:
+def _settings(config: Optional[str]) -> Settings:
+    return load_settings(config) if config else Settings()
+
+
+def localisation(seeds, presets, n_poses, log, n_worst: int = 0,
+                 config: Optional[str] = None) -> Dict[str, dict]:
     out: Dict[str, dict] = {}
     vocab = Vocabulary.load()
     for preset in presets:
-        s = apply_noise_preset(Settings(), preset)
+        s = apply_noise_preset(_settings(config), preset)
         loc = Localiser(s)
         errs: Dict[Tuple[str, str], List[float]] = defaultdict(list)
         within4: List[float] = []
@@ -205,11 +210,12 @@ def localisation(seeds, presets, n_poses, log, n_worst: int = 0) -> Dict[str, di
     return out
 
 
-def approaches(seeds, presets, per_scene, log) -> Dict[str, dict]:
+def approaches(seeds, presets, per_scene, log,
+               config: Optional[str] = None) -> Dict[str, dict]:
     out: Dict[str, dict] = {}
     vocab = Vocabulary.load()
     for preset in presets:
-        s = apply_noise_preset(Settings(), preset)
+        s = apply_noise_preset(_settings(config), preset)
         thr = s.planning.anchor_min_confidence
         loc = Localiser(s)
         n_app = n_drop = n_drop_any = 0
@@ -289,6 +295,8 @@ def main(argv=None) -> int:
     ap.add_argument("--presets", default="clean,realistic")
     ap.add_argument("--approaches", type=int, default=6, help="approaches per scene")
     ap.add_argument("--scenes", type=int, default=0, help="first N scenes only (0: all)")
+    ap.add_argument("--config", default=None, help="grip config file (default: built-in "
+                    "settings), e.g. another camera mount: [robot.camera] pitch_deg = -20.0")
     ap.add_argument("--json", default="")
     ap.add_argument("--worst", type=int, default=0,
                     help="log the N largest errors within 4 m (label, range source, ranges)")
@@ -302,9 +310,9 @@ def main(argv=None) -> int:
         sys.stderr.write(msg + "\n")
     t0 = time.perf_counter()
     res = {"split": a.split, "scenes": len(seeds), "poses": a.poses,
-           "localisation": localisation(seeds, presets, a.poses, log, a.worst)}
+           "localisation": localisation(seeds, presets, a.poses, log, a.worst, a.config)}
     if a.approaches:
-        res["approaches"] = approaches(seeds, presets, a.approaches, log)
+        res["approaches"] = approaches(seeds, presets, a.approaches, log, a.config)
     res["seconds"] = round(time.perf_counter() - t0, 1)
     text = json.dumps(res, indent=1)
     sys.stdout.write(text + "\n")
