@@ -97,14 +97,15 @@ class Navigator:
         self._goal_mark: Tuple[int, int] = (-1, -1)   # (hypothesis id, hits) being pursued
         self._goal_mark_steps = 0
 
-    def _survey_step(self, what: str, pose: Pose) -> Decision:
-        """One more look step of the survey in progress."""
+    def _survey_step(self, what: str, pose: Pose, target: Optional[str] = None) -> Decision:
+        """One more look step of the survey in progress (the first one notes where it
+        stands)."""
         if self.survey_xy is None:
             self.survey_xy = (pose.x, pose.y)
         self.state = LOOK_AROUND
-        self.look_left -= 1
+        self.look_left = max(0, self.look_left - 1)
         return Decision(LOOK_AROUND, "%s: %d view(s) left" % (what, self.look_left),
-                        rotate=math.radians(self.nav.look_step_deg))
+                        rotate=math.radians(self.nav.look_step_deg), target=target)
 
     def _look_count(self) -> int:
         step = self.nav.look_step_deg
@@ -214,10 +215,8 @@ class Navigator:
                 ctx.visit(r.label, "reached", r.xy)
                 self.relay = None
                 self.start_look_around()
-                self.survey_xy = (pose.x, pose.y)
-                self.look_left = max(0, self.look_left - 1)
-                return Decision(LOOK_AROUND, "reached relay %s: look around" % r.label,
-                                rotate=math.radians(self.nav.look_step_deg), target=r.label)
+                return self._survey_step("reached relay %s: look around" % r.label, pose,
+                                         target=r.label)
             if self.goal_steps > GOAL_STEP_LIMIT or not math.isfinite(
                     float(ctx.dist[r.cell])):
                 self.relays.unreachable(r)
