@@ -308,12 +308,42 @@ def test_a_large_goal_no_free_cell_comes_near_is_closed_in_on_and_declared_besid
     assert math.hypot(gx - h.x, gy - h.y) <= 0.9
     d = nav.decide(_Ctx(g, mem, Pose(gx, gy, 0.0), stamp=2.0))
     assert d.state == nv.DECLARE, d.reason
-    # a poorly placed one is not declared beside: its approach fails and it is forgotten
+    # a poorly placed one is not declared beside: its approach fails and it is forgotten,
+    # but after three tries, not three decisions in a row (the map around it still grows)
     mem, nav = bed_nav(0.5)
     states = [nav.decide(_Ctx(g, mem, Pose(2.3, 0.5, 0.0), stamp=2.0)).state
               for _ in range(3)]
+    assert nv.DECLARE not in states and mem.best() is not None
+    for _ in range(2):
+        for _ in range(nv.RETRY_STEPS):
+            nav.spent()
+        states.append(nav.decide(_Ctx(g, mem, Pose(2.3, 0.5, 0.0), stamp=2.0)).state)
     assert nv.DECLARE not in states and mem.best() is None
     assert any(e["kind"] == "forget" for e in nav.events)
+
+
+def test_a_large_goal_closed_in_on_keeps_its_side_view_while_the_path_leads_away():
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import Explorer
+    s = Settings()
+    g = _box_room_grid(s)
+    cam = s.robot.camera
+    mem = TargetMemory("bed", math.radians(62), math.radians(48), cam.z, 4.0)
+    for k in range(2):      # beyond the wall at x = 3, its centre 0.87 m from free floor
+        mem.observe([_obs("bed", 3.72, 0.5, 0.25, score=0.9, sigma=0.14)], 1.0 + k)
+    h = mem.best()
+    nav = nv.Navigator(s, Explorer("semantic"),
+                       RelayPolicy("scored", "bed", _symbolic_with([], s), s), mem,
+                       math.radians(62))
+    d = nav.decide(_Ctx(g, mem, Pose(2.3, 0.5, 0.0), stamp=2.0))
+    assert d.state == nv.APPROACH and "close in" not in d.reason
+    side = d.goal_xy
+    # the way to that view leads out of the CLOSE_IN_M circle for a while: the approach
+    # keeps its view instead of turning back to close in again
+    away = Pose(h.x - nv.CLOSE_IN_M - 0.3, 0.5, math.pi)
+    d = nav.decide(_Ctx(g, mem, away, stamp=2.0))
+    assert d.state == nv.APPROACH and "close in" not in d.reason, d.reason
+    assert math.hypot(d.goal_xy[0] - side[0], d.goal_xy[1] - side[1]) <= 0.15
 
 
 def test_two_weak_sightings_do_not_ground_a_goal_but_a_clear_one_does():

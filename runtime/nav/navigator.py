@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Set, Tuple
 
 import numpy as np
 
@@ -54,6 +54,7 @@ PARK_STEPS = 60          # primitives on one hypothesis without a new hit: park 
 RECALL_PARK_STEPS = 150  # ... one only recalled (a goal remembered across the apartment)
 VIEW_BAND = 1.0          # m: the view ring of an ungrounded goal is [lo, lo + VIEW_BAND]
 CLOSE_IN_M = 1.5         # a goal with no reachable cell near it yet: get this close first
+RETRY_STEPS = 10         # primitives between two failed approaches to one goal that count
 
 
 @dataclass
@@ -87,6 +88,9 @@ class Navigator:
         self.goal_steps = 0               # primitives spent on the current goal
         self.verify_frames = 0
         self.approach_failures: Dict[int, int] = {}
+        self._failed_at: Dict[int, int] = {}   # hypothesis id -> primitive of its last failure
+        self.closed_in: Set[int] = set()       # hypotheses the robot came CLOSE_IN_M near
+        self.primitives = 0                    # executed in the episode
         self.recover_left = 0
         self.retries = 0                  # blacklist resets before giving up
         # hypotheses set aside until a new sighting: id -> hits when parked (a goal that
@@ -128,6 +132,7 @@ class Navigator:
     def spent(self) -> None:
         """One primitive was executed towards the current goal."""
         self.goal_steps += 1
+        self.primitives += 1
         if self.state in (APPROACH, FACE):
             self._goal_mark_steps += 1
 
@@ -139,7 +144,14 @@ class Navigator:
                             "hits": h.hits, "reason": why})
 
     def _approach_failed(self, h: Hypothesis, why: str) -> None:
-        """Count a failed approach to h; the third drops it from memory (traced)."""
+        """Count a failed approach to h; the third drops it from memory (traced). Failures
+        count at most once per RETRY_STEPS primitives: decided again with an unchanged
+        map, an approach fails again, and three decisions in a row are not three tries
+        (the map around a large goal grows while the robot explores beside it)."""
+        last = self._failed_at.get(h.id)
+        if last is not None and self.primitives - last < RETRY_STEPS:
+            return
+        self._failed_at[h.id] = self.primitives
         n = self.approach_failures.get(h.id, 0) + 1
         self.approach_failures[h.id] = n
         if n >= 3:
@@ -345,6 +357,12 @@ class Navigator:
             cell = ctx.cell_near(h.xy, r)
         close = math.hypot(h.x - pose.x, h.y - pose.y) <= \
             CLOSE_IN_M + 0.5 * self.nav.forward_step
+        # once closed in, the goal's surroundings are in the map: stay "close" for it, or
+        # a path to its side that first leads away flips the approach back to closing
+        # in at every step across the CLOSE_IN_M circle
+        if close:
+            self.closed_in.add(h.id)
+        close = close or h.id in self.closed_in
         if cell is None and close and h.sigma + ctx.pose_sigma <= stop_rule.REACH_MAX_SIGMA:
             # from close by its surroundings are mapped: a well-placed large object
             r = stop_rule.reach_radius(sr, self.nav.forward_step)
