@@ -49,6 +49,11 @@ class CameraModel:
         dx, dy, dz = self.ray(u, v)
         return dz / max(math.hypot(dx, dy), 1e-12)
 
+    def floor_range(self, slope: float) -> float:
+        """Horizontal distance at which a ray of this slope meets the floor (inf for a
+        ray at or above the horizon)."""
+        return self.z / -slope if slope < -1e-4 else math.inf
+
     def off_centre(self, u: float) -> float:
         """0 on the optical axis, 1 at the image's left or right edge."""
         half = max(self.cx, self.width - self.cx, 1.0)

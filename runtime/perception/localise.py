@@ -230,8 +230,8 @@ class Localiser:
         out: List[_Estimate] = []
         # 3. the bottom edge on the floor (things that stand on the floor, per the size
         # table, and whose bottom is below the horizon: every support is above the camera)
-        if not box.bottom_cut and box.slope_bot < -1e-4 and pr.mount == "floor":
-            near = cam.z / -box.slope_bot
+        near = cam.floor_range(box.slope_bot)
+        if not box.bottom_cut and math.isfinite(near) and pr.mount == "floor":
             # d(range)/d(slope) = range^2 / cam_z
             sd = near * near / max(cam.z, 1e-3) * box.dslope_bot
             out.append(_Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd),
@@ -260,9 +260,7 @@ class Localiser:
         the footprint's diagonal from it. Infinite for a bottom at or above the horizon;
         the box edge's noise is allowed for."""
         s = box.slope_bot + _FLOOR_BOUND_SD * box.dslope_bot
-        if s >= -1e-4:
-            return math.inf
-        return self.camera.z / -s + 0.5 * pr.width_max
+        return self.camera.floor_range(s) + 0.5 * pr.width_max
 
     def _clear_in_front(self, scan: Optional[Scan], box: "_Box", bearing: float, pr: Prior,
                         cam_only: List[_Estimate]) -> bool:
@@ -309,9 +307,9 @@ class Localiser:
             if prior(o.label).mount != "floor" or not ox1 <= uc <= ox2 or \
                     oy1 < box.y2 + _BELOW_PX or oy2 >= cam.height - _EDGE_PX:
                 continue
-            slope = cam.slope(0.5 * (ox1 + ox2), oy2)
-            if slope < -1e-4:
-                out.append(cam.z / -slope)
+            near = cam.floor_range(cam.slope(0.5 * (ox1 + ox2), oy2))
+            if math.isfinite(near):
+                out.append(near)
         return out
 
     def _lidar_estimate(self, scan: Scan, box: "_Box", bearing: float, pr: Prior,
