@@ -104,7 +104,7 @@ def resample(src_angles: np.ndarray, src_ranges: np.ndarray,
     if a.shape != r.shape or a.size == 0:
         raise ValueError("LiDAR source gave %s angles and %s ranges; expected two equal, "
                          "non-empty arrays" % (a.shape, r.shape))
-    order = np.argsort(a)
+    order = np.argsort(a, kind="stable")
     a, r = a[order], r[order]
     # Wrap the ends so the nearest neighbour works across 0 / 2 pi.
     a = np.concatenate(([a[-1] - 2 * np.pi], a, [a[0] + 2 * np.pi]))

@@ -308,7 +308,7 @@ def view_for_frame(settings: Any, pose: Any, scan: Any = None, grid: Any = None)
         ly = lid.mount_y + r * np.sin(a) - cam.y
         rel = (np.arctan2(ly, lx) - math.radians(cam.yaw_deg) + math.pi) % (2 * math.pi) \
             - math.pi
-        order = np.argsort(rel)
+        order = np.argsort(rel, kind="stable")
         bearings = rel[order]
         ranges = np.where(ok, np.hypot(lx, ly), np.inf)[order]
     if grid is not None:

@@ -143,7 +143,7 @@ def free_range_at(scan: Scan, lidar_pose: Pose, bearing: np.ndarray,
     r = np.where(scan.valid & (np.asarray(scan.quality) > 0),
                  np.asarray(scan.ranges, np.float64), np.inf)
     a = (a + math.pi) % (2 * math.pi) - math.pi
-    order = np.argsort(a)
+    order = np.argsort(a, kind="stable")
     a, r = a[order], r[order]
     if a.size == 0:
         return np.full(np.shape(bearing), np.inf)

@@ -183,7 +183,7 @@ class Explorer:
                 rows, cols, g, wg, d, xs, ys, pr = (a[main] for a in (rows, cols, g, wg, d,
                                                                       xs, ys, pr))
             util = wg / (d / step + COST_OFFSET)
-            order = np.argsort(-util)
+            order = np.argsort(-util, kind="stable")
             k = int(order[0])
             alts = [{"xy": [round(float(xs[j]), 2), round(float(ys[j]), 2)],
                      "utility": round(float(util[j]), 3), "gain_m2": round(float(g[j]), 2),

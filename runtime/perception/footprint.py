@@ -63,7 +63,7 @@ def _on_surface(pts: np.ndarray) -> np.ndarray:
     """The returns that continue their bearing neighbours' surface: one nearer than the
     median of its five neighbours is a thin thing in front (a leg, a pole), one farther
     something seen past an edge; either would pull the fitted edge lines."""
-    order = np.argsort(np.arctan2(pts[:, 1], pts[:, 0]))
+    order = np.argsort(np.arctan2(pts[:, 1], pts[:, 0]), kind="stable")
     p = pts[order]
     r = np.hypot(p[:, 0], p[:, 1])
     n = r.size

@@ -56,7 +56,7 @@ class LegFit:
 def leg_points(rel: np.ndarray, dist: np.ndarray, step: float) -> List[Tuple[float, float]]:
     """Centres (x, y) of the thin posts among returns at bearings `rel` (sorted or not)
     and ranges `dist`, the beams `step` radians apart."""
-    order = np.argsort(rel)
+    order = np.argsort(rel, kind="stable")
     a, r = np.asarray(rel, np.float64)[order], np.asarray(dist, np.float64)[order]
     n = a.size
     out: List[Tuple[float, float]] = []

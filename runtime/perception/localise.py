@@ -327,7 +327,7 @@ class Localiser:
                 (dist > 1e-6)
             if np.count_nonzero(inside) < self.p.min_beams:
                 return None
-        order = np.argsort(rel[inside])
+        order = np.argsort(rel[inside], kind="stable")
         side = rel[inside][order]
         depth = (dist[inside] * np.cos(rel[inside]))[order]
         # Occlusion only shrinks a box, so every camera-only range is an upper bound of the
@@ -485,7 +485,7 @@ class Localiser:
         unbroken). Also whether the face is whole: both its ends are such a
         jump, with nothing nearer between (then its length is the object's side's)."""
         ang = np.arctan2(pts[:, 1], pts[:, 0])
-        order = np.argsort(rel)
+        order = np.argsort(rel, kind="stable")
         r_s, d_s = rel[order], dist[order]
         step = box.beam_step
         extra = []
@@ -597,7 +597,7 @@ class Localiser:
         """Indices of the returns grouped by depth: one surface, or several at one depth
         (a chair's legs). With `contiguous` a group is also split where its bearings
         leave a gap of more than three beams (two things that merely share a depth)."""
-        order = np.argsort(depth)
+        order = np.argsort(depth, kind="stable")
         d = depth[order]
         gap = np.maximum(self.p.cluster_gap, 0.05 * d[:-1])
         breaks = np.flatnonzero(np.diff(d) > gap) + 1
@@ -606,7 +606,7 @@ class Localiser:
             if not contiguous or g.size < 2:
                 out.append(g)
                 continue
-            g = g[np.argsort(side[g])]
+            g = g[np.argsort(side[g], kind="stable")]
             cuts = np.flatnonzero(np.diff(side[g]) > 3.0 * step) + 1
             out.extend(np.split(g, cuts))
         return out
