@@ -187,6 +187,16 @@ def test_brown_out_during_outage_is_reconfigured():
     assert bus.read_byte_data(0x68, GYRO_CONFIG) == 2 << 3 and not imu.degraded
 
 
+def _within(timeout: float, cond) -> bool:
+    """Poll cond until it holds or timeout seconds pass."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return bool(cond())
+
+
 def test_reader_thread_keeps_sampling_through_error_bursts():
     bus = Mpu9250Bus(Motion(wz=0.3), time_scale=1.0)
     imu = Mpu9250(bus, ImuConfig(rate_hz=100))
@@ -194,14 +204,14 @@ def test_reader_thread_keeps_sampling_through_error_bursts():
     reader = ImuReader(imu, RealClock())
     reader.start()
     try:
-        time.sleep(0.3)
+        # deadlines, not fixed sleeps: on a loaded machine the reader thread may not run
+        # for a few hundred ms (the stuck bus lasts until it has been seen, then clears)
+        assert _within(3.0, lambda: reader.count > 10)
+        bus.fail_until(math.inf)
+        assert _within(3.0, lambda: imu.degraded)
         n0 = reader.count
-        assert n0 > 10
-        bus.fail_until(time.monotonic() + 0.2)
-        time.sleep(0.15)
-        assert imu.degraded
-        time.sleep(0.6)
-        assert not imu.degraded and reader.count > n0 + 10
+        bus.fail_until(0.0)
+        assert _within(3.0, lambda: not imu.degraded and reader.count > n0 + 10)
         ss = reader.samples.since(0.0)
         assert all(a.stamp < b.stamp for a, b in zip(ss, ss[1:]))
         assert ss[-1].gyro[2] == pytest.approx(0.3, abs=0.02)
