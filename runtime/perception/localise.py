@@ -237,7 +237,7 @@ class Localiser:
             out.append(_Estimate(near + pr.half_depth, math.hypot(sd, pr.half_depth_sd),
                                  "floor"))
         # 4. the height prior (an upper bound when the bottom may be hidden)
-        span = box.slope_top - box.slope_bot
+        span = box.span
         if span > 1e-6 and not box.top_cut:
             near = pr.height / span
             sd = near * math.hypot(pr.height_rel_sd, box.dspan / span)
@@ -382,9 +382,8 @@ class Localiser:
             if pr.known and face <= nearest + self.p.cluster_gap:
                 if not cut_sides and box_ang < 0.6 * narrowest / face:
                     continue
-                span = box.slope_top - box.slope_bot
                 if not (box.top_cut or box.bottom_cut) and \
-                        span * face < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
+                        box.span * face < 0.6 * pr.height * (1.0 - 2.0 * pr.height_rel_sd):
                     continue
             cover = min(1.0, ext / max(box_ang, 1e-6))
             if pr.shape == "legs" and cover < 0.5 and not cut_sides:
@@ -543,7 +542,7 @@ class Localiser:
         near_win = (rel >= right - 3.0 * step) & (rel <= left + 3.0 * step)
         posts = [q for q in leg_points(rel[near_win], dist[near_win], step)
                  if math.hypot(*q) <= far and right <= math.atan2(q[1], q[0]) <= left]
-        span = box.slope_top - box.slope_bot
+        span = box.span
         cam = _fuse_camera(cam_only) if cam_only else None
         pairs = []
         for fit in leg_fits(posts, ((size.lo[0], size.hi[0]), (size.lo[1], size.hi[1])),
@@ -666,7 +665,7 @@ class Localiser:
         range. (Standing on it, the height prior's top ray would have to meet it: a clock
         at the large end of its sizes, 0.08 m taller than the typical one, missed that by
         0.28 m of range, and the nearer furniture under the box was taken instead.)"""
-        span = box.slope_top - box.slope_bot
+        span = box.span
         if span <= 0.0 or box.top_cut or box.bottom_cut:
             return None
         tall = span * surface
@@ -719,7 +718,7 @@ class Localiser:
             # The box spans less than the object (its top is cut): at the support's range
             # the box's span must fit under the tallest plausible one.
             h_max = pr.height * (1.0 + 2.0 * pr.height_rel_sd)
-            span = box.slope_top - box.slope_bot - box.dspan
+            span = box.span - box.dspan
             if span > 0.0 and support > h_max / span:
                 return None
             # Nor does it stand farther behind the edge than a furniture top is deep.
@@ -807,6 +806,7 @@ class _Box:
         self.left_cut = x1 <= _EDGE_PX
         self.right_cut = x2 >= cam.width - _EDGE_PX
         self.slope_top, self.slope_bot = cam.slope(uc, y1), cam.slope(uc, y2)
+        self.span = self.slope_top - self.slope_bot   # vertical extent, in slope units
         edge_px = edge_frac * (y2 - y1) + 1.0
         self.dslope_top = self.dslope_bot = edge_px / cam.fy
         self.dspan = math.sqrt(2.0) * self.dslope_top
