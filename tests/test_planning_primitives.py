@@ -170,3 +170,37 @@ def test_a_gap_the_lattice_cannot_follow_still_makes_safe_progress(caplog):
     gx, gy = g.cell_to_world(*t)
     assert math.hypot(poses[-1].x - gx, poses[-1].y - gy) < math.hypot(start.x - gx,
                                                                         start.y - gy)
+
+
+def test_a_cut_off_route_never_drives_back_along_a_path_that_first_leads_away():
+    # The path leaves the robot's room eastwards through a one-cell staircase crack the
+    # lattice cannot follow, then runs west along a corridor to a goal north-west of the
+    # robot. The room's corner nearest that goal lies behind the robot along the path:
+    # driving there and replanning forward again was a see-saw.
+    g = SemanticGrid(MappingConfig(size=4.0, inflation_radius=0.0, cost_scale=0.0))
+    g.logodds[:] = 3.0
+    g.logodds[35:45, 26:40] = -2.0      # the robot's room
+    g.logodds[18:24, 5:70] = -2.0       # the corridor to the goal
+    r, c = 40, 39                       # the crack, from the room's east side up to it
+    while r > 23:
+        c += 1
+        g.logodds[r, c] = -2.0
+        r -= 1
+        g.logodds[r, c] = -2.0
+    cost = g.traversability()
+    s, t = (40, 37), (20, 8)
+    plan = astar(cost, s, t)
+    assert plan.reachable
+    path = [tuple(p) for p in plan.path]
+    start = Pose(*g.cell_to_world(*s), 0.0)
+    poses = execute(start, path_to_primitives(plan.path, start, g))
+
+    def along(p):  # index of the path cell nearest a pose
+        cell = g.world_to_cell(p.x, p.y)
+        return min(range(len(path)), key=lambda k: (path[k][0] - cell[0]) ** 2 +
+                   (path[k][1] - cell[1]) ** 2)
+    # forward along the path, or not at all (the caller then creeps along it)
+    assert len(poses) == 1 or along(poses[-1]) > along(start)
+    assert len(poses) > 1  # here the lattice can get nearer the crack
+    for p in poses[1:]:
+        assert math.isfinite(cost[g.world_to_cell(p.x, p.y)])

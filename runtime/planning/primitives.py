@@ -10,7 +10,8 @@ neighbouring nodes when every cell it crosses is (sampled every half cell), and 
 (node, heading) so turns cost something (turn_cost, in lattice steps) and the result has
 few of them. The route ends at the usable corridor node nearest the path's goal; when the
 corridor does not connect to it (a gap narrower than the lattice allows), it is widened
-once, and failing that the route goes to the nearest node it can reach, so the robot makes
+once, and failing that the route goes to the reachable node furthest along the path (none
+when it cannot get further than it stands: the caller then creeps), so the robot makes
 progress and replans from its new pose. Turns of 180 deg are two +90 deg rotations.
 """
 from __future__ import annotations
@@ -110,10 +111,29 @@ def _corridor(points: List[Tuple[float, float]], radius: int) -> Set[Node]:
     return nodes
 
 
+def _furthest_along(done: Set[Tuple[int, int]], best: Dict[Tuple[int, int], float],
+                    ij: np.ndarray, points: List[Tuple[float, float]],
+                    start: int) -> Optional[Tuple[int, int]]:
+    """The reached (node, heading) furthest along the path: its nearest path point has the
+    highest index (ties: nearer that point, then cheaper). None when no reached node is
+    further along than the start. Progress is measured along the path, not as distance to
+    its goal: a path that first leads away from the goal (out of a room, round a wall)
+    would otherwise send the robot back the way the path goes, and the next replan, from
+    there, forward again (a see-saw seen for 55 primitives in a bedroom corner)."""
+    pts = np.asarray(points, dtype=np.float64)
+    nodes = sorted({s[0] for s in done} | {start})
+    d2 = ((ij[nodes][:, None, :] - pts[None, :, :]) ** 2).sum(axis=2)
+    k = d2.argmin(axis=1)
+    where = {n: (int(k[m]), float(d2[m, k[m]])) for m, n in enumerate(nodes)}
+    s = max(sorted(done), key=lambda s: (where[s[0]][0], -where[s[0]][1], -best[s]))
+    return s if where[s[0]][0] > where[start][0] else None
+
+
 def _route(lat: _Lattice, frame: _Frame, nodes: Set[Node], goal_xy: Tuple[float, float],
-           turn_cost: float) -> Tuple[List[int], bool]:
+           turn_cost: float, points: List[Tuple[float, float]]) -> Tuple[List[int], bool]:
     """Headings of the unit moves from (0, 0) heading 0 to the usable node nearest the
-    goal (True) or, if that is cut off, to the reachable node nearest it (False)."""
+    goal (True) or, if that is cut off, to the reachable node furthest along the path
+    `points` (lattice coordinates) (False; no moves when none is further than the start)."""
     order = sorted(nodes)
     index = {n: k for k, n in enumerate(order)}
     ij = np.array(order, dtype=np.float64)
@@ -170,9 +190,10 @@ def _route(lat: _Lattice, frame: _Frame, nodes: Set[Node], goal_xy: Tuple[float,
                 parent[state] = (u, hd)
                 heapq.heappush(heap, (nc, state[0], state[1]))
     complete = reached is not None
-    if reached is None:  # go as close as the corridor allows
-        seen = [s for s in done]
-        reached = min(seen, key=lambda s: (dist[s[0]], best[s]))
+    if reached is None:
+        reached = _furthest_along(done, best, ij, points, start)
+        if reached is None:
+            return [], False
     states = []
     s: Optional[Tuple[int, int]] = reached
     while s is not None:
@@ -212,7 +233,8 @@ def path_to_primitives(path_cells: Sequence[Cell], start_pose: Pose, grid,
     goal_xy = frame.world(cells[-1])
     moves: List[int] = []
     for radius in (2, 4):
-        moves, complete = _route(lat, frame, _corridor(points, radius), goal_xy, turn_cost)
+        moves, complete = _route(lat, frame, _corridor(points, radius), goal_xy, turn_cost,
+                                 points)
         if complete:
             break
     else:
