@@ -231,6 +231,10 @@ class _Ctx:
         from runtime.nav.path_field import cell_near
         return cell_near(self.grid, self.dist, xy, radius, inner)
 
+    def dist_from(self, cell):
+        from runtime.nav.path_field import path_distance
+        return path_distance(self.grid.traversability(), cell, self.grid.resolution)
+
     def can_see(self, h):
         return self.memory.visibility(h, self.pose, None, None, self.occluders)
 
@@ -554,3 +558,107 @@ def test_a_survey_cut_short_by_a_sighting_that_comes_to_nothing_is_resumed_there
     nav.state = nv.APPROACH
     assert nav.decide(_Ctx(g, nav.memory, Pose(1.0, 0.5, 0.0), stamp=0.4)).state \
         != nv.LOOK_AROUND
+
+
+def _two_rooms_and_a_hallway(s):
+    """A map with a hallway (y -0.5..0.5) from a west room (x -3..-0.5) to an east room
+    (x 7.5..10), both 3 m deep."""
+    g = SemanticGrid(s.mapping, footprint_radius=s.robot.radius)
+    g.logodds[:] = 3.0
+
+    def free(x0, x1, y0, y1):
+        r0, c0 = g.world_to_cell(x0, y0)
+        r1, c1 = g.world_to_cell(x1, y1)
+        g.logodds[r0:r1, c0:c1] = -3.0
+    free(-3.0, 9.9, -0.5, 0.5)
+    free(-3.0, -0.5, -1.5, 1.5)
+    free(7.5, 9.9, -1.5, 1.5)
+    g.version += 1
+    return g
+
+
+def test_a_long_trip_is_not_given_up_for_a_near_view_the_other_way():
+    """Half way down the hallway to an unseen room, unseen floor appears behind the robot.
+    Its utility per primitive beats the trip's by more than SWITCH_FACTOR, but going there
+    and then back on to the room yields less per primitive than the trip alone: keep the
+    trip (val s1006-chair-02 never entered its kitchen)."""
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import COST_OFFSET, Explorer, detour_pays
+    s = Settings()
+    g = _two_rooms_and_a_hallway(s)
+    mem = TargetMemory("chair", math.radians(62), math.radians(48), s.robot.camera.z, 4.0)
+    nav = nv.Navigator(s, Explorer("semantic"),
+                       RelayPolicy("scored", "chair", _symbolic_with([], s), s), mem,
+                       math.radians(62))
+    nav.state = nv.EXPLORE
+    base = np.full(g.shape, 2.0, np.float32)    # looked at everywhere ...
+
+    def unlooked(looked, x0, x1, y0, y1):
+        r0, c0 = g.world_to_cell(x0, y0)
+        r1, c1 = g.world_to_cell(x1, y1)
+        looked[r0:r1, c0:c1] = 0.0
+        return looked
+
+    def decide(x, looked):
+        ctx = _Ctx(g, mem, Pose(x, 0.0, 0.0), stamp=1.0)
+        ctx.looked = looked
+        return nav.decide(ctx)
+
+    east = unlooked(base.copy(), 7.5, 9.9, -1.5, 1.5)     # ... but the east room
+    d = decide(0.0, east)
+    assert d.state == nv.EXPLORE and d.goal_xy[0] > 6.5
+    trip = nav.explore_goal
+    both = unlooked(east.copy(), -3.0, -1.25, -1.5, 1.5)  # most of the west room
+    for _ in range(nv.RECHOOSE_EVERY):
+        nav.spent()
+    ctx = _Ctx(g, mem, Pose(1.0, 0.0, 0.0), stamp=2.0)
+    ctx.looked = both
+    west = nav.explorer.choose(g, both, ctx.dist, (1.0, 0.0))
+    now = nav.explorer.utility_of(g, both, ctx.dist, trip)
+    assert west.xy[0] < 0.0 and west.utility > nv.SWITCH_FACTOR * now
+    d = nav.decide(ctx)
+    assert nav.explore_goal is trip and d.goal_xy == trip.xy
+    # the same view on the way (no path back) is worth the stop
+    r, c = trip.cell
+    value = now * (ctx.dist[r, c] / s.nav.forward_step + COST_OFFSET)
+    assert not detour_pays(value, ctx.dist[r, c], west, ctx.dist_from(west.cell)[r, c],
+                           s.nav.forward_step)
+    assert detour_pays(value, ctx.dist[r, c], west, ctx.dist[r, c] - west.path,
+                       s.nav.forward_step)
+
+
+def test_a_long_trip_is_allowed_the_primitives_its_length_needs():
+    """GOAL_STEP_LIMIT (80 primitives) cannot take the robot 8.6 m down a hallway: a goal
+    is given up only after GOAL_STEPS_PER_M per metre of its path when chosen."""
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import Explorer
+    s = Settings()
+    g = _two_rooms_and_a_hallway(s)
+    mem = TargetMemory("chair", math.radians(62), math.radians(48), s.robot.camera.z, 4.0)
+    nav = nv.Navigator(s, Explorer("semantic"),
+                       RelayPolicy("scored", "chair", _symbolic_with([], s), s), mem,
+                       math.radians(62))
+    nav.state = nv.EXPLORE
+    looked = np.full(g.shape, 2.0, np.float32)
+    r0, c0 = g.world_to_cell(7.5, -1.5)
+    r1, c1 = g.world_to_cell(9.9, 1.5)
+    looked[r0:r1, c0:c1] = 0.0
+
+    def decide(x):
+        ctx = _Ctx(g, mem, Pose(x, 0.0, 0.0), stamp=1.0)
+        ctx.looked = looked
+        return nav.decide(ctx)
+    decide(0.0)
+    trip = nav.explore_goal
+    limit = nv.GOAL_STEPS_PER_M * trip.path
+    assert trip.xy[0] > 6.5 and limit > 2 * nv.GOAL_STEP_LIMIT
+    x = 0.0
+    while nav.goal_steps < limit - 1:     # a slow trip: 2 cm per primitive
+        nav.spent()
+        x += 0.02
+        decide(x)
+        assert nav.explore_goal is trip and not nav.explorer.blacklist
+    for _ in range(2):
+        nav.spent()
+    decide(x)
+    assert nav.explorer.blacklist and nav.explore_goal is not trip

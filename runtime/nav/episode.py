@@ -119,6 +119,13 @@ class _Context:
         free = g.free()[r0:r1, c0:c1] & (self.looked[r0:r1, c0:c1] < 1.0)
         return float(free.sum()) * g.resolution ** 2
 
+    def dist_from(self, cell: Tuple[int, int]) -> np.ndarray:
+        """Path distance from `cell` to every cell (the field `dist` is from the robot)."""
+        t0 = time.perf_counter()
+        out = path_distance(self.ep.plan_grid.traversability(), cell, self.grid.resolution)
+        self.ep._wall["planning"] += time.perf_counter() - t0
+        return out
+
     def cell_near(self, xy: Tuple[float, float], radius: float,
                   inner: float = 0.0) -> Optional[Tuple[int, int]]:
         """The reachable cell within radius of xy (and at least `inner` from it) that is

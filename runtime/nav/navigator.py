@@ -23,7 +23,7 @@ from typing import Any, Dict, List, Optional, Set, Tuple
 import numpy as np
 
 from runtime.nav import stop_rule
-from runtime.nav.exploration import ExploreGoal
+from runtime.nav.exploration import COST_OFFSET, ExploreGoal, detour_pays
 from runtime.nav.relay_policy import RelayChoice
 from runtime.nav.target_memory import ELEVATED_MIN_RANGE, Hypothesis
 from runtime.types import Pose, wrap_angle
@@ -43,6 +43,7 @@ KEEP_FRACTION = 0.35     # drop the current goal when it keeps less of its utili
 REACHED_M = 0.25         # an exploration goal this close is reached
 RELAY_REACHED_M = 1.0    # within this of a relay anchor: reached, look around
 GOAL_STEP_LIMIT = 80     # primitives towards one goal without reaching it: it failed
+GOAL_STEPS_PER_M = 20    # ... or this many per metre of its path when chosen, if more
 RECHOOSE_EVERY = 4       # primitives between re-evaluations of an exploration goal
 FACE_TOLERANCE = 0.30    # fraction of the horizontal fov off-axis that still counts faced
 VERIFY_FRAMES = 3        # frames at the goal before a miss counts against declaring
@@ -433,7 +434,8 @@ class Navigator:
             reached = math.hypot(cur.xy[0] - pose.x, cur.xy[1] - pose.y) <= REACHED_M
             if reached:
                 self.explorer.forbid(cur.xy, 0.3)
-            elif self.goal_steps > GOAL_STEP_LIMIT:
+            elif self.goal_steps > max(GOAL_STEP_LIMIT, GOAL_STEPS_PER_M * cur.path):
+                # a long trip (the next room down a hallway) is allowed its length
                 self.explorer.forbid(cur.xy, 0.5)
             elif self.goal_steps % RECHOOSE_EVERY and np.isfinite(ctx.dist[cur.cell]):
                 # between re-evaluations the goal stands (hysteresis; and the whole-map
@@ -454,7 +456,8 @@ class Navigator:
                         cur_u = u
         new = self._best_view(ctx)
         if keep is not None and new is not None and self.explorer.policy == "semantic":
-            if new.utility > SWITCH_FACTOR * cur_u and new.cell != keep.cell:
+            if new.utility > SWITCH_FACTOR * cur_u and new.cell != keep.cell and (
+                    new.kind != "view" or self._detour_pays(ctx, keep, cur_u, new)):
                 keep = None
         if keep is not None:
             self.state = EXPLORE
@@ -500,6 +503,18 @@ class Navigator:
         return Decision(EXPLORE, "explore (%.1f, %.1f): gain %.1f m2, path %.1f m, prior %.2f"
                         % (new.xy + (new.gain, new.path, new.prior)), new.cell, new.xy,
                         alternatives=new.alternatives, target=new.kind)
+
+    def _detour_pays(self, ctx: Any, cur: ExploreGoal, cur_u: float,
+                     new: ExploreGoal) -> bool:
+        """Switch to `new` only if going there first and then on to the current goal
+        yields more per primitive than the current goal alone: a near patch that lies the
+        other way from a long trip then waits (val s1006-chair-02 left the trip to the
+        unentered kitchen for patch after patch of a room it had seen most of)."""
+        r, c = cur.cell
+        d_cur = float(ctx.dist[r, c])
+        between = float(ctx.dist_from(new.cell)[r, c])
+        return detour_pays(cur_u * (d_cur / self.nav.forward_step + COST_OFFSET), d_cur,
+                           new, between, self.nav.forward_step)
 
     def goal_failed(self, decision: Decision) -> None:
         """The planner found no way to the decision's goal: never choose it again."""
