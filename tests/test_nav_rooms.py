@@ -109,7 +109,7 @@ def test_a_looked_through_rooms_patch_waits_while_a_view_elsewhere_remains():
         return slice(r0, r1), slice(c0, c1)
 
     looked[box(-0.9, 0.3, -0.9, 1.9)] = 0.0     # near the robot, 1.2 x 2.8 m
-    looked[box(2.0, 2.9, -0.9, 1.9)] = 0.0      # far, 0.9 x 2.8 m
+    looked[box(1.6, 2.9, -0.9, 1.9)] = 0.0      # far, 1.3 x 2.8 m
     ex = Explorer("semantic")
     first = ex.choose(g, looked, dist, (0.0, 0.0))
     assert first is not None and first.xy[0] < 1.0
@@ -117,7 +117,7 @@ def test_a_looked_through_rooms_patch_waits_while_a_view_elsewhere_remains():
     done[box(-1.0, 1.0, -1.0, 2.0)] = True      # the near part's "room" is looked through
     moved = ex.choose(g, looked, dist, (0.0, 0.0), done=done)
     assert moved is not None and moved.xy[0] > 1.0
-    looked[box(2.0, 2.9, -0.9, 1.9)] = 2.0
+    looked[box(1.6, 2.9, -0.9, 1.9)] = 2.0
     back = ex.choose(g, looked, dist, (0.0, 0.0), done=done)
     assert back is not None and back.xy[0] < 1.0
 
@@ -152,7 +152,7 @@ def _door_room_maps(leg: bool):
 def test_open_frontier_counts_a_doorway_not_a_shadow_behind_a_chair_leg():
     """The explorer's open frontier (what keeps a view out of a looked-through room in
     play) is frontier onto a wide unknown: the doorway's makes one, the thin LiDAR
-    shadow behind a chair leg adds frontier but no open frontier."""
+    shadow behind a chair leg none (nor any frontier: it is narrower than a speck)."""
     from runtime.nav.exploration import DOOR_FRONTIER
     g, total0, open0 = _door_room_maps(leg=False)
     g1, total1, open1 = _door_room_maps(leg=True)
@@ -162,9 +162,9 @@ def test_open_frontier_counts_a_doorway_not_a_shadow_behind_a_chair_leg():
     assert open1[g.world_to_cell(2.0, 0.0)] >= DOOR_FRONTIER
     at_leg = g.world_to_cell(1.4 * np.cos(np.radians(120.0)), 1.4 * np.sin(np.radians(120.0)))
     more, more_open = total1[at_leg] - total0[at_leg], open1[at_leg] - open0[at_leg]
-    # the shadow is frontier, but open only where it meets the unknown beyond the wall
-    # it hides (a few cells): too little to keep a view in play
-    assert more > more_open + 0.1 and more_open < 0.5 * DOOR_FRONTIER, (more, more_open)
+    # the 7 cm shadow adds frontier only where it meets the unknown beyond the wall it
+    # hides (a few cells), and all of that is open: too little to keep a view in play
+    assert more <= more_open + 1e-6 and more_open < 0.5 * DOOR_FRONTIER, (more, more_open)
 
 
 def test_a_room_is_wrong_for_the_goal_only_when_what_was_seen_there_argues_against_it():

@@ -231,6 +231,9 @@ class _Ctx:
         from runtime.nav.path_field import cell_near
         return cell_near(self.grid, self.dist, xy, radius, inner)
 
+    def look_again(self):
+        self.looked = np.zeros(self.grid.shape)
+
     def dist_from(self, cell):
         from runtime.nav.path_field import path_distance
         return path_distance(self.grid.traversability(), cell, self.grid.resolution)
@@ -662,3 +665,29 @@ def test_a_long_trip_is_allowed_the_primitives_its_length_needs():
         nav.spent()
     decide(x)
     assert nav.explorer.blacklist and nav.explore_goal is not trip
+
+
+def test_a_map_looked_at_everywhere_is_swept_once_more_before_giving_up():
+    """The detector misses (a far or partly framed goal): with every mapped cell looked at
+    and the goal not boxed, the navigator forgets the coverage and explores again, once;
+    a second time it gives up."""
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import Explorer
+    s = Settings()
+    g = _box_room_grid(s)
+    mem = TargetMemory("chair", math.radians(62), math.radians(48), s.robot.camera.z, 4.0)
+    nav = nv.Navigator(s, Explorer("semantic"),
+                       RelayPolicy("scored", "chair", _symbolic_with([], s), s), mem,
+                       math.radians(62))
+    nav.state, nav.look_left = nv.EXPLORE, 0    # the start survey is done
+
+    def seen_all():
+        ctx = _Ctx(g, mem, Pose(0.0, 0.0, 0.0), stamp=1.0)
+        ctx.looked = np.full(g.shape, 2.0, np.float32)
+        return ctx
+    ctx = seen_all()
+    d = nav.decide(ctx)
+    assert d.state == nv.EXPLORE and d.goal_cell is not None
+    assert not ctx.looked.any() and [e["kind"] for e in nav.events] == ["look_again"]
+    nav.explore_goal = None
+    assert nav.decide(seen_all()).state == nv.GIVE_UP

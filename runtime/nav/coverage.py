@@ -55,6 +55,11 @@ class CameraCoverage:
         self._follow()
         return self.looked
 
+    def forget(self) -> None:
+        """Nothing looked at any more (a second sweep of the map)."""
+        self.looked = np.zeros(self.grid.shape, np.float32)
+        self._origin = self.grid.origin
+
     def unlooked(self) -> np.ndarray:
         """bool per cell: not yet looked at well enough."""
         return self.array() < 1.0

@@ -119,6 +119,14 @@ class _Context:
         free = g.free()[r0:r1, c0:c1] & (self.looked[r0:r1, c0:c1] < 1.0)
         return float(free.sum()) * g.resolution ** 2
 
+    def look_again(self) -> None:
+        """Forget what the camera has looked at (the navigator's second sweep)."""
+        ep = self.ep
+        ep.coverage.forget()
+        self.looked = ep.coverage.array()
+        # looking again is progress afresh (the mark is the looked-at area)
+        ep._progress_mark = (0.0,) + ep._progress_mark[1:]
+
     def dist_from(self, cell: Tuple[int, int]) -> np.ndarray:
         """Path distance from `cell` to every cell (the field `dist` is from the robot)."""
         t0 = time.perf_counter()

@@ -3,8 +3,9 @@
 semantic (default): every reachable free cell (on a 3-cell lattice) is a candidate
     viewpoint. Its utility is information per primitive,
         gain x (1 + W_PRIOR x prior) / (path / forward_step + COST_OFFSET)
-    with gain the floor within GAIN_RADIUS the camera has not looked at plus half the
-    unknown area there (m^2, the information the next views can add), path the distance
+    with gain the floor within GAIN_RADIUS the camera has not looked at plus FRONTIER_DEPTH
+    m^2 per metre of LiDAR frontier there (m^2, the information the next views can add; the
+    unknown behind a wall is no gain), path the distance
     the robot must drive (path_field, not Euclidean) and prior the co-occurrence of what
     the scene graph saw near the candidate with the goal (P(goal | label) x confidence,
     within PRIOR_RADIUS). Turning in place is a candidate too: the unlooked floor the
@@ -44,6 +45,9 @@ MIN_TURN_GAIN = 0.5    # m^2 a turn in place must uncover
 LATTICE = 3            # candidate every 3rd cell
 DOOR_FRONTIER = 0.6    # m^2 (0.6 m of open frontier): a view out of a looked-through room
 OPEN_UNKNOWN_M = 0.3   # m: unknown this deep is a region beyond, not a LiDAR shadow
+
+
+_SPECK = np.ones((3, 3), np.uint8)   # unknown narrower than 3 cells is a speck
 
 
 @dataclass
@@ -135,7 +139,12 @@ class Explorer:
         res = grid.resolution
         r = max(1, int(round(GAIN_RADIUS / res)))
         free = grid.free()
-        unknown = grid.unknown()
+        # unknown specks no beam has settled yet (the far ends of the first, sparse scans
+        # pepper free space with them) are not frontier: 849 frontier cells around one
+        # early view, 75 without them, and a 45 m^2 "gain" drew the robot past its goal's
+        # room on its first decision (val s1005-oven-02)
+        unknown = cv2.morphologyEx(grid.unknown().astype(np.uint8), cv2.MORPH_OPEN,
+                                   _SPECK) > 0
         near_unknown = np.zeros_like(unknown)
         near_unknown[1:, :] |= unknown[:-1, :]
         near_unknown[:-1, :] |= unknown[1:, :]

@@ -10,9 +10,11 @@ States (each decision names one and says why):
   recover       back off after repeated bumps / stalls, apply an introspection repair
   give_up       nothing left to explore or try
 
-Hysteresis: a relay or exploration goal is kept until it is reached, fails, loses most of
-its value, or a new candidate beats it by SWITCH_FACTOR; the approach is kept while the
-goal hypothesis lives. The navigator only decides; the episode executes and senses.
+Hysteresis: a relay or exploration goal is kept until it is reached, fails (more primitives
+than GOAL_STEP_LIMIT, or GOAL_STEPS_PER_M per metre of a long trip), loses most of its
+value, or a new candidate beats it by SWITCH_FACTOR and going there first still pays
+(exploration.detour_pays); the approach is kept while the goal hypothesis lives. The
+navigator only decides; the episode executes and senses.
 """
 from __future__ import annotations
 
@@ -56,6 +58,7 @@ RECALL_PARK_STEPS = 150  # ... one only recalled (a goal remembered across the a
 VIEW_BAND = 1.0          # m: the view ring of an ungrounded goal is [lo, lo + VIEW_BAND]
 CLOSE_IN_M = 1.5         # a goal with no reachable cell near it yet: get this close first
 RETRY_STEPS = 10         # primitives between two failed approaches to one goal that count
+LOOK_AGAIN = 1           # sweeps of the whole map again once all of it was looked at
 
 
 @dataclass
@@ -94,6 +97,7 @@ class Navigator:
         self.primitives = 0                    # executed in the episode
         self.recover_left = 0
         self.retries = 0                  # blacklist resets before giving up
+        self.looks_again = 0              # second sweeps of an all-looked-at map
         # hypotheses set aside until a new sighting: id -> hits when parked (a goal that
         # cannot be confirmed from where the robot can stand must not hold it forever)
         self.parked: Dict[int, int] = {}
@@ -481,6 +485,18 @@ class Navigator:
                 d = self._goal_decision(ctx, h)
                 if d is not None:
                     return d
+        if new is None and self.explorer.policy == "semantic" and \
+                self.looks_again < LOOK_AGAIN:
+            # every mapped floor cell has been looked at and the goal was not boxed: the
+            # detector misses (a far or partly framed object), so sweep the map once more
+            # while the budget lasts rather than stop
+            self.looks_again += 1
+            ctx.look_again()
+            self._view = None
+            self.explorer.blacklist = []
+            self.events.append({"kind": "look_again", "reason": "everything looked at, "
+                                "goal not found: sweep again"})
+            new = self._best_view(ctx)
         if new is None and self.look_left > 0:
             # a survey cut short by a sighting that came to nothing (in the first frames
             # the map is one scan deep: no cell is free yet, so nothing to approach or
