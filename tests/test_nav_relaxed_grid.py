@@ -89,3 +89,31 @@ def test_changes_are_the_grids_when_nothing_is_relaxed():
     flat = cells[:, 0] * g.shape[1] + cells[:, 1]
     assert np.all(np.diff(flat) > 0)
     assert tuple(g.world_to_cell(*INFLATED)) in set(map(tuple, cells.tolist()))
+
+
+def test_a_passable_pocket_the_inflation_closes_in_is_escaped():
+    """Between chair legs the robot's own cell can be passable while every way out is
+    inflated (val s1000-keyboard-01 gave up there with 307 primitives left): the
+    escape window opens for such a pocket too, and stays shut where a way out exists."""
+    import math
+    g = SemanticGrid(MappingConfig(size=3.0, cost_scale=0.0))
+    g.logodds[:] = -2.0
+    for k in range(8):                  # eight legs on a 0.2 m circle round the robot
+        a = k * math.pi / 4
+        g.logodds[g.world_to_cell(0.2 * math.cos(a), 0.2 * math.sin(a))] = 3.0
+    g.version += 1
+    cost = g.traversability()
+    here = g.world_to_cell(0.0, 0.0)
+    assert np.isfinite(cost[here])
+    assert np.isfinite(path_distance(cost, here, g.resolution)).sum() < 10   # a pocket
+    pg = RelaxedGrid(g)
+    pg.robot_xy = (0.0, 0.0)
+    out = path_distance(pg.traversability(), here, g.resolution)
+    assert np.isfinite(out[g.world_to_cell(1.0, 1.0)])
+    assert pg.cost_token()[1] is not None
+    # occupied cells stay impassable; away from the legs nothing is relaxed
+    assert not np.isfinite(pg.traversability()[g.world_to_cell(0.2, 0.0)])
+    pg.robot_xy = (1.0, 1.0)
+    assert pg.traversability() is g.traversability() or np.array_equal(
+        pg.traversability(), g.traversability())
+    assert pg.cost_token()[1] is None

@@ -1,8 +1,10 @@
 """The SemanticGrid as the planners see it from the robot's pose.
 
 A bump or a turn can leave the robot inside the inflated band of an obstacle, where every
-neighbour is impassable and no plan starts; cells within ESCAPE_RADIUS of the robot that
-are only inflated (not occupied) become passable at ESCAPE_COST so it can drive out.
+neighbour is impassable and no plan starts (its own cell inflated, or a pocket of passable
+cells the inflation closes in: between chair legs, val s1000-keyboard-01 gave up there
+with 307 primitives left); cells within ESCAPE_RADIUS of the robot that are only inflated
+(not occupied) become passable at ESCAPE_COST so it can drive out.
 
 Those cells move with the robot, not with the map, so the grid's own cost journal does not
 know them. An incremental planner (D* Lite through GridPlanner) that is told only the
@@ -25,6 +27,31 @@ ESCAPE_COST = 8.0        # cost multiplier of such a cell
 Window = Optional[Tuple[int, int, int, int]]   # rows r0:r1, cols c0:c1; None: no escape
 
 
+def _enclosed(cost: np.ndarray, r: int, c: int, k: int) -> bool:
+    """Can the robot at passable cell (r, c) not get k cells away over passable cells?
+    Side steps only: the planners cut no corners, so a diagonal gap between two
+    impassable side cells is no way out."""
+    h, w = cost.shape
+    r0, r1, c0, c1 = r - k, r + k + 1, c - k, c + k + 1
+    if r0 < 0 or c0 < 0 or r1 > h or c1 > w:
+        return False     # at the grid's edge: leave it to the planner
+    ok = np.isfinite(cost[r0:r1, c0:c1])
+    reach = np.zeros_like(ok)
+    reach[k, k] = True
+    while True:
+        grown = reach.copy()
+        grown[1:, :] |= reach[:-1, :]
+        grown[:-1, :] |= reach[1:, :]
+        grown[:, 1:] |= reach[:, :-1]
+        grown[:, :-1] |= reach[:, 1:]
+        grown &= ok
+        if grown[0].any() or grown[-1].any() or grown[:, 0].any() or grown[:, -1].any():
+            return False
+        if (grown == reach).all():
+            return True
+        reach = grown
+
+
 class RelaxedGrid:
     """A SemanticGrid (every other attribute is the grid's) whose cost grid lets the robot
     leave the inflated band it stands in."""
@@ -41,14 +68,16 @@ class RelaxedGrid:
         return int(math.ceil(ESCAPE_RADIUS / self.grid.resolution))
 
     def _escape(self, cost: np.ndarray) -> Tuple[Tuple[int, int], Window]:
-        """The robot's cell and the window its escape cells lie in (None when the robot's
-        cell is passable or off the grid: nothing is relaxed)."""
+        """The robot's cell and the window its escape cells lie in (None when the robot
+        can leave its cell, or is off the grid: nothing is relaxed)."""
         g = self.grid
         r, c = g.world_to_cell(*self.robot_xy)
-        if not g.in_bounds((r, c)) or math.isfinite(cost[r, c]):
+        if not g.in_bounds((r, c)):
             return (r, c), None
         k = self._radius_cells()
         h, w = cost.shape
+        if math.isfinite(cost[r, c]) and not _enclosed(cost, r, c, k + 1):
+            return (r, c), None
         return (r, c), (max(0, r - k), min(h, r + k + 1), max(0, c - k), min(w, c + k + 1))
 
     def traversability(self) -> np.ndarray:
