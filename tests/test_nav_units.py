@@ -580,20 +580,28 @@ def _two_rooms_and_a_hallway(s):
     return g
 
 
+def _exploring_navigator(s, goal="chair"):
+    """A Navigator past its start survey, exploring, with an empty scene graph."""
+    from runtime.nav import navigator as nv
+    from runtime.nav.exploration import Explorer
+    mem = TargetMemory(goal, math.radians(62), math.radians(48), s.robot.camera.z, 4.0)
+    nav = nv.Navigator(s, Explorer("semantic"),
+                       RelayPolicy("scored", goal, _symbolic_with([], s), s), mem,
+                       math.radians(62))
+    nav.state, nav.look_left = nv.EXPLORE, 0
+    return mem, nav
+
+
 def test_a_long_trip_is_not_given_up_for_a_near_view_the_other_way():
     """Half way down the hallway to an unseen room, unseen floor appears behind the robot.
     Its utility per primitive beats the trip's by more than SWITCH_FACTOR, but going there
     and then back on to the room yields less per primitive than the trip alone: keep the
     trip (val s1006-chair-02 never entered its kitchen)."""
     from runtime.nav import navigator as nv
-    from runtime.nav.exploration import COST_OFFSET, Explorer, detour_pays
+    from runtime.nav.exploration import COST_OFFSET, detour_pays
     s = Settings()
     g = _two_rooms_and_a_hallway(s)
-    mem = TargetMemory("chair", math.radians(62), math.radians(48), s.robot.camera.z, 4.0)
-    nav = nv.Navigator(s, Explorer("semantic"),
-                       RelayPolicy("scored", "chair", _symbolic_with([], s), s), mem,
-                       math.radians(62))
-    nav.state = nv.EXPLORE
+    mem, nav = _exploring_navigator(s)
     base = np.full(g.shape, 2.0, np.float32)    # looked at everywhere ...
 
     def unlooked(looked, x0, x1, y0, y1):
@@ -634,14 +642,9 @@ def test_a_long_trip_is_allowed_the_primitives_its_length_needs():
     """GOAL_STEP_LIMIT (80 primitives) cannot take the robot 8.6 m down a hallway: a goal
     is given up only after GOAL_STEPS_PER_M per metre of its path when chosen."""
     from runtime.nav import navigator as nv
-    from runtime.nav.exploration import Explorer
     s = Settings()
     g = _two_rooms_and_a_hallway(s)
-    mem = TargetMemory("chair", math.radians(62), math.radians(48), s.robot.camera.z, 4.0)
-    nav = nv.Navigator(s, Explorer("semantic"),
-                       RelayPolicy("scored", "chair", _symbolic_with([], s), s), mem,
-                       math.radians(62))
-    nav.state = nv.EXPLORE
+    mem, nav = _exploring_navigator(s)
     looked = np.full(g.shape, 2.0, np.float32)
     r0, c0 = g.world_to_cell(7.5, -1.5)
     r1, c1 = g.world_to_cell(9.9, 1.5)
@@ -672,14 +675,9 @@ def test_a_map_looked_at_everywhere_is_swept_once_more_before_giving_up():
     and the goal not boxed, the navigator forgets the coverage and explores again, once;
     a second time it gives up."""
     from runtime.nav import navigator as nv
-    from runtime.nav.exploration import Explorer
     s = Settings()
     g = _box_room_grid(s)
-    mem = TargetMemory("chair", math.radians(62), math.radians(48), s.robot.camera.z, 4.0)
-    nav = nv.Navigator(s, Explorer("semantic"),
-                       RelayPolicy("scored", "chair", _symbolic_with([], s), s), mem,
-                       math.radians(62))
-    nav.state, nav.look_left = nv.EXPLORE, 0    # the start survey is done
+    mem, nav = _exploring_navigator(s)
 
     def seen_all():
         ctx = _Ctx(g, mem, Pose(0.0, 0.0, 0.0), stamp=1.0)
