@@ -598,7 +598,7 @@ def test_a_long_trip_is_not_given_up_for_a_near_view_the_other_way():
     and then back on to the room yields less per primitive than the trip alone: keep the
     trip (val s1006-chair-02 never entered its kitchen)."""
     from runtime.nav import navigator as nv
-    from runtime.nav.exploration import COST_OFFSET, detour_pays
+    from runtime.nav.exploration import detour_pays
     s = Settings()
     g = _two_rooms_and_a_hallway(s)
     mem, nav = _exploring_navigator(s)
@@ -631,10 +631,9 @@ def test_a_long_trip_is_not_given_up_for_a_near_view_the_other_way():
     assert nav.explore_goal is trip and d.goal_xy == trip.xy
     # the same view on the way (no path back) is worth the stop
     r, c = trip.cell
-    value = now * (ctx.dist[r, c] / s.nav.forward_step + COST_OFFSET)
-    assert not detour_pays(value, ctx.dist[r, c], west, ctx.dist_from(west.cell)[r, c],
+    assert not detour_pays(now, ctx.dist[r, c], west, ctx.dist_from(west.cell)[r, c],
                            s.nav.forward_step)
-    assert detour_pays(value, ctx.dist[r, c], west, ctx.dist[r, c] - west.path,
+    assert detour_pays(now, ctx.dist[r, c], west, ctx.dist[r, c] - west.path,
                        s.nav.forward_step)
 
 

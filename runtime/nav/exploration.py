@@ -63,15 +63,16 @@ class ExploreGoal:
     turn: float = 0.0          # kind "turn": rotate by this instead of driving
 
 
-def detour_pays(cur_value: float, cur_path: float, new: ExploreGoal, between: float,
+def detour_pays(cur_utility: float, cur_path: float, new: ExploreGoal, between: float,
                 step: float) -> bool:
-    """Is driving to `new` first and then on to the current goal (prior-weighted gain
-    cur_value, cur_path m away; `between` m of path from new to it) more information per
-    primitive than the current goal alone? A candidate on the way passes; one the other
-    way from a long trip does not, however near it is."""
-    alone = cur_value / (cur_path / step + COST_OFFSET)
+    """Is driving to `new` first and then on to the current goal (utility cur_utility,
+    cur_path m away; `between` m of path from new to it) more information per primitive
+    than the current goal alone? A candidate on the way passes; one the other way from a
+    long trip does not, however near it is."""
+    cur_value = cur_utility * (cur_path / step + COST_OFFSET)   # its prior-weighted gain
     value = new.gain * (1.0 + W_PRIOR * new.prior)
-    return (value + cur_value) / ((new.path + between) / step + 2.0 * COST_OFFSET) > alone
+    return (value + cur_value) / ((new.path + between) / step + 2.0 * COST_OFFSET) > \
+        cur_utility
 
 
 class Explorer:

@@ -25,7 +25,7 @@ from typing import Any, Dict, List, Optional, Set, Tuple
 import numpy as np
 
 from runtime.nav import stop_rule
-from runtime.nav.exploration import COST_OFFSET, ExploreGoal, detour_pays
+from runtime.nav.exploration import ExploreGoal, detour_pays
 from runtime.nav.relay_policy import RelayChoice
 from runtime.nav.target_memory import ELEVATED_MIN_RANGE, Hypothesis
 from runtime.types import Pose, wrap_angle
@@ -527,10 +527,8 @@ class Navigator:
         other way from a long trip then waits (val s1006-chair-02 left the trip to the
         unentered kitchen for patch after patch of a room it had seen most of)."""
         r, c = cur.cell
-        d_cur = float(ctx.dist[r, c])
-        between = float(ctx.dist_from(new.cell)[r, c])
-        return detour_pays(cur_u * (d_cur / self.nav.forward_step + COST_OFFSET), d_cur,
-                           new, between, self.nav.forward_step)
+        return detour_pays(cur_u, float(ctx.dist[r, c]), new,
+                           float(ctx.dist_from(new.cell)[r, c]), self.nav.forward_step)
 
     def goal_failed(self, decision: Decision) -> None:
         """The planner found no way to the decision's goal: never choose it again."""

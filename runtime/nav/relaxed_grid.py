@@ -21,6 +21,8 @@ from typing import Any, Optional, Tuple
 
 import numpy as np
 
+from runtime.mapping.reachability import reachable_mask
+
 ESCAPE_RADIUS = 0.25     # m around the robot where inflation may be crossed to get out
 ESCAPE_COST = 8.0        # cost multiplier of such a cell
 
@@ -28,28 +30,16 @@ Window = Optional[Tuple[int, int, int, int]]   # rows r0:r1, cols c0:c1; None: n
 
 
 def _enclosed(cost: np.ndarray, r: int, c: int, k: int) -> bool:
-    """Can the robot at passable cell (r, c) not get k cells away over passable cells?
-    Side steps only: the planners cut no corners, so a diagonal gap between two
-    impassable side cells is no way out."""
+    """Can the robot at passable cell (r, c) not get k cells away on the planners' graph
+    (reachable_mask: no corner cutting, so a diagonal gap between two impassable side
+    cells is no way out)?"""
     h, w = cost.shape
     r0, r1, c0, c1 = r - k, r + k + 1, c - k, c + k + 1
     if r0 < 0 or c0 < 0 or r1 > h or c1 > w:
         return False     # at the grid's edge: leave it to the planner
-    ok = np.isfinite(cost[r0:r1, c0:c1])
-    reach = np.zeros_like(ok)
-    reach[k, k] = True
-    while True:
-        grown = reach.copy()
-        grown[1:, :] |= reach[:-1, :]
-        grown[:-1, :] |= reach[1:, :]
-        grown[:, 1:] |= reach[:, :-1]
-        grown[:, :-1] |= reach[:, 1:]
-        grown &= ok
-        if grown[0].any() or grown[-1].any() or grown[:, 0].any() or grown[:, -1].any():
-            return False
-        if (grown == reach).all():
-            return True
-        reach = grown
+    reach = reachable_mask(cost[r0:r1, c0:c1], (k, k))
+    return not (reach[0].any() or reach[-1].any() or reach[:, 0].any() or
+                reach[:, -1].any())
 
 
 class RelaxedGrid:

@@ -238,8 +238,8 @@ def path_to_primitives(path_cells: Sequence[Cell], start_pose: Pose, grid,
         if complete:
             break
     else:
-        log.warning("no lattice route to the goal of a %d-cell path; going as near as the "
-                    "corridor allows (%d moves)", len(cells), len(moves))
+        log.warning("no lattice route to the goal of a %d-cell path; going as far along it "
+                    "as the corridor allows (%d moves)", len(cells), len(moves))
     prims: List[Primitive] = []
     heading = 0
     for d in moves:
