@@ -318,11 +318,6 @@ class NavConfig:
                           "room given the labels seen there (runtime/nav/room_prior.py; "
                           "needs use_kg and the semantic explorer; off: measured no better "
                           "on val)")
-    views_from_afar: bool = _f(True, "for a goal that stands on furniture or hangs on a "
-                               "wall (object_sizes mount), count floor as looked at only "
-                               "from the distance its support's top stops hiding it "
-                               "(target_memory.ELEVATED_MIN_RANGE) and value a view by "
-                               "the floor on a ring around it (runtime/nav/ring_view.py)")
     room_search: bool = _f(False, "cut the map into rooms at its doorways; in a room "
                            "whose seen labels argue against the goal (KG room lift) and "
                            "that the camera has mostly looked through, views wait like "

@@ -39,8 +39,8 @@ from runtime.nav.room_prior import RoomPrior
 from runtime.nav.rooms import looked_through, segment, wrong_rooms
 from runtime.nav.result import (END_CANCELLED, END_DECLARED, END_ERROR, END_GAVE_UP,
                                 END_STEP_BUDGET, END_TIME_BUDGET, EpisodeResult)
-from runtime.nav.target_memory import ELEVATED_MIN_RANGE, OCCLUDERS, TargetMemory
-from runtime.perception.object_sizes import prior as size_prior, typical_height
+from runtime.nav.target_memory import OCCLUDERS, TargetMemory
+from runtime.perception.object_sizes import typical_height
 from runtime.planning.grid_planner import GridPlanner
 from runtime.planning.primitives import execute as ideal_poses, path_to_primitives
 from runtime.robot import RobotError
@@ -216,12 +216,7 @@ class NavEpisode:
         look = min(cam.max_range, cam.fy * height / MIN_BOX_PX)
         self.look_range = max(1.0, look)
         lidar = settings.hardware.lidar
-        # a goal on a support is hidden by its top from closer than ELEVATED_MIN_RANGE:
-        # nearer views of the floor around it do not count
-        view_min = (min(ELEVATED_MIN_RANGE, 0.6 * self.look_range)
-                    if nav.views_from_afar and size_prior(self.goal).mount != "floor" else 0.0)
         self.coverage = CameraCoverage(self.grid, hfov, self.look_range,
-                                       min_range=max(0.2, view_min),
                                        lidar_yaw=math.radians(lidar.mount_yaw_deg))
         self.memory = TargetMemory(self.goal, hfov, vfov, cam.z, cam.max_range,
                                    pitch=math.radians(cam.pitch_deg))
@@ -230,7 +225,7 @@ class NavEpisode:
             (n.position, math.sqrt(max(n.variance, 0.0)),
              g.confidence(n, stamp=max(g.stamp, robot.clock.now())), n.last_seen)
             for n in g.find(self.goal))
-        self.explorer = Explorer(nav.explore_policy, self.rng, view_min=view_min)
+        self.explorer = Explorer(nav.explore_policy, self.rng)
         # the KG's room lifts (pure, cached per label): one object serves nav.room_search's
         # wrong rooms (rooms.py) and the room prior's weights
         lifts = (RoomPrior(self.symbolic.kg, self.goal)

@@ -8,11 +8,8 @@ semantic (default): every reachable free cell (on a 3-cell lattice) is a candida
     unknown behind a wall is no gain), path the distance
     the robot must drive (path_field, not Euclidean) and prior the co-occurrence of what
     the scene graph saw near the candidate with the goal (P(goal | label) x confidence,
-    within PRIOR_RADIUS). For a goal the camera frames only from view_min or farther (one
-    on furniture, whose top hides it from nearer), the floor term is the unlooked floor a
-    view sees on a ring from view_min out to the box's area (ring_view.py) instead of the
-    floor in the box. Turning in place is a candidate too: the unlooked floor the camera
-    would cover at each other heading, per rotation. A candidate whose
+    within PRIOR_RADIUS). Turning in place is a candidate too: the unlooked floor the
+    camera would cover at each other heading, per rotation. A candidate whose
     prior-weighted gain is under MIN_GAIN is a leftover (a patch the room's earlier views
     missed): leftovers compete only once no larger view is left, so a room is not swept
     patch by patch before the next one is entered; a turn that uncovers less than MIN_GAIN
@@ -35,7 +32,6 @@ import cv2
 import numpy as np
 
 from runtime.nav.coverage import box_sum
-from runtime.nav.ring_view import RingViews, ring_outer
 
 POLICIES = ("semantic", "nearest", "random-walk")
 GAIN_RADIUS = 1.2      # m
@@ -49,18 +45,9 @@ MIN_TURN_GAIN = 0.5    # m^2 a turn in place must uncover
 LATTICE = 3            # candidate every 3rd cell
 DOOR_FRONTIER = 0.6    # m^2 (0.6 m of open frontier): a view out of a looked-through room
 OPEN_UNKNOWN_M = 0.3   # m: unknown this deep is a region beyond, not a LiDAR shadow
-RING_SLACK = 1.1       # the cast ring may exceed the convolved one by its sampling
-RING_CHUNK = 64        # views cast at a time
 
 
 _SPECK = np.ones((3, 3), np.uint8)   # unknown narrower than 3 cells is a speck
-
-
-def _lattice(shape: Tuple[int, int]) -> np.ndarray:
-    """The candidate viewpoints: every LATTICE-th cell."""
-    lat = np.zeros(shape, bool)
-    lat[::LATTICE, ::LATTICE] = True
-    return lat
 
 
 @dataclass
@@ -89,14 +76,11 @@ def detour_pays(cur_utility: float, cur_path: float, new: ExploreGoal, between: 
 
 
 class Explorer:
-    def __init__(self, policy: str, rng: Optional[random.Random] = None,
-                 view_min: float = 0.0) -> None:
+    def __init__(self, policy: str, rng: Optional[random.Random] = None) -> None:
         if policy not in POLICIES:
             raise ValueError("nav.explore_policy: got %r, expected one of %s"
                              % (policy, ", ".join(POLICIES)))
         self.policy = policy
-        self.view_min = float(view_min)   # m: the goal is framed only from this far
-        self._rings: Optional[RingViews] = None
         self.rng = rng or random.Random(0)
         self.blacklist: List[Tuple[float, float, float]] = []   # (x, y, radius)
         self._gain: Optional[Tuple[Any, Any, list]] = None   # per map state
@@ -136,21 +120,20 @@ class Explorer:
         return maps[2]
 
     def _maps(self, grid: Any, looked: np.ndarray, weight: Optional[np.ndarray]) -> list:
-        """[gain, frontier cells, open frontier gain or None, the unoccluded ring's floor
-        in gain (view_min) or None] for this map state; the
+        """[gain, frontier cells, open frontier gain or None] for this map state; the
         weight is compared by identity and kept with the cache, so a later array cannot
         reuse the id of a freed one and hit a stale entry."""
         key = (id(grid), grid.version, id(looked), float(looked.sum()))
         if self._gain is not None and self._gain[0] == key and self._gain[1] is weight:
             return self._gain[2]
-        gain, frontier, ring = self._gain_map(grid, looked, weight)
-        out = [gain, frontier, None, ring]
+        gain, frontier = self._gain_map(grid, looked, weight)
+        out = [gain, frontier, None]
         self._gain = (key, weight, out)
         return out
 
     def _gain_map(self, grid: Any, looked: np.ndarray,
-                  weight: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray, Any]:
-        """(gain, frontier cells, ring): m^2 of information around every cell, unlooked free
+                  weight: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
+        """(gain, frontier cells): m^2 of information around every cell, unlooked free
         floor (times the room prior's weight, room_prior.py) plus FRONTIER_DEPTH m^2 per
         metre of LiDAR frontier (free next to unknown: what lies beyond it; the unknown
         behind a wall is no gain)."""
@@ -169,61 +152,11 @@ class Explorer:
         near_unknown[:, 1:] |= unknown[:, :-1]
         near_unknown[:, :-1] |= unknown[:, 1:]
         frontier = free & near_unknown
-        floor = self._floor(grid, looked, weight)
-        front = FRONTIER_DEPTH * box_sum(frontier, r) * res
-        if self.view_min <= 0.0:
-            return box_sum(floor, r) * res * res + front, frontier, None
-        # the ring's floor as if nothing hid it: choose() casts rays for the best views
-        ring = self._ring_views(res).upper(floor)
-        return front + ring, frontier, ring
-
-    @staticmethod
-    def _floor(grid: Any, looked: np.ndarray, weight: Optional[np.ndarray]) -> np.ndarray:
-        """Unlooked free floor per cell (times the room prior's weight)."""
-        floor = grid.free() * (1.0 - np.minimum(looked, 1.0))
-        return floor if weight is None else floor * weight
-
-    def _ring_views(self, resolution: float) -> RingViews:
-        if self._rings is None or self._rings.resolution != resolution:
-            # the ring holds the box's area: gains stay comparable with the thresholds
-            area = (2.0 * GAIN_RADIUS) ** 2
-            self._rings = RingViews(resolution, self.view_min, ring_outer(self.view_min, area))
-        return self._rings
-
-    def _ring_gains(self, grid: Any, looked: np.ndarray, weight: Optional[np.ndarray],
-                    rows: np.ndarray, cols: np.ndarray, boost: np.ndarray,
-                    cost: np.ndarray, exhaustive: bool = False) -> np.ndarray:
-        """Gains of candidate views with the ring's floor as the camera would see it
-        (boost: 1 + W_PRIOR x prior, cost: the utility's primitives, per view). Rays are
-        cast best view first by the unoccluded ring (an upper bound but for sampling:
-        RING_SLACK), in chunks, until the best cast view beats every view left; views
-        that may be main (MIN_GAIN) go before leftovers, which only compete without
-        them. A view left out gets 0; exhaustive casts every view."""
-        maps = self._maps(grid, looked, weight)
-        upper = maps[0][rows, cols]
-        front = upper - maps[3][rows, cols]
-        rings = self._ring_views(grid.resolution)
-        floor = self._floor(grid, looked, weight)
-        opaque = ~grid.free()
-        if exhaustive:
-            return front + rings.gains(floor, opaque, rows, cols)
-        out = np.zeros(rows.size, np.float64)
-        may_main = upper * boost * RING_SLACK >= MIN_GAIN
-        for group, floor_gain in ((may_main, MIN_GAIN), (~may_main, LEFTOVER_GAIN)):
-            idx = np.nonzero(group)[0]
-            idx = idx[np.argsort(-(upper[idx] * boost[idx] / cost[idx]), kind="stable")]
-            best = -1.0
-            for lo in range(0, idx.size, RING_CHUNK):
-                part = idx[lo:lo + RING_CHUNK]
-                if best >= RING_SLACK * upper[part[0]] * boost[part[0]] / cost[part[0]]:
-                    break
-                out[part] = front[part] + rings.gains(floor, opaque, rows[part], cols[part])
-                ok = out[part] * boost[part] >= floor_gain
-                if ok.any():
-                    best = max(best, float(np.max((out[part] * boost[part] / cost[part])[ok])))
-            if best >= 0.0:
-                break   # a main view was found: leftovers wait
-        return out
+        floor = free * (1.0 - np.minimum(looked, 1.0))
+        if weight is not None:
+            floor = floor * weight
+        return (box_sum(floor, r) * res * res
+                + FRONTIER_DEPTH * box_sum(frontier, r) * res), frontier
 
     def choose(self, grid: Any, looked: np.ndarray, dist: np.ndarray, robot_xy,
                prior_at: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,
@@ -242,7 +175,9 @@ class Explorer:
         free = grid.free()
         h, w = grid.shape
         mask = free & np.isfinite(dist) & (dist > 0.3)
-        mask &= _lattice((h, w)) & (gain >= LEFTOVER_GAIN)
+        lat = np.zeros((h, w), bool)
+        lat[::LATTICE, ::LATTICE] = True
+        mask &= lat & (gain >= LEFTOVER_GAIN)
         rows, cols = np.nonzero(mask)
         ok = self._allowed(grid, rows, cols)
         rows, cols = rows[ok], cols[ok]
@@ -255,13 +190,6 @@ class Explorer:
             xs = grid.origin[0] + (cols + 0.5) * res
             ys = grid.origin[1] + (rows + 0.5) * res
             pr = prior_at(xs, ys) if prior_at is not None else np.zeros(rows.size)
-            if self.view_min > 0.0:
-                g = self._ring_gains(grid, looked, weight, rows, cols, 1.0 + W_PRIOR * pr,
-                                     d / step + COST_OFFSET, exhaustive=done is not None)
-                keep = g >= LEFTOVER_GAIN
-                rows, cols, g, d, xs, ys, pr = (a[keep] for a in (rows, cols, g, d, xs, ys,
-                                                                  pr))
-        if rows.size:
             # small leftover patches away from likely places wait until nothing larger
             # is left: sweeping them room by room costs more than the next room
             wg = g * (1.0 + W_PRIOR * pr)   # prior-weighted gain
@@ -309,9 +237,6 @@ class Explorer:
         if not grid.in_bounds(goal.cell) or not math.isfinite(dist[r, c]):
             return 0.0
         gain = float(self.gain_map(grid, looked, weight)[r, c])
-        if self.view_min > 0.0:
-            gain = float(self._ring_gains(grid, looked, weight, np.array([r]), np.array([c]),
-                                          np.ones(1), np.ones(1), exhaustive=True)[0])
         if gain < LEFTOVER_GAIN:
             return 0.0
         return gain * (1.0 + W_PRIOR * prior) / (float(dist[r, c]) / step + COST_OFFSET)
