@@ -316,13 +316,15 @@ class Camera:
         while not self._stop.is_set():
             self._abandoned = [t for t in self._abandoned if t.is_alive()]
             if len(self._abandoned) >= self.MAX_ABANDONED:
-                self.state = "stalled"
                 msg = ("%d camera readers are blocked in the driver and never returned; "
                        "not opening another until one does" % len(self._abandoned))
                 if not warned_stuck:
                     log.error("%s", msg)
                     warned_stuck = True
+                # the reason before the state: status() read from another thread never
+                # shows "stalled" with the previous reader's error (seen in CI under load)
                 self.last_error = msg
+                self.state = "stalled"
                 self._stop.wait(max(self.restart_backoff_s, 0.25))
                 continue
             warned_stuck = False
