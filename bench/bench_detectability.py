@@ -69,7 +69,7 @@ def best_views(world: SimWorld, gt, spacing: float) -> Dict[str, Tuple[float, fl
     return {k: (v[0], v[1]) for k, v in out.items()}
 
 
-def _sees(world: SimWorld, label: str, x: float, y: float) -> bool:
+def sees_from(world: SimWorld, label: str, x: float, y: float) -> bool:
     det = world.detector
     return any(det.objects[i].label == label
                for pose in _poses_at(x, y) for i, _b, _v, _q in det.candidates(pose))
@@ -78,7 +78,7 @@ def _sees(world: SimWorld, label: str, x: float, y: float) -> bool:
 def passed_vantage(world: SimWorld, rec: dict) -> bool:
     """Did a position (every third of the record's trajectory) let the camera, at some
     heading, box an instance of the record's target?"""
-    return any(_sees(world, rec["target"], float(x), float(y))
+    return any(sees_from(world, rec["target"], float(x), float(y))
                for x, y in rec["trajectory"][::3])
 
 

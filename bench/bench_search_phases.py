@@ -23,13 +23,12 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from bench.bench_detectability import sees_from  # noqa: E402
 from drivers.sim.noise import apply_noise_preset  # noqa: E402
 from drivers.sim.world import SimWorld  # noqa: E402
 from runtime.config import Settings  # noqa: E402
 from runtime.eval.episodes import SceneCache  # noqa: E402
 from runtime.types import Pose  # noqa: E402
-
-HEADINGS = 8
 
 
 def _trace(run_dir: str, rec: dict) -> list:
@@ -60,11 +59,10 @@ def phases(world: SimWorld, rec: dict, events: list) -> dict:
                                       if e["event"] == "primitive"]
     first = next((e["step"] for e in events if e["event"] == "goal_memory" and e["hit"]),
                  None)
-    own = next((k for k, p in poses if boxes(true_pose(p))), None)
-    anyh = next((k for k, p in poses[::2]
-                 if any(boxes(Pose(true_pose(p).x, true_pose(p).y,
-                                   -math.pi + j * 2 * math.pi / HEADINGS))
-                        for j in range(HEADINGS))), None)
+    true = [(k, true_pose(p)) for k, p in poses]
+    own = next((k for k, t in true if boxes(t)), None)
+    # bench_detectability's 8 headings at the pose's true position
+    anyh = next((k for k, t in true[::2] if sees_from(world, rec["target"], t.x, t.y)), None)
     walked = [0.0]
     for (_, a), (_, b) in zip(poses, poses[1:]):
         walked.append(walked[-1] + math.hypot(b[0] - a[0], b[1] - a[1]))
